@@ -1,0 +1,393 @@
+//! Vehicle configuration files (`firmware-config/*.toml`): the rig's geometry,
+//! outlines for drawing, the steering ratio table, prediction settings and
+//! warning thresholds. Later sections (`[can]`, `[display]`) sit beside them.
+//!
+//! Loading is two steps: serde parses the TOML (unknown keys are refused, so a
+//! typo never silently falls back to a default), then [`Config::validate`]
+//! checks every value against its allowed range. Every error names the file
+//! and the key.
+
+use crate::model::Geometry;
+use crate::predict::{Horizon, Outline, Predictor};
+use crate::steering::{SteeringTable, SteeringTableError};
+use serde::Deserialize;
+use std::ops::RangeInclusive;
+use std::path::{Path, PathBuf};
+
+/// A configuration problem, naming the file and what was expected.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}: {key} = {value}: expected {expected}")]
+    Invalid {
+        path: PathBuf,
+        key: String,
+        value: String,
+        expected: String,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleConfig {
+    pub name: String,
+    /// `L`, front axle to rear axle.
+    pub wheelbase_m: f64,
+    /// `L_H`, rear axle to hitch; positive behind the axle, negative in front.
+    pub hitch_offset_m: f64,
+    /// Road-wheel lock angle, either way.
+    pub max_road_wheel_angle_deg: f64,
+    /// `[steering_wheel_deg, road_wheel_deg]` pairs for left turns from `[0, 0]`.
+    pub steering_table_deg: Vec<[f64; 2]>,
+    /// Front axle to front bumper (drawing).
+    pub front_overhang_m: f64,
+    /// Rear axle to rear bumper (drawing).
+    pub rear_overhang_m: f64,
+    pub width_m: f64,
+    /// Rear wheel centre to wheel centre (wheel tracks).
+    pub track_m: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrailerConfig {
+    pub name: String,
+    /// Informative: ball, fifth_wheel, gooseneck, pintle.
+    pub hitch_type: HitchType,
+    /// `L_T`, hitch to trailer axle (for tandem axles, to the axle group's
+    /// effective centre).
+    pub length_m: f64,
+    /// Hitch angle at which cab and trailer (or drawbar and bumper) touch.
+    pub mechanical_hitch_limit_deg: f64,
+    /// Hitch to the front face of the trailer body, along the trailer axis.
+    pub body_front_m: f64,
+    /// Hitch to the rear face of the trailer body.
+    pub body_rear_m: f64,
+    pub width_m: f64,
+    pub track_m: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HitchType {
+    Ball,
+    FifthWheel,
+    Gooseneck,
+    Pintle,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PredictionConfig {
+    /// Advisory preview duration (paper: 1 s).
+    pub horizon_s: f64,
+    /// Preview speed while standing still (paper: -1 m/s).
+    pub nominal_speed_mps: f64,
+    pub standstill_speed_mps: f64,
+    /// RK4 step, as distance travelled.
+    pub step_m: f64,
+    /// Length of the predicted paths.
+    pub path_length_m: f64,
+    pub max_jackknife_search_m: f64,
+    /// Largest speed magnitude accepted as input: the kinematic model holds
+    /// at parking speeds only.
+    pub max_speed_mps: f64,
+}
+
+impl Default for PredictionConfig {
+    fn default() -> Self {
+        let h = Horizon::default();
+        Self {
+            horizon_s: h.duration_s,
+            nominal_speed_mps: h.nominal_speed_mps,
+            standstill_speed_mps: h.standstill_speed_mps,
+            step_m: h.step_m,
+            path_length_m: h.path_length_m,
+            max_jackknife_search_m: h.max_jackknife_search_m,
+            max_speed_mps: 10.0,
+        }
+    }
+}
+
+/// Thresholds for `WarningLevel`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WarningConfig {
+    /// Margin to the jackknife angle below which the warning is "caution".
+    pub caution_margin_deg: f64,
+    /// Margin below which it is "jackknife imminent".
+    pub imminent_margin_deg: f64,
+    /// Reverse distance to jackknife below which it is "imminent" as well.
+    pub imminent_distance_m: f64,
+}
+
+impl Default for WarningConfig {
+    fn default() -> Self {
+        Self {
+            caution_margin_deg: 15.0,
+            imminent_margin_deg: 5.0,
+            imminent_distance_m: 1.0,
+        }
+    }
+}
+
+/// A whole configuration file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub vehicle: VehicleConfig,
+    pub trailer: TrailerConfig,
+    #[serde(default)]
+    pub prediction: PredictionConfig,
+    #[serde(default)]
+    pub warning: WarningConfig,
+    /// Where the file came from, for error messages.
+    #[serde(skip)]
+    pub source: PathBuf,
+}
+
+impl Config {
+    /// Reads, parses and validates a file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Parses and validates TOML text; `path` is only used in messages.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let mut config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_owned(),
+            message: e.to_string().trim_end().replace('\n', "\n  "),
+        })?;
+        config.source = path.to_owned();
+        config.validate()?;
+        Ok(config)
+    }
+
+    fn invalid(
+        &self,
+        key: &str,
+        value: impl std::fmt::Display,
+        expected: impl Into<String>,
+    ) -> ConfigError {
+        ConfigError::Invalid {
+            path: self.source.clone(),
+            key: key.to_owned(),
+            value: value.to_string(),
+            expected: expected.into(),
+        }
+    }
+
+    fn check(
+        &self,
+        key: &str,
+        value: f64,
+        range: RangeInclusive<f64>,
+        unit: &str,
+    ) -> Result<(), ConfigError> {
+        if value.is_finite() && range.contains(&value) {
+            Ok(())
+        } else {
+            Err(self.invalid(
+                key,
+                value,
+                format!("a number in {}..={} {unit}", range.start(), range.end()),
+            ))
+        }
+    }
+
+    /// Checks every value; the first problem found is returned.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let v = &self.vehicle;
+        let t = &self.trailer;
+        let p = &self.prediction;
+        let w = &self.warning;
+        self.check("vehicle.wheelbase_m", v.wheelbase_m, 0.5..=12.0, "m")?;
+        self.check("vehicle.hitch_offset_m", v.hitch_offset_m, -3.0..=6.0, "m")?;
+        self.check(
+            "vehicle.max_road_wheel_angle_deg",
+            v.max_road_wheel_angle_deg,
+            5.0..=60.0,
+            "deg",
+        )?;
+        self.check(
+            "vehicle.front_overhang_m",
+            v.front_overhang_m,
+            0.0..=5.0,
+            "m",
+        )?;
+        self.check("vehicle.rear_overhang_m", v.rear_overhang_m, 0.0..=8.0, "m")?;
+        self.check("vehicle.width_m", v.width_m, 0.5..=3.5, "m")?;
+        self.check(
+            "vehicle.track_m",
+            v.track_m,
+            0.3..=v.width_m.max(0.3),
+            "m (at most vehicle.width_m)",
+        )?;
+        let table = SteeringTable::from_degrees(&v.steering_table_deg)
+            .map_err(|e: SteeringTableError| self.table_error(&e))?;
+        if table.max_road_wheel_rad() < v.max_road_wheel_angle_deg.to_radians() - 1e-9 {
+            return Err(self.invalid(
+                "vehicle.steering_table_deg",
+                format!(
+                    "[.., [{}, {}]]",
+                    table.max_steering_wheel_rad().to_degrees(),
+                    table.max_road_wheel_rad().to_degrees()
+                ),
+                format!(
+                    "a last road-wheel angle of at least vehicle.max_road_wheel_angle_deg = {}",
+                    v.max_road_wheel_angle_deg
+                ),
+            ));
+        }
+        self.check("trailer.length_m", t.length_m, 0.5..=20.0, "m")?;
+        if t.length_m <= v.hitch_offset_m.abs() {
+            return Err(self.invalid(
+                "trailer.length_m",
+                t.length_m,
+                format!(
+                    "more than |vehicle.hitch_offset_m| = {}",
+                    v.hitch_offset_m.abs()
+                ),
+            ));
+        }
+        self.check(
+            "trailer.mechanical_hitch_limit_deg",
+            t.mechanical_hitch_limit_deg,
+            5.0..=90.0,
+            "deg",
+        )?;
+        self.check("trailer.body_front_m", t.body_front_m, -3.0..=20.0, "m")?;
+        self.check(
+            "trailer.body_rear_m",
+            t.body_rear_m,
+            (t.body_front_m + 0.1)..=25.0,
+            "m (behind trailer.body_front_m)",
+        )?;
+        self.check("trailer.width_m", t.width_m, 0.3..=3.5, "m")?;
+        self.check(
+            "trailer.track_m",
+            t.track_m,
+            0.3..=t.width_m.max(0.3),
+            "m (at most trailer.width_m)",
+        )?;
+        self.check("prediction.horizon_s", p.horizon_s, 0.01..=60.0, "s")?;
+        self.check(
+            "prediction.nominal_speed_mps",
+            p.nominal_speed_mps.abs(),
+            0.1..=5.0,
+            "m/s in magnitude",
+        )?;
+        self.check(
+            "prediction.standstill_speed_mps",
+            p.standstill_speed_mps,
+            0.0..=1.0,
+            "m/s",
+        )?;
+        self.check("prediction.step_m", p.step_m, 0.001..=1.0, "m")?;
+        self.check(
+            "prediction.path_length_m",
+            p.path_length_m,
+            0.0..=100.0,
+            "m",
+        )?;
+        self.check(
+            "prediction.max_jackknife_search_m",
+            p.max_jackknife_search_m,
+            1.0..=1000.0,
+            "m",
+        )?;
+        self.check(
+            "prediction.max_speed_mps",
+            p.max_speed_mps,
+            0.1..=30.0,
+            "m/s",
+        )?;
+        if p.path_length_m / p.step_m > 10_000.0
+            || p.horizon_s * p.max_speed_mps / p.step_m > 100_000.0
+        {
+            return Err(self.invalid(
+                "prediction.step_m",
+                p.step_m,
+                "a step giving at most 10000 path steps and 100000 horizon steps",
+            ));
+        }
+        self.check(
+            "warning.caution_margin_deg",
+            w.caution_margin_deg,
+            0.0..=90.0,
+            "deg",
+        )?;
+        self.check(
+            "warning.imminent_margin_deg",
+            w.imminent_margin_deg,
+            0.0..=w.caution_margin_deg,
+            "deg (at most warning.caution_margin_deg)",
+        )?;
+        self.check(
+            "warning.imminent_distance_m",
+            w.imminent_distance_m,
+            0.0..=100.0,
+            "m",
+        )?;
+        Ok(())
+    }
+
+    pub fn geometry(&self) -> Geometry {
+        Geometry {
+            wheelbase_m: self.vehicle.wheelbase_m,
+            hitch_offset_m: self.vehicle.hitch_offset_m,
+            trailer_length_m: self.trailer.length_m,
+            max_road_wheel_angle_rad: self.vehicle.max_road_wheel_angle_deg.to_radians(),
+            mechanical_hitch_limit_rad: self.trailer.mechanical_hitch_limit_deg.to_radians(),
+        }
+    }
+
+    pub fn horizon(&self) -> Horizon {
+        let p = &self.prediction;
+        Horizon {
+            duration_s: p.horizon_s,
+            nominal_speed_mps: p.nominal_speed_mps,
+            standstill_speed_mps: p.standstill_speed_mps,
+            step_m: p.step_m,
+            path_length_m: p.path_length_m,
+            max_jackknife_search_m: p.max_jackknife_search_m,
+        }
+    }
+
+    pub fn outline(&self) -> Outline {
+        Outline {
+            vehicle_track_m: self.vehicle.track_m,
+            trailer_body_front_m: self.trailer.body_front_m,
+            trailer_body_rear_m: self.trailer.body_rear_m,
+            trailer_width_m: self.trailer.width_m,
+        }
+    }
+
+    pub fn predictor(&self) -> Predictor {
+        Predictor::new(self.geometry(), self.horizon(), self.outline())
+    }
+
+    /// The steering table; validation has already accepted it.
+    pub fn steering_table(&self) -> Result<SteeringTable, ConfigError> {
+        SteeringTable::from_degrees(&self.vehicle.steering_table_deg)
+            .map_err(|e| self.table_error(&e))
+    }
+
+    fn table_error(&self, e: &SteeringTableError) -> ConfigError {
+        self.invalid(
+            "vehicle.steering_table_deg",
+            "[...]",
+            format!("[steering_wheel_deg, road_wheel_deg] pairs from [0, 0], increasing in both columns ({e})"),
+        )
+    }
+}

@@ -1,0 +1,288 @@
+//! The advisory computed from the model: the paper's expected trailer heading,
+//! predicted paths, jackknife limits and steering advice.
+//!
+//! Input is one instant (hitch angle, road-wheel angle, speed); output is a
+//! [`Prediction`] in the rig's own frame at that instant (rear axle at the
+//! origin, vehicle facing +x). Pure: the daemon, the replay and the `predict`
+//! command all call [`Predictor::predict`].
+
+use crate::model::{Geometry, Inputs, JackknifeLimit, RigState, heading_unit, step_count};
+use nalgebra::{Point2, Vector2};
+
+/// How far ahead the prediction looks, and how finely.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Horizon {
+    /// Duration of the advisory preview (the paper: 1 s).
+    pub duration_s: f64,
+    /// Speed used for the preview when the rig stands still (the paper:
+    /// reversing at 1 m/s, so -1.0).
+    pub nominal_speed_mps: f64,
+    /// Below this speed magnitude the rig counts as standing still.
+    pub standstill_speed_mps: f64,
+    /// Distance travelled per RK4 step. Stepping in distance rather than time
+    /// keeps the accuracy independent of the speed; the step is further
+    /// limited to 1/20 of the shorter of wheelbase and trailer length, the
+    /// lengths that set how fast the hitch angle changes.
+    pub step_m: f64,
+    /// Length of the predicted paths.
+    pub path_length_m: f64,
+    /// Search limit for the distance to jackknife.
+    pub max_jackknife_search_m: f64,
+}
+
+impl Default for Horizon {
+    fn default() -> Self {
+        Self {
+            duration_s: 1.0,
+            nominal_speed_mps: -1.0,
+            standstill_speed_mps: 0.05,
+            step_m: 0.05,
+            path_length_m: 4.0,
+            max_jackknife_search_m: 50.0,
+        }
+    }
+}
+
+/// Body dimensions used for wheel tracks and the swept envelope.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outline {
+    /// Vehicle rear track width (wheel centre to wheel centre).
+    pub vehicle_track_m: f64,
+    /// Trailer box: distance from the hitch to its front face, along the
+    /// trailer axis towards the trailer axle.
+    pub trailer_body_front_m: f64,
+    /// Trailer box: distance from the hitch to its rear face.
+    pub trailer_body_rear_m: f64,
+    pub trailer_width_m: f64,
+}
+
+/// One instant to predict from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PredictionInput {
+    pub hitch_angle_rad: f64,
+    pub road_wheel_angle_rad: f64,
+    /// Signed rear-axle speed now.
+    pub speed_mps: f64,
+    /// Optional requested virtual steer angle (eq. 10 [IV]).
+    pub requested_virtual_steer_rad: Option<f64>,
+}
+
+/// A road-wheel angle to advise, limited to the vehicle's lock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SteerAdvice {
+    /// The angle, clamped to the lock; `clamped` tells whether the exact
+    /// answer lay beyond it.
+    Defined {
+        road_wheel_angle_rad: f64,
+        clamped: bool,
+    },
+    /// The geometry leaves the answer undefined (hitch on the rear axle).
+    Undefined,
+}
+
+impl SteerAdvice {
+    fn clamp(exact: Option<f64>, max_rad: f64) -> Self {
+        match exact {
+            Some(angle) if angle.is_finite() => Self::Defined {
+                road_wheel_angle_rad: angle.clamp(-max_rad, max_rad),
+                clamped: angle.abs() > max_rad,
+            },
+            _ => Self::Undefined,
+        }
+    }
+
+    pub fn road_wheel_angle_rad(&self) -> Option<f64> {
+        match self {
+            Self::Defined {
+                road_wheel_angle_rad,
+                ..
+            } => Some(*road_wheel_angle_rad),
+            Self::Undefined => None,
+        }
+    }
+
+    pub fn clamped(&self) -> Option<bool> {
+        match self {
+            Self::Defined { clamped, .. } => Some(*clamped),
+            Self::Undefined => None,
+        }
+    }
+}
+
+/// Predicted paths over `Horizon::path_length_m`, in the rig frame at the
+/// prediction instant. Each path starts at the current position.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Paths {
+    pub rear_axle: Vec<Point2<f64>>,
+    pub left_rear_wheel: Vec<Point2<f64>>,
+    pub right_rear_wheel: Vec<Point2<f64>>,
+    pub trailer_axle: Vec<Point2<f64>>,
+    /// Trailer box corners: front-left, front-right, rear-left, rear-right.
+    pub trailer_corners: [Vec<Point2<f64>>; 4],
+}
+
+/// Everything the advisory shows, for one instant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// The speed the preview was integrated at (nominal when standing still).
+    pub preview_speed_mps: f64,
+    /// Eq. 12 at the current state.
+    pub virtual_steer_rad: f64,
+    /// Eq. 5 [II] at the current state and speed.
+    pub trailer_yaw_rate_rad_s: f64,
+    /// The paper's advisory quantity: trailer yaw change over the horizon.
+    pub trailer_heading_change_rad: f64,
+    /// Hitch angle at the end of the horizon.
+    pub hitch_after_rad: f64,
+    pub equilibrium_hitch_rad: Option<f64>,
+    pub jackknife: JackknifeLimit,
+    /// Reverse distance with the current steering before `|phi|` reaches the
+    /// jackknife angle; `None` if not within the search limit.
+    pub distance_to_jackknife_m: Option<f64>,
+    /// Road-wheel angle that holds the current hitch angle.
+    pub hold_steer: SteerAdvice,
+    /// Road-wheel angle that backs the trailer straight along its heading
+    /// (virtual steer angle 0).
+    pub straight_back_steer: SteerAdvice,
+    /// Road-wheel angle for the requested virtual steer angle, if any.
+    pub required_steer: Option<SteerAdvice>,
+    pub paths: Paths,
+}
+
+/// The model with its configuration, ready to predict.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Predictor {
+    pub geometry: Geometry,
+    pub horizon: Horizon,
+    pub outline: Outline,
+}
+
+impl Predictor {
+    pub fn new(geometry: Geometry, horizon: Horizon, outline: Outline) -> Self {
+        Self {
+            geometry,
+            horizon,
+            outline,
+        }
+    }
+
+    /// The speed the preview uses: the current one, or the nominal one when
+    /// standing still (the paper's preview is shown while stationary too).
+    pub fn preview_speed(&self, speed_mps: f64) -> f64 {
+        if speed_mps.abs() < self.horizon.standstill_speed_mps {
+            self.horizon.nominal_speed_mps
+        } else {
+            speed_mps
+        }
+    }
+
+    /// The RK4 step in metres travelled, see [`Horizon::step_m`].
+    pub fn step_m(&self) -> f64 {
+        let g = &self.geometry;
+        self.horizon
+            .step_m
+            .min(g.wheelbase_m.min(g.trailer_length_m) / 20.0)
+    }
+
+    pub fn predict(&self, input: &PredictionInput) -> Prediction {
+        let g = &self.geometry;
+        let h = &self.horizon;
+        let phi = input.hitch_angle_rad;
+        let delta = input.road_wheel_angle_rad;
+        let preview_speed = self.preview_speed(input.speed_mps);
+        let inputs = Inputs {
+            speed_mps: preview_speed,
+            road_wheel_angle_rad: delta,
+        };
+        let start = RigState::at_origin(phi);
+
+        // The heading preview: duration_s at the preview speed.
+        let heading_steps = step_count(h.duration_s * preview_speed.abs(), self.step_m()).max(1);
+        let after = g.integrate(
+            start,
+            inputs,
+            h.duration_s,
+            h.duration_s / heading_steps as f64,
+            |_, _| {},
+        );
+
+        let paths = self.paths(start, preview_speed, delta);
+
+        let jackknife = g.jackknife_limit();
+        let max = g.max_road_wheel_angle_rad;
+        Prediction {
+            preview_speed_mps: preview_speed,
+            virtual_steer_rad: g.virtual_steer_angle(phi, delta),
+            trailer_yaw_rate_rad_s: g.trailer_yaw_rate(
+                phi,
+                Inputs {
+                    speed_mps: input.speed_mps,
+                    road_wheel_angle_rad: delta,
+                },
+            ),
+            trailer_heading_change_rad: after.trailer_yaw_rad() - start.trailer_yaw_rad(),
+            hitch_after_rad: after.hitch_angle_rad(),
+            equilibrium_hitch_rad: g.equilibrium_hitch_angle(delta),
+            jackknife,
+            distance_to_jackknife_m: g.distance_to_hitch_angle(
+                phi,
+                delta,
+                jackknife.angle_rad,
+                h.max_jackknife_search_m,
+            ),
+            hold_steer: SteerAdvice::clamp(g.hold_road_wheel_angle(phi), max),
+            straight_back_steer: SteerAdvice::clamp(g.road_wheel_for_virtual_steer(phi, 0.0), max),
+            required_steer: input
+                .requested_virtual_steer_rad
+                .map(|dt| SteerAdvice::clamp(g.road_wheel_for_virtual_steer(phi, dt), max)),
+            paths,
+        }
+    }
+
+    fn paths(&self, start: RigState, speed_mps: f64, delta: f64) -> Paths {
+        let g = &self.geometry;
+        let o = &self.outline;
+        let steps = step_count(self.horizon.path_length_m, self.step_m());
+        let mut paths = Paths::default();
+        let capacity = steps + 1;
+        paths.rear_axle.reserve(capacity);
+        paths.left_rear_wheel.reserve(capacity);
+        paths.right_rear_wheel.reserve(capacity);
+        paths.trailer_axle.reserve(capacity);
+        for corner in &mut paths.trailer_corners {
+            corner.reserve(capacity);
+        }
+        let half_track = o.vehicle_track_m / 2.0;
+        let half_width = o.trailer_width_m / 2.0;
+        let mut record = |state: &RigState| {
+            let rear = state.rear_axle();
+            let e1 = heading_unit(state.vehicle_yaw_rad());
+            let n1 = Vector2::new(-e1.y, e1.x);
+            let e2 = heading_unit(state.trailer_yaw_rad());
+            let n2 = Vector2::new(-e2.y, e2.x);
+            let hitch = rear - e1 * g.hitch_offset_m;
+            paths.rear_axle.push(rear);
+            paths.left_rear_wheel.push(rear + n1 * half_track);
+            paths.right_rear_wheel.push(rear - n1 * half_track);
+            paths.trailer_axle.push(hitch - e2 * g.trailer_length_m);
+            let front = hitch - e2 * o.trailer_body_front_m;
+            let back = hitch - e2 * o.trailer_body_rear_m;
+            paths.trailer_corners[0].push(front + n2 * half_width);
+            paths.trailer_corners[1].push(front - n2 * half_width);
+            paths.trailer_corners[2].push(back + n2 * half_width);
+            paths.trailer_corners[3].push(back - n2 * half_width);
+        };
+        record(&start);
+        if steps > 0 && speed_mps != 0.0 {
+            let duration = self.horizon.path_length_m / speed_mps.abs();
+            let inputs = Inputs {
+                speed_mps,
+                road_wheel_angle_rad: delta,
+            };
+            g.integrate(start, inputs, duration, duration / steps as f64, |_, s| {
+                record(s)
+            });
+        }
+        paths
+    }
+}

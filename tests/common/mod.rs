@@ -1,0 +1,4 @@
+//! Shared test helpers: an independent reference simulation of the rig.
+#![allow(dead_code)]
+
+pub mod reference;
