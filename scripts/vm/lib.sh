@@ -1,0 +1,348 @@
+# shellcheck shell=bash
+# Helpers for scripts/vcan-vm: host packages, the Debian kernel, the cached
+# initramfs, and the native (no VM) environment set-up.
+# Sourced by scripts/vcan-vm; expects VM_DIR (this folder) and CACHE set.
+
+VM_KERNEL_META=linux-image-amd64
+# Host packages the VM path needs (and the commands that prove them installed).
+VM_PACKAGES=(qemu-system-x86 busybox-static cpio can-utils iproute2 util-linux
+    kmod fbset xz-utils zstd coreutils findutils grep sed dash bash mawk)
+VM_PACKAGE_PROBES=(qemu-system-x86_64 cpio candump cansend ip setpriv modinfo
+    fbset xz zstd dash bash)
+
+# Modules loaded in the guest, in this order (dependencies are added in front
+# automatically from `modinfo -F depends`).  "?" marks optional ones: a
+# missing or failing optional module is only reported.
+VM_MODULES=(virtio_ring virtio virtio_pci_modern_dev virtio_pci_legacy_dev
+    virtio_pci netfs fscache 9pnet 9pnet_virtio 9p
+    can can-raw can-dev vcan vfb
+    '?can-bcm' '?can-gw' '?can-isotp' '?vxcan')
+
+# Host programs copied into the guest with their shared libraries.  Host
+# coreutils etc. win over busybox applets (busybox-static prefers its own
+# applets when it execs, e.g. its `ip` cannot create vcan links).
+VM_HOST_BINS=(dash bash ip setpriv setsid flock taskset prlimit fbset
+    candump cansend cangen canplayer cansequence canbusload cansniffer cangw
+    canfdtest log2asc log2long asc2log isotpsend isotprecv isotpdump
+    isotpsniffer grep egrep fgrep sed awk mawk find xargs)
+# Libraries a glibc-dynamic Rust binary may want, copied if the host has them.
+VM_HOST_LIBS=(ld-linux-x86-64.so.2 libc.so.6 libm.so.6 libgcc_s.so.1
+    libpthread.so.0 libdl.so.2 librt.so.1 libutil.so.1 libresolv.so.2
+    libz.so.1)
+
+vm_log() { [[ ${VCAN_VM_VERBOSE:-0} == 1 ]] && printf 'vcan-vm: %s\n' "$*" >&2; return 0; }
+vm_note() { printf 'vcan-vm: %s\n' "$*" >&2; }
+vm_die() { printf 'vcan-vm: error: %s\n' "$*" >&2; exit 125; }
+
+vm_as_root() {
+    if [[ $(id -u) == 0 ]]; then "$@"
+    elif command -v sudo >/dev/null 2>&1; then sudo "$@"
+    else vm_die "need root for: $*"
+    fi
+}
+
+VM_APT_UPDATED=0
+vm_apt_update() {
+    [[ $VM_APT_UPDATED == 1 ]] && return 0
+    vm_note "apt-get update"
+    # Failing third-party lists must not stop us; the Debian ones are enough.
+    vm_as_root apt-get update -qq >&2 || vm_note "apt-get update reported errors (continuing)"
+    VM_APT_UPDATED=1
+}
+
+# Install the host packages if any probe command is missing.
+vm_ensure_packages() {
+    local missing=0 c
+    for c in "${VM_PACKAGE_PROBES[@]}"; do
+        command -v "$c" >/dev/null 2>&1 || { missing=1; break; }
+    done
+    [[ -x /bin/busybox ]] || missing=1
+    [[ $missing == 0 ]] && return 0
+    vm_note "installing host packages: ${VM_PACKAGES[*]}"
+    local apt=(env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${VM_PACKAGES[@]}")
+    if ! vm_as_root "${apt[@]}" >&2; then
+        vm_apt_update
+        vm_as_root "${apt[@]}" >&2 || vm_die "apt-get install failed"
+    fi
+}
+
+# Print the kernel image package name (linux-image-<version>-amd64).
+vm_kernel_package() {
+    local k=${VCAN_VM_KERNEL:-}
+    if [[ -n $k ]]; then
+        [[ $k == linux-image-* ]] || k=linux-image-$k
+        [[ $k == *-amd64 ]] || k=$k-amd64
+        printf '%s\n' "$k"; return 0
+    fi
+    if [[ ${VCAN_VM_REFRESH:-0} != 1 && -s $CACHE/kernel-package ]]; then
+        cat "$CACHE/kernel-package"; return 0
+    fi
+    local dep
+    dep=$(apt-cache depends "$VM_KERNEL_META" 2>/dev/null |
+        awk '$1 == "Depends:" && $2 ~ /^linux-image-[0-9].*-amd64$/ {print $2; exit}')
+    if [[ -z $dep ]]; then
+        vm_apt_update
+        dep=$(apt-cache depends "$VM_KERNEL_META" 2>/dev/null |
+            awk '$1 == "Depends:" && $2 ~ /^linux-image-[0-9].*-amd64$/ {print $2; exit}')
+    fi
+    [[ -n $dep ]] || vm_die "cannot find the kernel package ($VM_KERNEL_META has no linux-image-*-amd64 dependency)"
+    [[ $dep == *-cloud-* ]] && vm_die "$dep is a -cloud kernel (no CAN); set VCAN_VM_KERNEL"
+    printf '%s\n' "$dep" > "$CACHE/kernel-package"
+    printf '%s\n' "$dep"
+}
+
+vm_norm() { local n=${1##*/}; n=${n%%.ko*}; printf '%s' "${n//-/_}"; }
+
+# Decompress (if needed) module file $1 to $2.
+vm_unpack_module() {
+    case $1 in
+        *.ko) cp "$1" "$2" ;;
+        *.ko.xz) xz -dc "$1" > "$2" ;;
+        *.ko.zst) zstd -qdc "$1" > "$2" ;;
+        *.ko.gz) gzip -dc "$1" > "$2" ;;
+        *) vm_die "unknown module format: $1" ;;
+    esac
+}
+
+# Download and unpack kernel package $1 into $CACHE/kernel/<pkg>/ (once):
+#   vmlinuz, release (uname -r), modules/<name>.ko (decompressed),
+#   modules.order (load order, "name required|optional"), modules.dep (guest
+#   paths), builtin (requested modules that are built in).
+vm_ensure_kernel() {
+    local pkg=$1 kdir=$CACHE/kernel/$1
+    [[ -f $kdir/.complete ]] && return 0
+    vm_note "fetching kernel $pkg (once; cached in $kdir)"
+    local tmp
+    tmp=$(mktemp -d "$CACHE/tmp.kernel.XXXXXX")
+    rm -rf "$kdir"; mkdir -p "$kdir/modules"
+    # apt's _apt user must be able to write the download directory.
+    chmod 0777 "$tmp"
+    if ! (cd "$tmp" && apt-get download -q "$pkg" >&2 2>/dev/null); then
+        vm_apt_update
+        (cd "$tmp" && apt-get download -q "$pkg" >&2) || vm_die "apt-get download $pkg failed"
+    fi
+    local deb
+    deb=$(find "$tmp" -maxdepth 1 -name '*.deb' -print -quit)
+    [[ -n $deb ]] || vm_die "no .deb after apt-get download $pkg"
+    dpkg-deb --fsys-tarfile "$deb" > "$tmp/data.tar"
+    rm -f "$deb"
+    local depfile mroot release
+    depfile=$(tar -tf "$tmp/data.tar" | grep -E '^\./(usr/)?lib/modules/[^/]+/modules\.dep$' | head -n1)
+    [[ -n $depfile ]] || vm_die "$pkg has no modules.dep"
+    mroot=${depfile%/modules.dep}
+    release=${mroot##*/}
+    tar -xf "$tmp/data.tar" -C "$tmp" "./boot/vmlinuz-$release" "$depfile" "$mroot/modules.builtin"
+    cp "$tmp/boot/vmlinuz-$release" "$kdir/vmlinuz"
+    printf '%s\n' "$release" > "$kdir/release"
+
+    # name -> path (relative to the modules dir) and name -> deps from modules.dep
+    local -A path deps builtin
+    local line mod rest d n
+    while IFS= read -r line; do
+        mod=${line%%:*}; rest=${line#*:}
+        n=$(vm_norm "$mod"); path[$n]=$mod; deps[$n]=$rest
+    done < "$tmp/$depfile"
+    while IFS= read -r line; do builtin[$(vm_norm "$line")]=1; done < "$tmp/$mroot/modules.builtin"
+
+    # Closure of the requested modules, then extract exactly those files.
+    local -a want=() members=()
+    local -A seen opt
+    local w
+    for w in "${VM_MODULES[@]}" ${VCAN_VM_EXTRA_MODULES:-}; do
+        local o=required
+        [[ $w == \?* ]] && { o=optional; w=${w#\?}; }
+        n=$(vm_norm "$w")
+        if [[ -n ${builtin[$n]:-} ]]; then printf '%s\n' "$n" >> "$kdir/builtin"; continue; fi
+        if [[ -z ${path[$n]:-} ]]; then
+            [[ $o == optional ]] && { vm_note "optional module $w not in $pkg"; continue; }
+            vm_die "module $w is neither a module nor built into $pkg"
+        fi
+        want+=("$n"); opt[$n]=$o
+    done
+    local -a queue=("${want[@]}")
+    while ((${#queue[@]})); do
+        n=${queue[0]}; queue=("${queue[@]:1}")
+        [[ -n ${seen[$n]:-} ]] && continue
+        seen[$n]=1; members+=("$mroot/${path[$n]}")
+        for d in ${deps[$n]}; do queue+=("$(vm_norm "$d")"); done
+    done
+    tar -xf "$tmp/data.tar" -C "$tmp" "${members[@]}"
+    for n in "${!seen[@]}"; do
+        vm_unpack_module "$tmp/$mroot/${path[$n]}" "$kdir/modules/$n.ko"
+    done
+
+    # Load order: depth-first over `modinfo -F depends`, dependencies first.
+    local -A placed
+    local -a order=()
+    vm__visit() {
+        local m=$1 dep
+        [[ -n ${placed[$m]:-} ]] && return 0
+        placed[$m]=1
+        for dep in $(modinfo -F depends "$kdir/modules/$m.ko" | tr ',' ' '); do
+            dep=$(vm_norm "$dep")
+            [[ -f $kdir/modules/$dep.ko ]] || { [[ -n ${builtin[$dep]:-} ]] && continue; vm_die "$m needs $dep, not found"; }
+            vm__visit "$dep"
+        done
+        order+=("$m")
+    }
+    for n in "${want[@]}"; do vm__visit "$n"; done
+    for n in "${order[@]}"; do printf '%s %s\n' "$n" "${opt[$n]:-required}"; done > "$kdir/modules.order"
+    # modules.dep for the guest's busybox modprobe (paths under /lib/modules/<release>/).
+    for n in "${!seen[@]}"; do
+        local out="vm/$n.ko:"
+        for d in ${deps[$n]}; do out+=" vm/$(vm_norm "$d").ko"; done
+        printf '%s\n' "$out"
+    done | sort > "$kdir/modules.dep"
+    rm -rf "$tmp"
+    touch "$kdir/.complete"
+}
+
+# Copy host file $1 to $ROOT at the same path (following symlinks for content).
+vm_copy_file() {
+    local src=$1 dst=$ROOT$1
+    [[ -e $dst ]] && return 0
+    mkdir -p "${dst%/*}"
+    cp -L "$src" "$dst"
+}
+
+# Copy a host program (name or path) plus everything `ldd` lists.
+vm_copy_bin() {
+    local p=$1 lib
+    if [[ $p != /* ]]; then
+        p=$(command -v "$p" 2>/dev/null) || { vm_log "host has no $1, skipped"; return 0; }
+    fi
+    [[ -f $p ]] || { vm_log "host has no $p, skipped"; return 0; }
+    vm_copy_file "$p"
+    while IFS= read -r lib; do
+        [[ -n $lib ]] && vm_copy_file "$lib"
+    done < <(ldd "$p" 2>/dev/null | awk '$2 == "=>" && $3 ~ /^\// {print $3} $1 ~ /^\// {print $1}')
+}
+
+# Build the cached base initramfs (uncompressed newc cpio) into $1.
+vm_build_initramfs() {
+    local out=$1 kdir=$2 release
+    release=$(cat "$kdir/release")
+    ROOT=$(mktemp -d "$CACHE/tmp.root.XXXXXX")
+    local d
+    for d in bin sbin lib lib64; do
+        if [[ -L /$d ]]; then ln -s "$(readlink "/$d")" "$ROOT/$d"; else mkdir -p "$ROOT/$d"; fi
+    done
+    mkdir -p "$ROOT"/{usr/bin,usr/sbin,usr/lib,usr/lib64,dev,proc,sys,tmp,run,etc,root,home,mnt,vm,etc/vm}
+    mkdir -p "$ROOT/lib/modules/$release/vm"
+    local b lib
+    for b in "${VM_HOST_BINS[@]}" ${VCAN_VM_EXTRA_BINS:-}; do vm_copy_bin "$b"; done
+    # coreutils: GNU versions of everything it ships.
+    while IFS= read -r b; do
+        [[ -f $b && -x $b ]] && vm_copy_bin "$b"
+    done < <(dpkg -L coreutils 2>/dev/null | grep -E '^(/usr)?/s?bin/')
+    for lib in "${VM_HOST_LIBS[@]}"; do
+        for d in /lib64 /lib/x86_64-linux-gnu /usr/lib/x86_64-linux-gnu; do
+            [[ -e $d/$lib ]] && { vm_copy_file "$d/$lib"; break; }
+        done
+    done
+    # /bin/sh is dash (not busybox ash, which prefers its own applets).
+    ln -sf dash "$ROOT/usr/bin/sh"
+    # busybox for everything else (mount, insmod, poweroff, ps, vi, ...).
+    cp /bin/busybox "$ROOT/usr/bin/busybox"
+    local a
+    while IFS= read -r a; do
+        a=/${a#/}
+        [[ -e $ROOT/usr/bin/${a##*/} || -e $ROOT/usr/sbin/${a##*/} || -L $ROOT$a || -e $ROOT$a ]] && continue
+        mkdir -p "$ROOT${a%/*}"
+        ln -s /usr/bin/busybox "$ROOT$a"
+    done < <(/bin/busybox --list-full)
+    install -m 0755 "$VM_DIR/init" "$ROOT/init"
+    install -m 0755 "$VM_DIR/bin/as-user" "$ROOT/usr/bin/as-user"
+    cp "$kdir"/modules/*.ko "$ROOT/lib/modules/$release/vm/"
+    cp "$kdir/modules.dep" "$ROOT/lib/modules/$release/modules.dep"
+    : > "$ROOT/lib/modules/$release/modules.alias"
+    : > "$ROOT/lib/modules/$release/modules.symbols"
+    cp "$kdir/modules.order" "$ROOT/etc/vm/modules"
+    printf '%s\n' "$release" > "$ROOT/etc/vm/release"
+    printf '127.0.0.1\tlocalhost\n::1\tlocalhost ip6-localhost ip6-loopback\n127.0.1.1\tvcan-vm\n' > "$ROOT/etc/hosts"
+    printf 'passwd: files\ngroup: files\nshadow: files\nhosts: files\n' > "$ROOT/etc/nsswitch.conf"
+    : > "$ROOT/etc/ld.so.conf"
+    ldconfig -r "$ROOT" 2>/dev/null || true
+    if [[ $(id -u) == 0 ]]; then
+        mknod -m 0600 "$ROOT/dev/console" c 5 1
+        mknod -m 0666 "$ROOT/dev/null" c 1 3
+    fi
+    (cd "$ROOT" && find . -print0 | LC_ALL=C sort -z | cpio --null -o -H newc --quiet -R 0:0) > "$out.tmp"
+    mv "$out.tmp" "$out"
+    rm -rf "$ROOT"
+}
+
+# Cache key of the base initramfs: our guest-side files, the kernel, the host
+# package state and the extra binaries.
+vm_initramfs_key() {
+    local kdir=$1 b
+    {
+        cat "$VM_DIR/init" "$VM_DIR/bin/as-user" "$VM_DIR/lib.sh"
+        printf '%s\n' "$kdir" "${VCAN_VM_EXTRA_BINS:-}" "${VCAN_VM_EXTRA_MODULES:-}"
+        stat -c '%Y %s' /var/lib/dpkg/status /bin/busybox 2>/dev/null
+        for b in ${VCAN_VM_EXTRA_BINS:-}; do
+            b=$(command -v "$b" 2>/dev/null || printf '%s' "$b"); stat -L -c '%n %Y %s' "$b" 2>/dev/null
+        done
+    } | sha256sum | cut -c1-16
+}
+
+# Prepare everything; sets VM_KDIR and VM_INITRAMFS.
+vm_prepare() {
+    mkdir -p "$CACHE"
+    exec 9>"$CACHE/.lock"
+    flock 9
+    vm_ensure_packages
+    local pkg key
+    pkg=$(vm_kernel_package)
+    vm_ensure_kernel "$pkg"
+    VM_KDIR=$CACHE/kernel/$pkg
+    key=$(vm_initramfs_key "$VM_KDIR")
+    VM_INITRAMFS=$CACHE/initramfs-$key.cpio
+    if [[ ! -s $VM_INITRAMFS ]]; then
+        vm_note "building initramfs (once; $VM_INITRAMFS)"
+        vm_build_initramfs "$VM_INITRAMFS" "$VM_KDIR"
+        find "$CACHE" -maxdepth 1 -name 'initramfs-*.cpio' ! -path "$VM_INITRAMFS" -delete
+    fi
+    find "$CACHE" -maxdepth 1 -name 'tmp.*' -mmin +60 -exec rm -rf {} + 2>/dev/null || true
+    flock -u 9
+    exec 9>&-
+}
+
+# --- native path -----------------------------------------------------------
+
+# Does the running kernel do vcan (and may we create links)?
+vm_native_vcan() {
+    command -v ip >/dev/null 2>&1 || return 1
+    ip link add dev vcantest0 type vcan 2>/dev/null || return 1
+    ip link delete dev vcantest0 2>/dev/null || true
+    return 0
+}
+
+# Same environment as the guest: vcan links up, /dev/fb0 (vfb) group video.
+vm_native_setup() {
+    local i
+    modprobe can-raw 2>/dev/null || true
+    for i in $IFACES; do
+        ip link show dev "$i" >/dev/null 2>&1 || ip link add dev "$i" type vcan
+        ip link set dev "$i" up
+    done
+    ip link set dev lo up 2>/dev/null || true
+    if [[ ! -e /dev/fb0 ]]; then
+        modprobe vfb vfb_enable=1 "videomemorysize=$FB_MEMORY" 2>/dev/null ||
+            vm_note "no /dev/fb0 and 'modprobe vfb' failed"
+        udevadm settle 2>/dev/null || true
+    fi
+    if [[ -e /dev/fb0 ]]; then
+        chgrp video /dev/fb0 2>/dev/null || chgrp 44 /dev/fb0 || true
+        chmod 0660 /dev/fb0 || true
+        if [[ -n $FB_MODE ]]; then
+            local w h bpp
+            IFS=x read -r w h bpp <<< "$FB_MODE"
+            fbset -fb /dev/fb0 -g "$w" "$h" "$w" "$h" "$bpp" || vm_note "fbset $FB_MODE failed"
+        fi
+    fi
+    if [[ -n $RUN_USER ]] && ! id -u "$RUN_USER" >/dev/null 2>&1; then
+        vm_note "creating host user $RUN_USER (groups: video)"
+        useradd --no-create-home --user-group --groups video --shell /bin/sh "$RUN_USER"
+    fi
+}

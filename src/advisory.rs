@@ -1,0 +1,55 @@
+//! What the advisory says, shared by the CAN output, the overlay and the
+//! replay: the warning level and how it follows from a prediction.
+
+use crate::config::WarningConfig;
+use crate::predict::Prediction;
+
+/// `TRAILER_ADVISORY.WarningLevel`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WarningLevel {
+    /// Inside the green zone.
+    None = 0,
+    /// Within `caution_margin_deg` of the jackknife angle.
+    Caution = 1,
+    /// Within `imminent_margin_deg`, or less than `imminent_distance_m` of
+    /// reversing left at the current steering.
+    JackknifeImminent = 2,
+    /// No valid hitch angle: no prediction.
+    Unavailable = 3,
+}
+
+impl WarningLevel {
+    pub fn code(self) -> u8 {
+        self as u8
+    }
+}
+
+/// Jackknife margin: how far the hitch angle is from the jackknife angle,
+/// positive inside the safe range.
+pub fn jackknife_margin_rad(prediction: &Prediction, hitch_angle_rad: f64) -> f64 {
+    prediction.jackknife.angle_rad - hitch_angle_rad.abs()
+}
+
+/// The warning for a valid prediction. Reversing only: the distance rule
+/// applies when the rig is not driving forward.
+pub fn warning_level(
+    prediction: &Prediction,
+    hitch_angle_rad: f64,
+    speed_mps: f64,
+    thresholds: &WarningConfig,
+) -> WarningLevel {
+    let margin_deg = jackknife_margin_rad(prediction, hitch_angle_rad).to_degrees();
+    let reversing_or_still = speed_mps <= 0.0 || prediction.preview_speed_mps < 0.0;
+    let close = reversing_or_still
+        && prediction
+            .distance_to_jackknife_m
+            .is_some_and(|d| d < thresholds.imminent_distance_m);
+    if margin_deg <= thresholds.imminent_margin_deg || close {
+        WarningLevel::JackknifeImminent
+    } else if margin_deg <= thresholds.caution_margin_deg {
+        WarningLevel::Caution
+    } else {
+        WarningLevel::None
+    }
+}
