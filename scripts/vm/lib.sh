@@ -2,6 +2,7 @@
 # Helpers for scripts/vcan-vm: host packages, the Debian kernel, the cached
 # initramfs, and the native (no VM) environment set-up.
 # Sourced by scripts/vcan-vm; expects VM_DIR (this folder) and CACHE set.
+: "${VM_DIR:?}" "${CACHE:?}"
 
 VM_KERNEL_META=linux-image-amd64
 # Host packages the VM path needs (and the commands that prove them installed).
@@ -79,11 +80,11 @@ vm_kernel_package() {
     fi
     local dep
     dep=$(apt-cache depends "$VM_KERNEL_META" 2>/dev/null |
-        awk '$1 == "Depends:" && $2 ~ /^linux-image-[0-9].*-amd64$/ {print $2; exit}')
+        awk '$1 == "Depends:" && $2 ~ /^linux-image-[0-9].*-amd64$/ && !f {print $2; f=1}')
     if [[ -z $dep ]]; then
         vm_apt_update
         dep=$(apt-cache depends "$VM_KERNEL_META" 2>/dev/null |
-            awk '$1 == "Depends:" && $2 ~ /^linux-image-[0-9].*-amd64$/ {print $2; exit}')
+            awk '$1 == "Depends:" && $2 ~ /^linux-image-[0-9].*-amd64$/ && !f {print $2; f=1}')
     fi
     [[ -n $dep ]] || vm_die "cannot find the kernel package ($VM_KERNEL_META has no linux-image-*-amd64 dependency)"
     [[ $dep == *-cloud-* ]] && vm_die "$dep is a -cloud kernel (no CAN); set VCAN_VM_KERNEL"
@@ -106,8 +107,10 @@ vm_unpack_module() {
 
 # Download and unpack kernel package $1 into $CACHE/kernel/<pkg>/ (once):
 #   vmlinuz, release (uname -r), modules/<name>.ko (decompressed),
-#   modules.order (load order, "name required|optional"), modules.dep (guest
-#   paths), builtin (requested modules that are built in).
+#   modules.order (load order: "name required|optional"), modules.dep (for the
+#   guest's busybox modprobe), builtin (requested modules that are built in).
+# Debian's package ships no modules.dep (depmod runs at install), so the
+# dependency closure comes from `modinfo -F depends` of the extracted files.
 vm_ensure_kernel() {
     local pkg=$1 kdir=$CACHE/kernel/$1
     [[ -f $kdir/.complete ]] && return 0
@@ -126,30 +129,35 @@ vm_ensure_kernel() {
     [[ -n $deb ]] || vm_die "no .deb after apt-get download $pkg"
     dpkg-deb --fsys-tarfile "$deb" > "$tmp/data.tar"
     rm -f "$deb"
-    local depfile mroot release
-    depfile=$(tar -tf "$tmp/data.tar" | grep -E '^\./(usr/)?lib/modules/[^/]+/modules\.dep$' | head -n1)
-    [[ -n $depfile ]] || vm_die "$pkg has no modules.dep"
-    mroot=${depfile%/modules.dep}
-    release=${mroot##*/}
-    tar -xf "$tmp/data.tar" -C "$tmp" "./boot/vmlinuz-$release" "$depfile" "$mroot/modules.builtin"
+
+    # name -> member path, from the listing.
+    local -A path builtin
+    local line n release='' mroot=''
+    while IFS= read -r line; do
+        case $line in
+            */kernel/*.ko|*/kernel/*.ko.xz|*/kernel/*.ko.zst|*/kernel/*.ko.gz)
+                path[$(vm_norm "$line")]=$line ;;
+            ./boot/vmlinuz-*) release=${line#./boot/vmlinuz-} ;;
+        esac
+    done < <(tar -tf "$tmp/data.tar")
+    [[ -n $release ]] || vm_die "$pkg has no /boot/vmlinuz-*"
+    for mroot in ./lib/modules/"$release" ./usr/lib/modules/"$release"; do
+        tar -xf "$tmp/data.tar" -C "$tmp" "$mroot/modules.builtin" 2>/dev/null && break
+        mroot=''
+    done
+    if [[ -n $mroot ]]; then
+        while IFS= read -r line; do builtin[$(vm_norm "$line")]=1; done < "$tmp/$mroot/modules.builtin"
+    fi
+    tar -xf "$tmp/data.tar" -C "$tmp" "./boot/vmlinuz-$release"
     cp "$tmp/boot/vmlinuz-$release" "$kdir/vmlinuz"
     printf '%s\n' "$release" > "$kdir/release"
+    : > "$kdir/builtin"
 
-    # name -> path (relative to the modules dir) and name -> deps from modules.dep
-    local -A path deps builtin
-    local line mod rest d n
-    while IFS= read -r line; do
-        mod=${line%%:*}; rest=${line#*:}
-        n=$(vm_norm "$mod"); path[$n]=$mod; deps[$n]=$rest
-    done < "$tmp/$depfile"
-    while IFS= read -r line; do builtin[$(vm_norm "$line")]=1; done < "$tmp/$mroot/modules.builtin"
-
-    # Closure of the requested modules, then extract exactly those files.
-    local -a want=() members=()
-    local -A seen opt
-    local w
+    local -a want=()
+    local -A opt have depsof
+    local w o
     for w in "${VM_MODULES[@]}" ${VCAN_VM_EXTRA_MODULES:-}; do
-        local o=required
+        o=required
         [[ $w == \?* ]] && { o=optional; w=${w#\?}; }
         n=$(vm_norm "$w")
         if [[ -n ${builtin[$n]:-} ]]; then printf '%s\n' "$n" >> "$kdir/builtin"; continue; fi
@@ -159,39 +167,58 @@ vm_ensure_kernel() {
         fi
         want+=("$n"); opt[$n]=$o
     done
-    local -a queue=("${want[@]}")
-    while ((${#queue[@]})); do
-        n=${queue[0]}; queue=("${queue[@]:1}")
-        [[ -n ${seen[$n]:-} ]] && continue
-        seen[$n]=1; members+=("$mroot/${path[$n]}")
-        for d in ${deps[$n]}; do queue+=("$(vm_norm "$d")"); done
-    done
-    tar -xf "$tmp/data.tar" -C "$tmp" "${members[@]}"
-    for n in "${!seen[@]}"; do
-        vm_unpack_module "$tmp/$mroot/${path[$n]}" "$kdir/modules/$n.ko"
+    # Extract in rounds until every dependency is there.
+    local -a todo=("${want[@]}") members next
+    local d
+    while ((${#todo[@]})); do
+        members=(); next=()
+        for n in "${todo[@]}"; do
+            [[ -n ${have[$n]:-} ]] && continue
+            [[ -n ${path[$n]:-} ]] || vm_die "dependency $n not in $pkg"
+            have[$n]=1; members+=("${path[$n]}")
+        done
+        ((${#members[@]})) || break
+        tar -xf "$tmp/data.tar" -C "$tmp" "${members[@]}"
+        for line in "${members[@]}"; do
+            n=$(vm_norm "$line")
+            vm_unpack_module "$tmp/$line" "$kdir/modules/$n.ko"
+            depsof[$n]=
+            for d in $(modinfo -F depends "$kdir/modules/$n.ko" | tr ',' ' '); do
+                d=$(vm_norm "$d")
+                [[ -n ${builtin[$d]:-} ]] && continue
+                depsof[$n]+=" $d"; next+=("$d")
+            done
+        done
+        todo=("${next[@]}")
     done
 
-    # Load order: depth-first over `modinfo -F depends`, dependencies first.
+    # Load order: depth first, dependencies before their users.
     local -A placed
     local -a order=()
     vm__visit() {
         local m=$1 dep
         [[ -n ${placed[$m]:-} ]] && return 0
         placed[$m]=1
-        for dep in $(modinfo -F depends "$kdir/modules/$m.ko" | tr ',' ' '); do
-            dep=$(vm_norm "$dep")
-            [[ -f $kdir/modules/$dep.ko ]] || { [[ -n ${builtin[$dep]:-} ]] && continue; vm_die "$m needs $dep, not found"; }
-            vm__visit "$dep"
-        done
+        for dep in ${depsof[$m]}; do vm__visit "$dep"; done
         order+=("$m")
     }
     for n in "${want[@]}"; do vm__visit "$n"; done
     for n in "${order[@]}"; do printf '%s %s\n' "$n" "${opt[$n]:-required}"; done > "$kdir/modules.order"
-    # modules.dep for the guest's busybox modprobe (paths under /lib/modules/<release>/).
-    for n in "${!seen[@]}"; do
-        local out="vm/$n.ko:"
-        for d in ${deps[$n]}; do out+=" vm/$(vm_norm "$d").ko"; done
-        printf '%s\n' "$out"
+    # modules.dep as depmod writes it: all dependencies, the first-loaded last.
+    local -a closure
+    vm__closure() {
+        local dep
+        for dep in ${depsof[$1]}; do
+            [[ -n ${placed[$dep]:-} ]] && continue
+            placed[$dep]=1; vm__closure "$dep"; closure+=("$dep")
+        done
+    }
+    for n in "${!have[@]}"; do
+        placed=(); closure=()
+        vm__closure "$n"
+        line="vm/$n.ko:"
+        for ((d = ${#closure[@]} - 1; d >= 0; d--)); do line+=" vm/${closure[d]}.ko"; done
+        printf '%s\n' "$line"
     done | sort > "$kdir/modules.dep"
     rm -rf "$tmp"
     touch "$kdir/.complete"
