@@ -7,5 +7,7 @@
 pub mod advisory;
 pub mod config;
 pub mod model;
+pub mod plots;
 pub mod predict;
+pub mod sim;
 pub mod steering;

@@ -22,6 +22,8 @@ enum Command {
     /// Ask the model about one instant: expected trailer heading, jackknife
     /// limits, steering advice.
     Predict(cmd::predict::Args),
+    /// Simulate drives through the model; reproduce the paper's studies.
+    Sim(cmd::sim::Args),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +37,7 @@ fn main() -> ExitCode {
         .init();
     let result = match cli.command {
         Command::Predict(args) => cmd::predict::run(&args),
+        Command::Sim(args) => cmd::sim::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

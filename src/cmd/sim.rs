@@ -1,0 +1,146 @@
+//! `trailer-advisor sim`: drives through the model, and the paper's studies.
+
+use anyhow::{Context, Result};
+use plotters::style::RGBColor;
+use std::path::{Path, PathBuf};
+use trailer_advisor::config::Config;
+use trailer_advisor::plots::{Panel, Series, figure};
+use trailer_advisor::sim::study;
+
+#[derive(Debug, clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct Args {
+    #[command(subcommand)]
+    study: Option<StudyCommand>,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum StudyCommand {
+    /// Reproduce the paper's studies.
+    Study {
+        #[command(subcommand)]
+        which: Study,
+    },
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum Study {
+    /// Figs. 6 and 7: desired against actual virtual steer angle (eq. 13),
+    /// hitch behind and in front of the rear axle, forward and reverse.
+    VirtualSteer {
+        /// Config with the hitch behind the rear axle.
+        #[arg(long, default_value = "firmware-config/default.toml")]
+        behind: PathBuf,
+        /// Config with the hitch in front of the rear axle.
+        #[arg(long, default_value = "firmware-config/semi-tractor.toml")]
+        in_front: PathBuf,
+        /// Output folder.
+        #[arg(long, default_value = "review/virtual-steer")]
+        out: PathBuf,
+    },
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    match &args.study {
+        Some(StudyCommand::Study {
+            which:
+                Study::VirtualSteer {
+                    behind,
+                    in_front,
+                    out,
+                },
+        }) => virtual_steer(behind, in_front, out),
+        None => anyhow::bail!("sim: give a scenario file or `study virtual-steer`"),
+    }
+}
+
+const DESIRED: RGBColor = RGBColor(30, 30, 30);
+const ACTUAL: RGBColor = RGBColor(214, 39, 40);
+const STEER: RGBColor = RGBColor(31, 119, 180);
+
+fn virtual_steer(behind: &Path, in_front: &Path, out: &Path) -> Result<()> {
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("{}: cannot create output folder", out.display()))?;
+    let mut csv = String::from(
+        "figure,direction,time_s,desired_virtual_steer_deg,actual_virtual_steer_deg,road_wheel_deg,hitch_deg,clamped\n",
+    );
+    for (figure_name, config_path) in [
+        ("fig6-hitch-behind", behind),
+        ("fig7-hitch-in-front", in_front),
+    ] {
+        let config = Config::load(config_path)?;
+        let geometry = config.geometry();
+        let mut panels = Vec::new();
+        for (direction, speed) in [("forward", 1.0), ("reverse", -1.0)] {
+            let samples = study::run(&geometry, speed, 20.0, 0.01, study::desired_profile_deg);
+            for s in &samples {
+                csv.push_str(&format!(
+                    "{figure_name},{direction},{:.2},{:.4},{:.4},{:.4},{:.4},{}\n",
+                    s.time_s,
+                    s.desired_virtual_steer_deg,
+                    s.actual_virtual_steer_deg,
+                    s.road_wheel_deg,
+                    s.hitch_deg,
+                    s.clamped
+                ));
+            }
+            let series =
+                |label: &str, color, f: &dyn Fn(&study::StudySample) -> f64, dashed| Series {
+                    label: label.to_owned(),
+                    color,
+                    points: samples.iter().map(|s| (s.time_s, f(s))).collect(),
+                    dashed,
+                };
+            panels.push(Panel {
+                title: format!(
+                    "{} ({direction}, L_H = {} m)",
+                    config.vehicle.name, geometry.hitch_offset_m
+                ),
+                x_label: "time [s]".into(),
+                y_label: "virtual steer angle [deg]".into(),
+                series: vec![
+                    series(
+                        "desired delta_T",
+                        DESIRED,
+                        &|s| s.desired_virtual_steer_deg,
+                        true,
+                    ),
+                    series(
+                        "actual delta_T (eq. 13)",
+                        ACTUAL,
+                        &|s| s.actual_virtual_steer_deg.clamp(-40.0, 40.0),
+                        false,
+                    ),
+                ],
+                equal_aspect: false,
+            });
+            panels.push(Panel {
+                title: format!("inputs ({direction})"),
+                x_label: "time [s]".into(),
+                y_label: "angle [deg]".into(),
+                series: vec![
+                    series(
+                        "road-wheel angle (eq. 10 [IV], clamped)",
+                        STEER,
+                        &|s| s.road_wheel_deg,
+                        false,
+                    ),
+                    series(
+                        "hitch angle",
+                        ACTUAL,
+                        &|s| s.hitch_deg.clamp(-90.0, 90.0),
+                        false,
+                    ),
+                ],
+                equal_aspect: false,
+            });
+        }
+        let path = out.join(format!("{figure_name}.png"));
+        figure(&path, 1400, 800, 2, &panels)?;
+        println!("wrote {}", path.display());
+    }
+    let path = out.join("virtual-steer.csv");
+    std::fs::write(&path, csv).with_context(|| format!("{}: cannot write", path.display()))?;
+    println!("wrote {}", path.display());
+    Ok(())
+}
