@@ -105,6 +105,25 @@ vm_unpack_module() {
     esac
 }
 
+# Unpack the ELF vmlinux from bzImage $1 into $2 if it has a PVH entry note:
+# QEMU then boots it directly, skipping the firmware's slow real-mode set-up
+# and the self-decompression (about 4 s under TCG).
+vm_extract_vmlinux() {
+    local in=$1 out=$2 off magic tool
+    for magic in '\xfd7zXZ\x00:xz' '\x28\xb5\x2f\xfd:zstd' '\x1f\x8b\x08:gzip'; do
+        tool=${magic##*:}
+        command -v "$tool" >/dev/null 2>&1 || continue
+        while IFS=: read -r off _; do
+            tail -c +"$((off + 1))" "$in" | "$tool" -dc > "$out" 2>/dev/null
+            if [[ $(head -c 4 "$out" | od -An -tx1 | tr -d ' \n') == 7f454c46 ]] &&
+                LC_ALL=C grep -qaP '\x04\x00\x00\x00[\x04\x08]\x00\x00\x00\x12\x00\x00\x00Xen\x00' "$out"; then
+                return 0
+            fi
+        done < <(LC_ALL=C grep -obUaP "${magic%:*}" "$in" || true)
+    done
+    return 1
+}
+
 # Download and unpack kernel package $1 into $CACHE/kernel/<pkg>/ (once):
 #   vmlinuz, release (uname -r), modules/<name>.ko (decompressed),
 #   modules.order (load order: "name required|optional"), modules.dep (for the
@@ -113,7 +132,12 @@ vm_unpack_module() {
 # dependency closure comes from `modinfo -F depends` of the extracted files.
 vm_ensure_kernel() {
     local pkg=$1 kdir=$CACHE/kernel/$1
-    [[ -f $kdir/.complete ]] && return 0
+    if [[ -f $kdir/.complete ]]; then
+        if [[ ! -s $kdir/vmlinux && ! -e $kdir/.no-pvh ]]; then
+            vm_extract_vmlinux "$kdir/vmlinuz" "$kdir/vmlinux" || { rm -f "$kdir/vmlinux"; touch "$kdir/.no-pvh"; }
+        fi
+        return 0
+    fi
     vm_note "fetching kernel $pkg (once; cached in $kdir)"
     local tmp
     tmp=$(mktemp -d "$CACHE/tmp.kernel.XXXXXX")
@@ -150,6 +174,7 @@ vm_ensure_kernel() {
     fi
     tar -xf "$tmp/data.tar" -C "$tmp" "./boot/vmlinuz-$release"
     cp "$tmp/boot/vmlinuz-$release" "$kdir/vmlinuz"
+    vm_extract_vmlinux "$kdir/vmlinuz" "$kdir/vmlinux" || { rm -f "$kdir/vmlinux"; touch "$kdir/.no-pvh"; }
     printf '%s\n' "$release" > "$kdir/release"
     : > "$kdir/builtin"
 

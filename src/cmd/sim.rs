@@ -5,13 +5,18 @@ use plotters::style::RGBColor;
 use std::path::{Path, PathBuf};
 use trailer_advisor::config::Config;
 use trailer_advisor::plots::{Panel, Series, figure};
-use trailer_advisor::sim::study;
+use trailer_advisor::sim::{scenario, study};
 
 #[derive(Debug, clap::Args)]
 #[command(args_conflicts_with_subcommands = true)]
 pub struct Args {
     #[command(subcommand)]
     study: Option<StudyCommand>,
+    /// Scenario file (drives/*.toml).
+    scenario: Option<PathBuf>,
+    /// Output candump log; the ground-truth CSV goes beside it (.truth.csv).
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Subcommand)]
@@ -50,7 +55,10 @@ pub fn run(args: &Args) -> Result<()> {
                     out,
                 },
         }) => virtual_steer(behind, in_front, out),
-        None => anyhow::bail!("sim: give a scenario file or `study virtual-steer`"),
+        None => match &args.scenario {
+            Some(path) => drive(path, args.out.as_deref()),
+            None => anyhow::bail!("sim: give a scenario file or `study virtual-steer`"),
+        },
     }
 }
 
@@ -142,5 +150,49 @@ fn virtual_steer(behind: &Path, in_front: &Path, out: &Path) -> Result<()> {
     let path = out.join("virtual-steer.csv");
     std::fs::write(&path, csv).with_context(|| format!("{}: cannot write", path.display()))?;
     println!("wrote {}", path.display());
+    Ok(())
+}
+
+/// The ground-truth CSV of a drive.
+pub fn truth_csv(scenario: &scenario::Scenario, config: &Config) -> String {
+    let geometry = config.geometry();
+    let mut csv = String::from(
+        "time_s,rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg,hitch_deg,trailer_x_m,trailer_y_m,speed_mps,road_wheel_deg\n",
+    );
+    scenario::drive(scenario, config, 0.001, 0.01, |s| {
+        let k = geometry.key_points(&s.state);
+        csv.push_str(&format!(
+            "{:.2},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3}\n",
+            s.time_s,
+            k.rear_axle.x,
+            k.rear_axle.y,
+            s.state.vehicle_yaw_rad().to_degrees(),
+            s.state.trailer_yaw_rad().to_degrees(),
+            s.state.hitch_angle_rad().to_degrees(),
+            k.trailer_axle.x,
+            k.trailer_axle.y,
+            s.inputs.speed_mps,
+            s.inputs.road_wheel_angle_rad.to_degrees()
+        ));
+    });
+    csv
+}
+
+fn drive(path: &Path, out: Option<&Path>) -> Result<()> {
+    let (scenario, config) = scenario::Scenario::load(path)?;
+    let csv = truth_csv(&scenario, &config);
+    match out {
+        Some(out) => {
+            let truth = out.with_extension("truth.csv");
+            std::fs::write(&truth, &csv)
+                .with_context(|| format!("{}: cannot write", truth.display()))?;
+            println!("wrote {}", truth.display());
+        }
+        None => {
+            if let Some(last) = csv.lines().last() {
+                println!("{last}");
+            }
+        }
+    }
     Ok(())
 }

@@ -1,0 +1,310 @@
+//! Scenario files (`drives/*.toml`): a vehicle config, a start pose, an
+//! optional parking slot, piecewise-constant (duration, speed, steering)
+//! segments as the paper's user inputs, sensor noise and faults. And the
+//! drive they produce: the true motion, sampled for the ground-truth CSV and
+//! for the bus frames.
+
+use crate::config::{Config, ConfigError};
+use crate::model::{Inputs, RigState};
+use nalgebra::Point2;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartPose {
+    #[serde(default)]
+    pub x_m: f64,
+    #[serde(default)]
+    pub y_m: f64,
+    #[serde(default)]
+    pub heading_deg: f64,
+    #[serde(default)]
+    pub hitch_deg: f64,
+}
+
+/// A rectangular parking slot in the world frame.
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Slot {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub heading_deg: f64,
+    pub length_m: f64,
+    pub width_m: f64,
+}
+
+impl Slot {
+    /// Corners, counter-clockwise.
+    pub fn corners(&self) -> [Point2<f64>; 4] {
+        let (s, c) = self.heading_deg.to_radians().sin_cos();
+        let (hl, hw) = (self.length_m / 2.0, self.width_m / 2.0);
+        let at = |a: f64, b: f64| Point2::new(self.x_m + a * c - b * s, self.y_m + a * s + b * c);
+        [at(hl, hw), at(-hl, hw), at(-hl, -hw), at(hl, -hw)]
+    }
+}
+
+/// One piecewise-constant input segment.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Segment {
+    pub duration_s: f64,
+    /// Signed rear-axle speed (negative = reversing).
+    pub speed_mps: f64,
+    /// Front road-wheel angle.
+    pub steer_deg: f64,
+}
+
+/// What can go wrong on the bus, for a time window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// The hitch-angle sensor's frames stop.
+    HitchDropout,
+    /// The hitch-angle sensor reports "fault" status.
+    HitchFaultStatus,
+    /// The steering frames carry a wrong CRC.
+    SteeringCrcError,
+    /// The wheel-speed frames carry a wrong CRC.
+    WheelSpeedCrcError,
+    /// The steering frames' alive counter jumps.
+    SteeringCounterJump,
+    /// The wheel-speed frames stop.
+    WheelSpeedLoss,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fault {
+    pub kind: FaultKind,
+    pub start_s: f64,
+    pub duration_s: f64,
+}
+
+impl Fault {
+    pub fn active(&self, time_s: f64) -> bool {
+        time_s >= self.start_s && time_s < self.start_s + self.duration_s
+    }
+}
+
+/// Gaussian sensor noise (standard deviations), deterministic by seed.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Noise {
+    pub steering_wheel_deg: f64,
+    pub hitch_deg: f64,
+    pub wheel_speed_mps: f64,
+    pub seed: u64,
+}
+
+/// A whole scenario file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Vehicle config, relative to the scenario file.
+    pub config: PathBuf,
+    #[serde(default)]
+    pub description: String,
+    pub start: StartPose,
+    pub slot: Option<Slot>,
+    #[serde(rename = "segment")]
+    pub segments: Vec<Segment>,
+    #[serde(default, rename = "fault")]
+    pub faults: Vec<Fault>,
+    #[serde(default)]
+    pub noise: Noise,
+    #[serde(skip)]
+    pub source: PathBuf,
+}
+
+/// A scenario problem, naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+}
+
+impl Scenario {
+    pub fn load(path: &Path) -> Result<(Self, Config), ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        let invalid = |message: String| ScenarioError::Invalid {
+            path: path.to_owned(),
+            message,
+        };
+        let mut scenario: Scenario = toml::from_str(&text)
+            .map_err(|e| invalid(e.to_string().trim_end().replace('\n', "\n  ")))?;
+        scenario.source = path.to_owned();
+        let config_path = path
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(&scenario.config);
+        let config = Config::load(&config_path)?;
+        scenario.validate(&config).map_err(invalid)?;
+        Ok((scenario, config))
+    }
+
+    fn validate(&self, config: &Config) -> Result<(), String> {
+        let finite = |key: &str, v: f64| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{key} = {v}: expected a finite number"))
+            }
+        };
+        finite("start.x_m", self.start.x_m)?;
+        finite("start.y_m", self.start.y_m)?;
+        finite("start.heading_deg", self.start.heading_deg)?;
+        let limit = config.trailer.mechanical_hitch_limit_deg;
+        if !(self.start.hitch_deg.abs() <= limit) {
+            return Err(format!(
+                "start.hitch_deg = {}: expected -{limit}..={limit} deg",
+                self.start.hitch_deg
+            ));
+        }
+        if self.segments.is_empty() {
+            return Err("expected at least one [[segment]]".into());
+        }
+        let lock = config.vehicle.max_road_wheel_angle_deg;
+        let vmax = config.prediction.max_speed_mps;
+        for (i, s) in self.segments.iter().enumerate() {
+            if !(s.duration_s > 0.0 && s.duration_s <= 3600.0) {
+                return Err(format!(
+                    "segment[{i}].duration_s = {}: expected 0..=3600 s",
+                    s.duration_s
+                ));
+            }
+            if !(s.speed_mps.abs() <= vmax) {
+                return Err(format!(
+                    "segment[{i}].speed_mps = {}: expected -{vmax}..={vmax} m/s",
+                    s.speed_mps
+                ));
+            }
+            if !(s.steer_deg.abs() <= lock) {
+                return Err(format!(
+                    "segment[{i}].steer_deg = {}: expected -{lock}..={lock} deg",
+                    s.steer_deg
+                ));
+            }
+        }
+        for (i, f) in self.faults.iter().enumerate() {
+            if !(f.start_s >= 0.0
+                && f.duration_s > 0.0
+                && f.start_s.is_finite()
+                && f.duration_s.is_finite())
+            {
+                return Err(format!(
+                    "fault[{i}]: expected start_s >= 0 and duration_s > 0"
+                ));
+            }
+        }
+        let n = &self.noise;
+        for (key, v) in [
+            ("noise.steering_wheel_deg", n.steering_wheel_deg),
+            ("noise.hitch_deg", n.hitch_deg),
+            ("noise.wheel_speed_mps", n.wheel_speed_mps),
+        ] {
+            if !(0.0..=10.0).contains(&v) {
+                return Err(format!("{key} = {v}: expected 0..=10"));
+            }
+        }
+        Ok(())
+    }
+
+    pub fn duration_s(&self) -> f64 {
+        self.segments.iter().map(|s| s.duration_s).sum()
+    }
+
+    /// The inputs in force at `time_s` (the last segment's after the end).
+    pub fn inputs_at(&self, time_s: f64) -> Inputs {
+        let mut t = 0.0;
+        let mut last = Inputs {
+            speed_mps: 0.0,
+            road_wheel_angle_rad: 0.0,
+        };
+        for s in &self.segments {
+            last = Inputs {
+                speed_mps: s.speed_mps,
+                road_wheel_angle_rad: s.steer_deg.to_radians(),
+            };
+            t += s.duration_s;
+            if time_s < t {
+                break;
+            }
+        }
+        last
+    }
+
+    pub fn start_state(&self) -> RigState {
+        let heading = self.start.heading_deg.to_radians();
+        RigState::new(
+            Point2::new(self.start.x_m, self.start.y_m),
+            heading,
+            heading - self.start.hitch_deg.to_radians(),
+        )
+    }
+}
+
+/// One sample of the true motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthSample {
+    pub time_s: f64,
+    pub state: RigState,
+    /// The inputs actually in force (speed 0 once collided).
+    pub inputs: Inputs,
+    /// The hitch angle reached the mechanical limit: cab and trailer touch,
+    /// and the rig stops there.
+    pub collided: bool,
+}
+
+/// Integrates the scenario with RK4 at `physics_dt_s`, calling `visit` every
+/// `sample_dt_s` (which must be a multiple of the physics step), from t = 0.
+pub fn drive(
+    scenario: &Scenario,
+    config: &Config,
+    physics_dt_s: f64,
+    sample_dt_s: f64,
+    mut visit: impl FnMut(&TruthSample),
+) {
+    let geometry = config.geometry();
+    let per_sample = (sample_dt_s / physics_dt_s).round().max(1.0) as usize;
+    let dt = sample_dt_s / per_sample as f64;
+    let samples = (scenario.duration_s() / sample_dt_s).round() as usize;
+    let mut state = scenario.start_state();
+    let mut collided = false;
+    let stopped = |inputs: Inputs| Inputs {
+        speed_mps: 0.0,
+        ..inputs
+    };
+    for i in 0..=samples {
+        let t = i as f64 * sample_dt_s;
+        let inputs = scenario.inputs_at(t);
+        visit(&TruthSample {
+            time_s: t,
+            state,
+            inputs: if collided { stopped(inputs) } else { inputs },
+            collided,
+        });
+        for k in 0..per_sample {
+            if collided {
+                break;
+            }
+            let inputs = scenario.inputs_at(t + k as f64 * dt);
+            let next = geometry.rk4_step(&state, inputs, dt);
+            if next.hitch_angle_rad().abs() >= geometry.mechanical_hitch_limit_rad {
+                collided = true;
+            } else {
+                state = next;
+            }
+        }
+    }
+}
