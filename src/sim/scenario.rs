@@ -165,7 +165,7 @@ impl Scenario {
         finite("start.y_m", self.start.y_m)?;
         finite("start.heading_deg", self.start.heading_deg)?;
         let limit = config.trailer.mechanical_hitch_limit_deg;
-        if !(self.start.hitch_deg.abs() <= limit) {
+        if !(-limit..=limit).contains(&self.start.hitch_deg) {
             return Err(format!(
                 "start.hitch_deg = {}: expected -{limit}..={limit} deg",
                 self.start.hitch_deg
@@ -183,13 +183,13 @@ impl Scenario {
                     s.duration_s
                 ));
             }
-            if !(s.speed_mps.abs() <= vmax) {
+            if !(-vmax..=vmax).contains(&s.speed_mps) {
                 return Err(format!(
                     "segment[{i}].speed_mps = {}: expected -{vmax}..={vmax} m/s",
                     s.speed_mps
                 ));
             }
-            if !(s.steer_deg.abs() <= lock) {
+            if !(-lock..=lock).contains(&s.steer_deg) {
                 return Err(format!(
                     "segment[{i}].steer_deg = {}: expected -{lock}..={lock} deg",
                     s.steer_deg
