@@ -4,6 +4,7 @@
 //! shells around it; the `trailer-advisor` binary wires them to the command
 //! line.
 
+pub mod advisor;
 pub mod advisory;
 pub mod config;
 pub mod model;

@@ -1,0 +1,254 @@
+//! The advisor: from the latest valid inputs to one advisory per cycle.
+//!
+//! Pure and clocked from outside: the daemon calls [`Advisor::cycle`] with
+//! the monotonic clock, the replay with the recorded clock, the simulator
+//! with its own; all three produce the same advisory for the same inputs.
+//! Inputs arrive already judged (value or `None` when invalid or stale), so
+//! nothing here can use a stale value.
+
+use crate::advisory::{WarningLevel, jackknife_margin_rad, warning_level};
+use crate::config::{Config, WarningConfig};
+use crate::model::{Inputs, RigState};
+use crate::predict::{Prediction, PredictionInput, Predictor, SteerAdvice};
+use crate::steering::SteeringTable;
+use nalgebra::Point2;
+
+/// Bits of `TRAILER_ADVISORY.InputsValid`, one per input role.
+pub mod valid_bits {
+    pub const STEERING: u8 = 1 << 0;
+    pub const WHEEL_SPEED: u8 = 1 << 1;
+    pub const DIRECTION: u8 = 1 << 2;
+    pub const HITCH_ANGLE: u8 = 1 << 3;
+}
+
+/// Driving direction as the gear or direction signal reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    Forward,
+    Reverse,
+    Stopped,
+}
+
+/// One cycle's inputs, each `None` when missing or invalid.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct CycleInputs {
+    /// Steering-wheel angle, left positive.
+    pub steering_wheel_rad: Option<f64>,
+    /// Speed magnitude of the rear axle (mean of the rear wheels, or the
+    /// vehicle-speed signal).
+    pub speed_abs_mps: Option<f64>,
+    pub direction: Option<Direction>,
+    /// Hitch angle `phi = psi1 - psi2`, left positive.
+    pub hitch_angle_rad: Option<f64>,
+}
+
+impl CycleInputs {
+    pub fn valid_bits(&self) -> u8 {
+        let mut bits = 0;
+        if self.steering_wheel_rad.is_some() {
+            bits |= valid_bits::STEERING;
+        }
+        if self.speed_abs_mps.is_some() {
+            bits |= valid_bits::WHEEL_SPEED;
+        }
+        if self.direction.is_some() {
+            bits |= valid_bits::DIRECTION;
+        }
+        if self.hitch_angle_rad.is_some() {
+            bits |= valid_bits::HITCH_ANGLE;
+        }
+        bits
+    }
+
+    /// Signed speed, when both magnitude and direction are known. Stopped
+    /// counts as zero whatever the wheels say.
+    pub fn signed_speed_mps(&self) -> Option<f64> {
+        match (self.speed_abs_mps, self.direction) {
+            (Some(_), Some(Direction::Stopped)) => Some(0.0),
+            (Some(v), Some(Direction::Forward)) => Some(v),
+            (Some(v), Some(Direction::Reverse)) => Some(-v),
+            _ => None,
+        }
+    }
+}
+
+/// One advisory: what the CAN output, the overlay and the replay report.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Advisory {
+    pub time_ns: i64,
+    pub inputs: CycleInputs,
+    /// Road-wheel angle from the steering table.
+    pub road_wheel_rad: Option<f64>,
+    /// Signed speed used (`None` when speed or direction is missing).
+    pub speed_mps: Option<f64>,
+    /// `None` without a valid hitch angle or steering angle.
+    pub prediction: Option<Prediction>,
+    pub warning: WarningLevel,
+    pub jackknife_margin_rad: Option<f64>,
+    /// The steering advice, as a road-wheel angle and a steering-wheel angle.
+    pub advice: Option<SteeringAdviceOut>,
+    /// Rig pose in the local world frame (origin where the drive started),
+    /// dead-reckoned.
+    pub pose: RigState,
+}
+
+/// The advice published on the bus and drawn as the steering hint.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct SteeringAdviceOut {
+    /// What the advice aims at.
+    pub kind: AdviceKind,
+    pub road_wheel_rad: f64,
+    pub steering_wheel_rad: f64,
+    /// Beyond the lock: the best the steering can do.
+    pub clamped: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdviceKind {
+    /// Virtual steer angle 0: the trailer keeps its heading.
+    StraightBack,
+    /// Equilibrium: the hitch angle stays as it is (used where
+    /// straight-back is undefined, a hitch on the axle).
+    Hold,
+}
+
+/// The advisor's state between cycles: configuration and dead reckoning.
+#[derive(Debug, Clone)]
+pub struct Advisor {
+    pub predictor: Predictor,
+    pub steering: SteeringTable,
+    pub warning: WarningConfig,
+    pose: RigState,
+    last_time_ns: Option<i64>,
+    /// Largest dead-reckoning step; longer gaps (a paused replay, a lost
+    /// bus) are not integrated.
+    max_step_ns: i64,
+}
+
+impl Advisor {
+    pub fn new(config: &Config) -> Result<Self, crate::config::ConfigError> {
+        Ok(Self {
+            predictor: config.predictor(),
+            steering: config.steering_table()?,
+            warning: config.warning.clone(),
+            pose: RigState::at_origin(0.0),
+            last_time_ns: None,
+            max_step_ns: 500_000_000,
+        })
+    }
+
+    /// Replaces the configuration, keeping the dead-reckoned pose (SIGHUP).
+    pub fn reconfigure(&mut self, config: &Config) -> Result<(), crate::config::ConfigError> {
+        self.steering = config.steering_table()?;
+        self.predictor = config.predictor();
+        self.warning = config.warning.clone();
+        Ok(())
+    }
+
+    pub fn pose(&self) -> RigState {
+        self.pose
+    }
+
+    /// One cycle at `time_ns` with the inputs valid at that time.
+    pub fn cycle(&mut self, time_ns: i64, inputs: CycleInputs) -> Advisory {
+        let lock = self.predictor.geometry.max_road_wheel_angle_rad;
+        let road_wheel = inputs.steering_wheel_rad.map(|swa| {
+            self.steering
+                .road_wheel_from_steering_wheel(swa)
+                .clamp(-lock, lock)
+        });
+        let speed = inputs.signed_speed_mps();
+        self.dead_reckon(time_ns, road_wheel, speed, inputs.hitch_angle_rad);
+
+        let prediction = match (inputs.hitch_angle_rad, road_wheel) {
+            (Some(hitch), Some(delta)) => Some(self.predictor.predict(&PredictionInput {
+                hitch_angle_rad: hitch,
+                road_wheel_angle_rad: delta,
+                // Unknown speed: preview at the nominal speed, as standing still.
+                speed_mps: speed.unwrap_or(0.0),
+                requested_virtual_steer_rad: None,
+            })),
+            _ => None,
+        };
+        let (warning, margin, advice) = match (&prediction, inputs.hitch_angle_rad) {
+            (Some(p), Some(hitch)) => (
+                warning_level(p, hitch, speed.unwrap_or(0.0), &self.warning),
+                Some(jackknife_margin_rad(p, hitch)),
+                self.advice(p),
+            ),
+            _ => (WarningLevel::Unavailable, None, None),
+        };
+        Advisory {
+            time_ns,
+            inputs,
+            road_wheel_rad: road_wheel,
+            speed_mps: speed,
+            prediction,
+            warning,
+            jackknife_margin_rad: margin,
+            advice,
+            pose: self.pose,
+        }
+    }
+
+    fn advice(&self, prediction: &Prediction) -> Option<SteeringAdviceOut> {
+        let (kind, advice) = match prediction.straight_back_steer {
+            SteerAdvice::Defined { .. } => {
+                (AdviceKind::StraightBack, prediction.straight_back_steer)
+            }
+            SteerAdvice::Undefined => (AdviceKind::Hold, prediction.hold_steer),
+        };
+        match advice {
+            SteerAdvice::Defined {
+                road_wheel_angle_rad,
+                clamped,
+            } => Some(SteeringAdviceOut {
+                kind,
+                road_wheel_rad: road_wheel_angle_rad,
+                steering_wheel_rad: self
+                    .steering
+                    .steering_wheel_from_road_wheel(road_wheel_angle_rad),
+                clamped,
+            }),
+            SteerAdvice::Undefined => None,
+        }
+    }
+
+    /// Advances the pose with the measured speed and steering; the trailer
+    /// yaw follows the measured hitch angle when there is one, the model
+    /// otherwise.
+    fn dead_reckon(
+        &mut self,
+        time_ns: i64,
+        road_wheel: Option<f64>,
+        speed: Option<f64>,
+        hitch: Option<f64>,
+    ) {
+        let dt_ns = self.last_time_ns.map_or(0, |last| time_ns - last);
+        self.last_time_ns = Some(time_ns);
+        if let (Some(delta), Some(v)) = (road_wheel, speed)
+            && dt_ns > 0
+            && dt_ns <= self.max_step_ns
+        {
+            let inputs = Inputs {
+                speed_mps: v,
+                road_wheel_angle_rad: delta,
+            };
+            self.pose = self
+                .predictor
+                .geometry
+                .rk4_step(&self.pose, inputs, dt_ns as f64 * 1e-9);
+        }
+        if let Some(phi) = hitch {
+            let psi1 = self.pose.vehicle_yaw_rad();
+            self.pose = RigState::new(self.pose.rear_axle(), psi1, psi1 - phi);
+        }
+    }
+
+    /// Places the rig (e.g. at a scenario's start pose).
+    pub fn set_pose(&mut self, rear_axle: Point2<f64>, vehicle_yaw_rad: f64, trailer_yaw_rad: f64) {
+        self.pose = RigState::new(rear_axle, vehicle_yaw_rad, trailer_yaw_rad);
+    }
+}
