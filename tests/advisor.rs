@@ -1,4 +1,5 @@
 //! The advisor's cycle: degradation without valid inputs, warning levels
+#![allow(clippy::expect_used, clippy::unwrap_used)]
 //! against hand-computed thresholds, and dead reckoning against closed forms.
 
 use std::path::Path;
