@@ -1,6 +1,6 @@
 //! The advisor's cycle: degradation without valid inputs, warning levels
-#![allow(clippy::expect_used, clippy::unwrap_used)]
 //! against hand-computed thresholds, and dead reckoning against closed forms.
+#![allow(clippy::expect_used, clippy::unwrap_used)]
 
 use std::path::Path;
 use trailer_advisor::advisor::{AdviceKind, Advisor, CycleInputs, Direction, valid_bits};

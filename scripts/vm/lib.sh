@@ -17,7 +17,7 @@ VM_PACKAGE_PROBES=(qemu-system-x86_64 cpio candump cansend ip setpriv modinfo
 VM_MODULES=(virtio_ring virtio virtio_pci_modern_dev virtio_pci_legacy_dev
     virtio_pci netfs fscache 9pnet 9pnet_virtio 9p
     can can-raw can-dev vcan vfb
-    '?can-bcm' '?can-gw' '?can-isotp' '?vxcan')
+)
 
 # Host programs copied into the guest with their shared libraries.  Host
 # coreutils etc. win over busybox applets (busybox-static prefers its own
