@@ -10,5 +10,6 @@ pub mod config;
 pub mod model;
 pub mod plots;
 pub mod predict;
+pub mod review;
 pub mod sim;
 pub mod steering;

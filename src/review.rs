@@ -1,0 +1,420 @@
+//! The review folder a replay writes: `advisory.csv`, `summary.json`, the
+//! paper-style plots and `report.html`. Everything is a function of the
+//! cycles it is given, formatted with fixed precision, so two replays of the
+//! same log give byte-identical files.
+//!
+//! The folder is built under a temporary name beside the target and renamed
+//! into place only when complete: a reader never sees a half-written review.
+
+use crate::advisor::{Advisory, Direction};
+use crate::advisory::WarningLevel;
+use crate::plots::{Panel, PlotError, Series, figure};
+use nalgebra::Point2;
+use plotters::style::RGBColor;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// One cycle as the review records it.
+#[derive(Debug, Clone)]
+pub struct ReviewCycle {
+    pub advisory: Advisory,
+    /// Why inputs are invalid, e.g. `hitch_angle: timeout`; empty when all valid.
+    pub invalid: String,
+}
+
+/// Something worth a line in the report.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Event {
+    pub time_s: f64,
+    pub what: String,
+}
+
+/// Errors writing the review, naming the path.
+#[derive(Debug, thiserror::Error)]
+pub enum ReviewError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+}
+
+pub fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> ReviewError + '_ {
+    move |source| ReviewError::Io {
+        path: path.to_owned(),
+        source,
+    }
+}
+
+pub const CSV_HEADER: &str = "time_s,steering_wheel_deg,road_wheel_deg,speed_mps,direction,hitch_deg,\
+valid_steering,valid_wheel_speed,valid_direction,valid_hitch,invalid,\
+pred_heading_change_deg,hitch_after_deg,equilibrium_hitch_deg,jackknife_deg,jackknife_margin_deg,\
+distance_to_jackknife_m,warning_level,advice,advice_road_wheel_deg,advice_steering_wheel_deg,advice_clamped,\
+rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg\n";
+
+fn opt(value: Option<f64>, digits: usize) -> String {
+    value.map_or_else(String::new, |v| format!("{v:.digits$}"))
+}
+
+fn deg(value: Option<f64>) -> String {
+    opt(value.map(f64::to_degrees), 3)
+}
+
+pub fn direction_name(direction: Option<Direction>) -> &'static str {
+    match direction {
+        Some(Direction::Forward) => "forward",
+        Some(Direction::Reverse) => "reverse",
+        Some(Direction::Stopped) => "stopped",
+        None => "",
+    }
+}
+
+pub fn warning_name(level: WarningLevel) -> &'static str {
+    match level {
+        WarningLevel::None => "none",
+        WarningLevel::Caution => "caution",
+        WarningLevel::JackknifeImminent => "jackknife_imminent",
+        WarningLevel::Unavailable => "unavailable",
+    }
+}
+
+/// One CSV row (with its newline).
+pub fn csv_row(cycle: &ReviewCycle) -> String {
+    let a = &cycle.advisory;
+    let i = &a.inputs;
+    let p = a.prediction.as_ref();
+    let bit = |b: bool| if b { "1" } else { "0" };
+    let advice = a.advice.as_ref();
+    let mut row = String::with_capacity(256);
+    let _ = writeln!(
+        row,
+        "{:.3},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.3},{:.3}",
+        a.time_ns as f64 * 1e-9,
+        deg(i.steering_wheel_rad),
+        deg(a.road_wheel_rad),
+        opt(a.speed_mps, 3),
+        direction_name(i.direction),
+        deg(i.hitch_angle_rad),
+        bit(i.steering_wheel_rad.is_some()),
+        bit(i.speed_abs_mps.is_some()),
+        bit(i.direction.is_some()),
+        bit(i.hitch_angle_rad.is_some()),
+        cycle.invalid.replace(',', ";"),
+        deg(p.map(|p| p.trailer_heading_change_rad)),
+        deg(p.map(|p| p.hitch_after_rad)),
+        deg(p.and_then(|p| p.equilibrium_hitch_rad)),
+        deg(p.map(|p| p.jackknife.angle_rad)),
+        deg(a.jackknife_margin_rad),
+        opt(p.and_then(|p| p.distance_to_jackknife_m), 3),
+        a.warning.code(),
+        advice.map_or("", |x| match x.kind {
+            crate::advisor::AdviceKind::StraightBack => "straight_back",
+            crate::advisor::AdviceKind::Hold => "hold",
+        }),
+        deg(advice.map(|x| x.road_wheel_rad)),
+        deg(advice.map(|x| x.steering_wheel_rad)),
+        advice.map_or("", |x| bit(x.clamped)),
+        a.pose.rear_axle().x,
+        a.pose.rear_axle().y,
+        a.pose.vehicle_yaw_rad().to_degrees(),
+        a.pose.trailer_yaw_rad().to_degrees(),
+    );
+    row
+}
+
+/// Warning-level and validity changes, in order.
+pub fn events(cycles: &[ReviewCycle]) -> Vec<Event> {
+    let mut events = Vec::new();
+    let mut last_warning = None;
+    let mut last_invalid: Option<&str> = None;
+    for c in cycles {
+        let t = c.advisory.time_ns as f64 * 1e-9;
+        if last_warning != Some(c.advisory.warning) {
+            events.push(Event {
+                time_s: t,
+                what: format!("warning level {} ({})", c.advisory.warning.code(), warning_name(c.advisory.warning)),
+            });
+            last_warning = Some(c.advisory.warning);
+        }
+        if last_invalid != Some(c.invalid.as_str()) {
+            events.push(Event {
+                time_s: t,
+                what: if c.invalid.is_empty() {
+                    "all inputs valid".to_owned()
+                } else {
+                    format!("invalid inputs: {}", c.invalid)
+                },
+            });
+            last_invalid = Some(c.invalid.as_str());
+        }
+    }
+    events
+}
+
+const VEHICLE: RGBColor = RGBColor(31, 119, 180);
+const TRAILER: RGBColor = RGBColor(214, 39, 40);
+const TRUTH: RGBColor = RGBColor(120, 120, 120);
+const LIMIT: RGBColor = RGBColor(230, 140, 0);
+const SLOT: RGBColor = RGBColor(44, 160, 44);
+
+/// Optional extras for the plots.
+#[derive(Debug, Clone, Default)]
+pub struct PlotExtras {
+    pub slot: Option<[Point2<f64>; 4]>,
+    /// True trailer-axle path (from a simulator's ground truth).
+    pub true_trailer_path: Vec<(f64, f64)>,
+    /// Trailer length for the trailer-axle path from the pose.
+    pub hitch_offset_m: f64,
+    pub trailer_length_m: f64,
+}
+
+/// The three paper-style figures (Figs. 11/12 (a), (b), (c)).
+pub fn plots(dir: &Path, cycles: &[ReviewCycle], extras: &PlotExtras) -> Result<Vec<&'static str>, ReviewError> {
+    let t = |c: &ReviewCycle| c.advisory.time_ns as f64 * 1e-9;
+    let rear: Vec<(f64, f64)> = cycles
+        .iter()
+        .map(|c| (c.advisory.pose.rear_axle().x, c.advisory.pose.rear_axle().y))
+        .collect();
+    let trailer: Vec<(f64, f64)> = cycles
+        .iter()
+        .map(|c| {
+            let p = c.advisory.pose;
+            let e1 = crate::model::heading_unit(p.vehicle_yaw_rad());
+            let e2 = crate::model::heading_unit(p.trailer_yaw_rad());
+            let axle = p.rear_axle() - e1 * extras.hitch_offset_m - e2 * extras.trailer_length_m;
+            (axle.x, axle.y)
+        })
+        .collect();
+    let mut series = vec![
+        Series {
+            label: "vehicle rear axle".into(),
+            color: VEHICLE,
+            points: rear,
+            dashed: false,
+        },
+        Series {
+            label: "trailer axle (dead-reckoned)".into(),
+            color: TRAILER,
+            points: trailer,
+            dashed: false,
+        },
+    ];
+    if !extras.true_trailer_path.is_empty() {
+        series.push(Series {
+            label: "trailer axle (ground truth)".into(),
+            color: TRUTH,
+            points: extras.true_trailer_path.clone(),
+            dashed: true,
+        });
+    }
+    if let Some(slot) = extras.slot {
+        let mut points: Vec<(f64, f64)> = slot.iter().map(|p| (p.x, p.y)).collect();
+        points.push((slot[0].x, slot[0].y));
+        series.push(Series {
+            label: "parking slot".into(),
+            color: SLOT,
+            points,
+            dashed: false,
+        });
+    }
+    figure(
+        &dir.join("trajectory.png"),
+        900,
+        700,
+        1,
+        &[Panel {
+            title: "(a) vehicle and trailer trajectory".into(),
+            x_label: "x [m]".into(),
+            y_label: "y [m]".into(),
+            series,
+            equal_aspect: true,
+        }],
+    )?;
+
+    let hitch: Vec<(f64, f64)> = cycles
+        .iter()
+        .filter_map(|c| c.advisory.inputs.hitch_angle_rad.map(|h| (t(c), h.to_degrees())))
+        .collect();
+    let jk: Vec<(f64, f64)> = cycles
+        .iter()
+        .filter_map(|c| c.advisory.prediction.as_ref().map(|p| (t(c), p.jackknife.angle_rad.to_degrees())))
+        .collect();
+    let jk_neg: Vec<(f64, f64)> = jk.iter().map(|&(x, y)| (x, -y)).collect();
+    let eq: Vec<(f64, f64)> = cycles
+        .iter()
+        .filter_map(|c| {
+            c.advisory
+                .prediction
+                .as_ref()
+                .and_then(|p| p.equilibrium_hitch_rad)
+                .map(|e| (t(c), e.to_degrees().clamp(-90.0, 90.0)))
+        })
+        .collect();
+    figure(
+        &dir.join("hitch.png"),
+        900,
+        450,
+        1,
+        &[Panel {
+            title: "(b) hitch angle and jackknife limits".into(),
+            x_label: "time [s]".into(),
+            y_label: "angle [deg]".into(),
+            series: vec![
+                Series {
+                    label: "hitch angle (measured)".into(),
+                    color: TRAILER,
+                    points: hitch,
+                    dashed: false,
+                },
+                Series {
+                    label: "equilibrium for current steering".into(),
+                    color: VEHICLE,
+                    points: eq,
+                    dashed: true,
+                },
+                Series {
+                    label: "+ jackknife angle".into(),
+                    color: LIMIT,
+                    points: jk,
+                    dashed: true,
+                },
+                Series {
+                    label: "- jackknife angle".into(),
+                    color: LIMIT,
+                    points: jk_neg,
+                    dashed: true,
+                },
+            ],
+            equal_aspect: false,
+        }],
+    )?;
+
+    let steer: Vec<(f64, f64)> = cycles
+        .iter()
+        .filter_map(|c| c.advisory.road_wheel_rad.map(|d| (t(c), d.to_degrees())))
+        .collect();
+    let speed: Vec<(f64, f64)> = cycles
+        .iter()
+        .filter_map(|c| c.advisory.speed_mps.map(|v| (t(c), v)))
+        .collect();
+    figure(
+        &dir.join("inputs.png"),
+        900,
+        600,
+        1,
+        &[
+            Panel {
+                title: "(c) inputs: road-wheel angle".into(),
+                x_label: "time [s]".into(),
+                y_label: "road-wheel angle [deg]".into(),
+                series: vec![Series {
+                    label: "road-wheel angle".into(),
+                    color: VEHICLE,
+                    points: steer,
+                    dashed: false,
+                }],
+                equal_aspect: false,
+            },
+            Panel {
+                title: "(c) inputs: speed".into(),
+                x_label: "time [s]".into(),
+                y_label: "speed [m/s]".into(),
+                series: vec![Series {
+                    label: "rear-axle speed (signed)".into(),
+                    color: TRAILER,
+                    points: speed,
+                    dashed: false,
+                }],
+                equal_aspect: false,
+            },
+        ],
+    )?;
+    Ok(vec!["trajectory.png", "hitch.png", "inputs.png"])
+}
+
+/// Escapes text for HTML.
+pub fn html_escape(text: &str) -> String {
+    text.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+/// A self-contained (offline) HTML page tying the review together.
+pub fn report_html(title: &str, summary_json: &str, images: &[&str], animation: Option<&str>, events: &[Event]) -> String {
+    let mut html = String::new();
+    let _ = write!(
+        html,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title>\n<style>\
+body{{font-family:sans-serif;margin:2em;max-width:1000px}} img{{max-width:100%;border:1px solid #ccc;margin:.5em 0}}\
+table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:2px 8px;text-align:left}} pre{{background:#f4f4f4;padding:1em;overflow:auto}}\
+</style></head><body>\n<h1>{t}</h1>\n",
+        t = html_escape(title)
+    );
+    if let Some(anim) = animation {
+        let _ = write!(
+            html,
+            "<h2>Animation</h2>\n<img id=\"animation\" src=\"{a}\" alt=\"overlay animation of the whole drive\">\n",
+            a = html_escape(anim)
+        );
+    }
+    html.push_str("<h2>Plots</h2>\n");
+    for image in images {
+        let _ = writeln!(html, "<img class=\"plot\" src=\"{i}\" alt=\"{i}\">", i = html_escape(image));
+    }
+    html.push_str("<h2>Events</h2>\n<table id=\"events\"><tr><th>time [s]</th><th>event</th></tr>\n");
+    for e in events {
+        let _ = writeln!(html, "<tr><td>{:.2}</td><td>{}</td></tr>", e.time_s, html_escape(&e.what));
+    }
+    html.push_str("</table>\n<h2>Summary</h2>\n<pre id=\"summary\">");
+    html.push_str(&html_escape(summary_json));
+    html.push_str("</pre>\n<p>Files: <a href=\"advisory.csv\">advisory.csv</a>, <a href=\"advisory.log\">advisory.log</a>, <a href=\"summary.json\">summary.json</a>.</p>\n</body></html>\n");
+    html
+}
+
+/// Builds a folder under a temporary name and moves it into place whole.
+#[derive(Debug)]
+pub struct StagedDir {
+    target: PathBuf,
+    staging: PathBuf,
+}
+
+impl StagedDir {
+    pub fn new(target: &Path) -> Result<Self, ReviewError> {
+        let name = target.file_name().map_or_else(|| "review".into(), |n| n.to_string_lossy().into_owned());
+        let parent = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        std::fs::create_dir_all(parent).map_err(io_error(parent))?;
+        let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
+        if staging.exists() {
+            std::fs::remove_dir_all(&staging).map_err(io_error(&staging))?;
+        }
+        std::fs::create_dir_all(&staging).map_err(io_error(&staging))?;
+        Ok(Self {
+            target: target.to_owned(),
+            staging,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.staging
+    }
+
+    /// Replaces the target with the finished folder.
+    pub fn commit(self) -> Result<PathBuf, ReviewError> {
+        if self.target.exists() {
+            let old = self.staging.with_extension("old");
+            std::fs::rename(&self.target, &old).map_err(io_error(&self.target))?;
+            std::fs::remove_dir_all(&old).map_err(io_error(&old))?;
+        }
+        std::fs::rename(&self.staging, &self.target).map_err(io_error(&self.target))?;
+        Ok(self.target.clone())
+    }
+}
+
+impl Drop for StagedDir {
+    fn drop(&mut self) {
+        // Not committed (an error on the way): leave nothing half-written.
+        if self.staging.exists() {
+            let _ = std::fs::remove_dir_all(&self.staging);
+        }
+    }
+}
