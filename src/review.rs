@@ -134,7 +134,11 @@ pub fn events(cycles: &[ReviewCycle]) -> Vec<Event> {
         if last_warning != Some(c.advisory.warning) {
             events.push(Event {
                 time_s: t,
-                what: format!("warning level {} ({})", c.advisory.warning.code(), warning_name(c.advisory.warning)),
+                what: format!(
+                    "warning level {} ({})",
+                    c.advisory.warning.code(),
+                    warning_name(c.advisory.warning)
+                ),
             });
             last_warning = Some(c.advisory.warning);
         }
@@ -171,7 +175,11 @@ pub struct PlotExtras {
 }
 
 /// The three paper-style figures (Figs. 11/12 (a), (b), (c)).
-pub fn plots(dir: &Path, cycles: &[ReviewCycle], extras: &PlotExtras) -> Result<Vec<&'static str>, ReviewError> {
+pub fn plots(
+    dir: &Path,
+    cycles: &[ReviewCycle],
+    extras: &PlotExtras,
+) -> Result<Vec<&'static str>, ReviewError> {
     let t = |c: &ReviewCycle| c.advisory.time_ns as f64 * 1e-9;
     let rear: Vec<(f64, f64)> = cycles
         .iter()
@@ -235,11 +243,21 @@ pub fn plots(dir: &Path, cycles: &[ReviewCycle], extras: &PlotExtras) -> Result<
 
     let hitch: Vec<(f64, f64)> = cycles
         .iter()
-        .filter_map(|c| c.advisory.inputs.hitch_angle_rad.map(|h| (t(c), h.to_degrees())))
+        .filter_map(|c| {
+            c.advisory
+                .inputs
+                .hitch_angle_rad
+                .map(|h| (t(c), h.to_degrees()))
+        })
         .collect();
     let jk: Vec<(f64, f64)> = cycles
         .iter()
-        .filter_map(|c| c.advisory.prediction.as_ref().map(|p| (t(c), p.jackknife.angle_rad.to_degrees())))
+        .filter_map(|c| {
+            c.advisory
+                .prediction
+                .as_ref()
+                .map(|p| (t(c), p.jackknife.angle_rad.to_degrees()))
+        })
         .collect();
     let jk_neg: Vec<(f64, f64)> = jk.iter().map(|&(x, y)| (x, -y)).collect();
     let eq: Vec<(f64, f64)> = cycles
@@ -336,11 +354,20 @@ pub fn plots(dir: &Path, cycles: &[ReviewCycle], extras: &PlotExtras) -> Result<
 
 /// Escapes text for HTML.
 pub fn html_escape(text: &str) -> String {
-    text.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 /// A self-contained (offline) HTML page tying the review together.
-pub fn report_html(title: &str, summary_json: &str, images: &[&str], animation: Option<&str>, events: &[Event]) -> String {
+pub fn report_html(
+    title: &str,
+    summary_json: &str,
+    images: &[&str],
+    animation: Option<&str>,
+    events: &[Event],
+) -> String {
     let mut html = String::new();
     let _ = write!(
         html,
@@ -359,11 +386,22 @@ table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:2px 8px;t
     }
     html.push_str("<h2>Plots</h2>\n");
     for image in images {
-        let _ = writeln!(html, "<img class=\"plot\" src=\"{i}\" alt=\"{i}\">", i = html_escape(image));
+        let _ = writeln!(
+            html,
+            "<img class=\"plot\" src=\"{i}\" alt=\"{i}\">",
+            i = html_escape(image)
+        );
     }
-    html.push_str("<h2>Events</h2>\n<table id=\"events\"><tr><th>time [s]</th><th>event</th></tr>\n");
+    html.push_str(
+        "<h2>Events</h2>\n<table id=\"events\"><tr><th>time [s]</th><th>event</th></tr>\n",
+    );
     for e in events {
-        let _ = writeln!(html, "<tr><td>{:.2}</td><td>{}</td></tr>", e.time_s, html_escape(&e.what));
+        let _ = writeln!(
+            html,
+            "<tr><td>{:.2}</td><td>{}</td></tr>",
+            e.time_s,
+            html_escape(&e.what)
+        );
     }
     html.push_str("</table>\n<h2>Summary</h2>\n<pre id=\"summary\">");
     html.push_str(&html_escape(summary_json));
@@ -380,8 +418,13 @@ pub struct StagedDir {
 
 impl StagedDir {
     pub fn new(target: &Path) -> Result<Self, ReviewError> {
-        let name = target.file_name().map_or_else(|| "review".into(), |n| n.to_string_lossy().into_owned());
-        let parent = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let name = target
+            .file_name()
+            .map_or_else(|| "review".into(), |n| n.to_string_lossy().into_owned());
+        let parent = target
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
         std::fs::create_dir_all(parent).map_err(io_error(parent))?;
         let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
         if staging.exists() {

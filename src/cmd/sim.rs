@@ -15,8 +15,16 @@ pub struct Args {
     /// Scenario file (drives/*.toml).
     scenario: Option<PathBuf>,
     /// Output candump log; the ground-truth CSV goes beside it (.truth.csv).
+    /// With --interactive: the folder for the overlay PNGs and the scenario
+    /// of the inputs chosen.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// As in the paper: pause every second and ask for speed and steering.
+    #[arg(long)]
+    interactive: bool,
+    /// Vehicle config for --interactive without a scenario.
+    #[arg(long, default_value = "firmware-config/default.toml")]
+    config: PathBuf,
 }
 
 #[derive(Debug, clap::Subcommand)]
@@ -55,6 +63,7 @@ pub fn run(args: &Args) -> Result<()> {
                     out,
                 },
         }) => virtual_steer(behind, in_front, out),
+        None if args.interactive => interactive(args),
         None => match &args.scenario {
             Some(path) => drive(path, args.out.as_deref()),
             None => anyhow::bail!("sim: give a scenario file or `study virtual-steer`"),
@@ -194,5 +203,50 @@ fn drive(path: &Path, out: Option<&Path>) -> Result<()> {
             }
         }
     }
+    Ok(())
+}
+
+fn interactive(args: &Args) -> Result<()> {
+    let (config, start, config_ref) = match &args.scenario {
+        Some(path) => {
+            let (scenario, config) = scenario::Scenario::load(path)?;
+            (config, scenario.start_state(), scenario.config.clone())
+        }
+        None => (
+            Config::load(&args.config)?,
+            trailer_advisor::model::RigState::at_origin(0.0),
+            std::path::absolute(&args.config)?,
+        ),
+    };
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("review/interactive"));
+    std::fs::create_dir_all(&out)
+        .with_context(|| format!("{}: cannot create output folder", out.display()))?;
+    let stdin = std::io::stdin();
+    let mut input = stdin.lock();
+    let mut output = std::io::stdout();
+    let segments =
+        trailer_advisor::sim::interactive::run(&config, start, &mut input, &mut output, |_step| {
+            Ok(())
+        })?;
+    let mut toml = format!(
+        "# Recorded by `trailer-advisor sim --interactive`.\nconfig = {:?}\ndescription = \"interactive session\"\n\n[start]\nx_m = {}\ny_m = {}\nheading_deg = {}\nhitch_deg = {}\n",
+        config_ref.display().to_string(),
+        start.rear_axle().x,
+        start.rear_axle().y,
+        start.vehicle_yaw_rad().to_degrees(),
+        start.hitch_angle_rad().to_degrees()
+    );
+    for s in &segments {
+        toml.push_str(&format!(
+            "\n[[segment]]\nduration_s = {}\nspeed_mps = {}\nsteer_deg = {}\n",
+            s.duration_s, s.speed_mps, s.steer_deg
+        ));
+    }
+    let path = out.join("interactive.toml");
+    std::fs::write(&path, toml).with_context(|| format!("{}: cannot write", path.display()))?;
+    println!("wrote {} ({} steps)", path.display(), segments.len());
     Ok(())
 }

@@ -1,0 +1,168 @@
+//! The paper's interactive simulation: every second it stops and asks for a
+//! speed and a steering angle, shows the predicted trailer heading for the
+//! current steering, and goes on. A person can stand still, try steering
+//! angles, watch the prediction, then reverse with the best one.
+//!
+//! Generic over the reader and writer so it runs in a plain terminal and in
+//! tests alike; `on_step` lets the command write an overlay PNG per step.
+
+use crate::config::Config;
+use crate::model::{Inputs, RigState};
+use crate::predict::{Prediction, PredictionInput};
+use crate::sim::scenario::Segment;
+use std::io::{BufRead, Write};
+
+/// What one step showed.
+#[derive(Debug, Clone)]
+pub struct Step {
+    pub time_s: f64,
+    pub state: RigState,
+    pub inputs: Inputs,
+    pub prediction: Prediction,
+}
+
+/// Parses `"<speed m/s> <steer deg>"`; `None` for quit.
+fn parse(line: &str, config: &Config) -> Result<Option<(f64, f64)>, String> {
+    let line = line.trim();
+    if line.eq_ignore_ascii_case("q") || line.eq_ignore_ascii_case("quit") {
+        return Ok(None);
+    }
+    let mut parts = line.split_whitespace();
+    let (Some(v), Some(d), None) = (parts.next(), parts.next(), parts.next()) else {
+        return Err("expected two numbers: speed in m/s (negative = reverse) and road-wheel angle in deg, or q".into());
+    };
+    let v: f64 = v
+        .parse()
+        .map_err(|_| format!("speed {v:?}: expected a number in m/s"))?;
+    let d: f64 = d
+        .parse()
+        .map_err(|_| format!("steering {d:?}: expected a number in deg"))?;
+    let vmax = config.prediction.max_speed_mps;
+    let lock = config.vehicle.max_road_wheel_angle_deg;
+    if !(-vmax..=vmax).contains(&v) {
+        return Err(format!("speed {v}: expected -{vmax}..={vmax} m/s"));
+    }
+    if !(-lock..=lock).contains(&d) {
+        return Err(format!("steering {d}: expected -{lock}..={lock} deg"));
+    }
+    Ok(Some((v, d)))
+}
+
+/// Runs until `q` or end of input; returns the segments chosen.
+pub fn run(
+    config: &Config,
+    start: RigState,
+    input: &mut impl BufRead,
+    output: &mut impl Write,
+    mut on_step: impl FnMut(&Step) -> std::io::Result<()>,
+) -> std::io::Result<Vec<Segment>> {
+    let geometry = config.geometry();
+    let predictor = config.predictor();
+    let mut state = start;
+    let mut inputs = Inputs {
+        speed_mps: 0.0,
+        road_wheel_angle_rad: 0.0,
+    };
+    let mut time_s = 0.0;
+    let mut segments = Vec::new();
+    loop {
+        let prediction = predictor.predict(&PredictionInput {
+            hitch_angle_rad: state.hitch_angle_rad(),
+            road_wheel_angle_rad: inputs.road_wheel_angle_rad,
+            speed_mps: inputs.speed_mps,
+            requested_virtual_steer_rad: None,
+        });
+        let step = Step {
+            time_s,
+            state,
+            inputs,
+            prediction,
+        };
+        on_step(&step)?;
+        let p = &step.prediction;
+        writeln!(
+            output,
+            "t = {time_s:.0} s  hitch {:+.1} deg  trailer heading {:+.1} deg  predicted heading change {:+.2} deg \
+             (reversing {:.0} s at {:.1} m/s)  jackknife {:.1} deg  distance to jackknife {}",
+            state.hitch_angle_rad().to_degrees(),
+            state.trailer_yaw_rad().to_degrees(),
+            p.trailer_heading_change_rad.to_degrees(),
+            predictor.horizon.duration_s,
+            p.preview_speed_mps.abs(),
+            p.jackknife.angle_rad.to_degrees(),
+            p.distance_to_jackknife_m
+                .map_or_else(|| "-".to_owned(), |d| format!("{d:.1} m")),
+        )?;
+        let (speed, steer_deg) = loop {
+            write!(output, "speed [m/s] and steering [deg] (q to quit)> ")?;
+            output.flush()?;
+            let mut line = String::new();
+            if input.read_line(&mut line)? == 0 {
+                writeln!(output)?;
+                return Ok(segments);
+            }
+            match parse(&line, config) {
+                Ok(Some(choice)) => break choice,
+                Ok(None) => return Ok(segments),
+                Err(message) => writeln!(output, "  {message}")?,
+            }
+        };
+        inputs = Inputs {
+            speed_mps: speed,
+            road_wheel_angle_rad: steer_deg.to_radians(),
+        };
+        state = geometry.integrate(state, inputs, 1.0, 0.001, |_, _| {});
+        time_s += 1.0;
+        segments.push(Segment {
+            duration_s: 1.0,
+            speed_mps: speed,
+            steer_deg,
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn config() -> Config {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware-config/default.toml");
+        Config::load(&path).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn steps_a_second_at_a_time_and_survives_bad_lines() {
+        let config = config();
+        let mut input = "0 10\nfast left\n-1 99\n-1 10\n-1 10\nq\n".as_bytes();
+        let mut output = Vec::new();
+        let mut steps = Vec::new();
+        let segments = run(
+            &config,
+            RigState::at_origin(0.0),
+            &mut input,
+            &mut output,
+            |s| {
+                steps.push(s.clone());
+                Ok(())
+            },
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let text = String::from_utf8_lossy(&output);
+        assert!(text.contains("speed \"fast\": expected a number"), "{text}");
+        assert!(
+            text.contains("steering 99: expected -33..=33 deg"),
+            "{text}"
+        );
+        assert_eq!(segments.len(), 3);
+        assert_eq!(steps.len(), 4);
+        // Standing still with 10 deg: the preview reverses at the nominal 1 m/s.
+        assert_eq!(steps[1].prediction.preview_speed_mps, -1.0);
+        assert_eq!(steps[1].state, steps[0].state);
+        // The step-2 prediction (reversing 1 s at 1 m/s with 10 deg) is where
+        // the trailer heading goes in the next second of reversing.
+        let predicted = steps[1].prediction.trailer_heading_change_rad;
+        let actual = steps[2].state.trailer_yaw_rad() - steps[1].state.trailer_yaw_rad();
+        assert!((predicted - actual).abs() < 1e-6, "{predicted} vs {actual}");
+    }
+}
