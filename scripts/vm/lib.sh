@@ -131,8 +131,9 @@ vm_extract_vmlinux() {
 # Debian's package ships no modules.dep (depmod runs at install), so the
 # dependency closure comes from `modinfo -F depends` of the extracted files.
 vm_ensure_kernel() {
-    local pkg=$1 kdir=$CACHE/kernel/$1
-    if [[ -f $kdir/.complete ]]; then
+    local pkg=$1 kdir=$CACHE/kernel/$1 modset
+    modset="modules: ${VM_MODULES[*]} ${VCAN_VM_EXTRA_MODULES:-}"
+    if [[ -f $kdir/.complete && $(cat "$kdir/.complete") == "$modset" ]]; then
         if [[ ! -s $kdir/vmlinux && ! -e $kdir/.no-pvh ]]; then
             vm_extract_vmlinux "$kdir/vmlinuz" "$kdir/vmlinux" || { rm -f "$kdir/vmlinux"; touch "$kdir/.no-pvh"; }
         fi
@@ -246,7 +247,7 @@ vm_ensure_kernel() {
         printf '%s\n' "$line"
     done | sort > "$kdir/modules.dep"
     rm -rf "$tmp"
-    touch "$kdir/.complete"
+    printf '%s\n' "$modset" > "$kdir/.complete"
 }
 
 # Copy host file $1 to $ROOT at the same path (following symlinks for content).
@@ -268,6 +269,22 @@ vm_copy_bin() {
     while IFS= read -r lib; do
         [[ -n $lib ]] && vm_copy_file "$lib"
     done < <(ldd "$p" 2>/dev/null | awk '$2 == "=>" && $3 ~ /^\// {print $3} $1 ~ /^\// {print $1}')
+}
+
+# A newc archive with /dev/console and /dev/null (the kernel opens
+# /dev/console for PID 1), written directly so that no mknod (root) is needed.
+vm_cpio_entry() { # name mode(octal) rdevmajor rdevminor
+    local name=$1 len=$((${#1} + 1)) pad
+    printf '070701%08X%08X%08X%08X%08X%08X%08X%08X%08X%08X%08X%08X%08X%s\0' \
+        "$((RANDOM + 1))" "$((8#$2))" 0 0 1 0 0 0 0 "$3" "$4" "$len" 0 "$name"
+    pad=$(((4 - (110 + len) % 4) % 4))
+    ((pad)) && head -c "$pad" /dev/zero
+    return 0
+}
+vm_cpio_devnodes() {
+    vm_cpio_entry dev/console 020600 5 1
+    vm_cpio_entry dev/null 020666 1 3
+    vm_cpio_entry TRAILER!!! 0 0 0
 }
 
 # Build the cached base initramfs (uncompressed newc cpio) into $1.
@@ -315,11 +332,10 @@ vm_build_initramfs() {
     printf 'passwd: files\ngroup: files\nshadow: files\nhosts: files\n' > "$ROOT/etc/nsswitch.conf"
     : > "$ROOT/etc/ld.so.conf"
     ldconfig -r "$ROOT" 2>/dev/null || true
-    if [[ $(id -u) == 0 ]]; then
-        mknod -m 0600 "$ROOT/dev/console" c 5 1
-        mknod -m 0666 "$ROOT/dev/null" c 1 3
-    fi
-    (cd "$ROOT" && find . -print0 | LC_ALL=C sort -z | cpio --null -o -H newc --quiet -R 0:0) > "$out.tmp"
+    {
+        (cd "$ROOT" && find . -print0 | LC_ALL=C sort -z | cpio --null -o -H newc --quiet -R 0:0)
+        vm_cpio_devnodes
+    } > "$out.tmp"
     mv "$out.tmp" "$out"
     rm -rf "$ROOT"
 }
@@ -362,9 +378,15 @@ vm_prepare() {
 
 # --- native path -----------------------------------------------------------
 
-# Does the running kernel do vcan (and may we create links)?
+# Can CMD run natively?  As root: the kernel creates a vcan link.  As another
+# user: every link in $IFACES already exists (made by root beforehand).
 vm_native_vcan() {
     command -v ip >/dev/null 2>&1 || return 1
+    if [[ $(id -u) != 0 ]]; then
+        local i
+        for i in $IFACES; do [[ -e /sys/class/net/$i ]] || return 1; done
+        return 0
+    fi
     ip link add dev vcantest0 type vcan 2>/dev/null || return 1
     ip link delete dev vcantest0 2>/dev/null || true
     return 0
@@ -373,6 +395,7 @@ vm_native_vcan() {
 # Same environment as the guest: vcan links up, /dev/fb0 (vfb) group video.
 vm_native_setup() {
     local i
+    [[ $(id -u) == 0 ]] || return 0
     modprobe can-raw 2>/dev/null || true
     for i in $IFACES; do
         ip link show dev "$i" >/dev/null 2>&1 || ip link add dev "$i" type vcan
