@@ -147,6 +147,9 @@ pub struct Config {
     pub prediction: PredictionConfig,
     #[serde(default)]
     pub warning: WarningConfig,
+    /// CAN input and output (`[can]`): absent for model-only use.
+    #[serde(default)]
+    pub can: Option<crate::can::CanConfig>,
     /// Where the file came from, for error messages.
     #[serde(skip)]
     pub source: PathBuf,
@@ -339,6 +342,9 @@ impl Config {
             0.0..=100.0,
             "m",
         )?;
+        if let Some(can) = &self.can {
+            can.validate(&self.source)?;
+        }
         Ok(())
     }
 

@@ -5,6 +5,8 @@
 //! line.
 
 pub mod advisory;
+pub mod can;
+pub mod candump;
 pub mod config;
 pub mod model;
 pub mod predict;

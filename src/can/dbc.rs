@@ -1,0 +1,321 @@
+//! Loading a DBC file with can-dbc, and remembering where each message and
+//! signal is written so that errors can name the line.
+//!
+//! opendbc's Hyundai file has bare `CM_ <id> "..."` comments that cantools
+//! rejects. can-dbc 10 accepts them; should a parse fail all the same, the
+//! loader retries with such lines blanked (keeping line numbers) before
+//! giving up.
+
+use super::signal::{ByteOrder, LayoutError, SignalLayout};
+use can_dbc::{AttributeValue, AttributeValueType, Dbc, Message, MessageId, Signal};
+use pest::error::{ErrorVariant, LineColLocation};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// A DBC problem: the file, the line when known, and what went wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum DbcError {
+    #[error("{}: cannot read: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}:{}: {message}", path.display(), line.map_or("?".to_owned(), |l| l.to_string()))]
+    Parse {
+        path: PathBuf,
+        line: Option<usize>,
+        message: String,
+    },
+}
+
+/// A parsed DBC with its source positions.
+#[derive(Debug, Clone)]
+pub struct DbcFile {
+    pub path: PathBuf,
+    pub dbc: Dbc,
+    /// Line (1-based) of each `BO_`, by message key (bit 31 = extended).
+    message_lines: HashMap<u32, usize>,
+    /// Line of each ` SG_`, by message key and signal name.
+    signal_lines: HashMap<(u32, String), usize>,
+    /// Lines blanked by the bare-`CM_` pre-filter (empty when not needed).
+    pub filtered_lines: Vec<usize>,
+}
+
+/// A message id as the decoder keys it: DBC raw id with bit 31 for extended.
+pub fn key_of(id: MessageId) -> u32 {
+    id.raw()
+}
+
+impl DbcFile {
+    /// Reads and parses a file.
+    pub fn load(path: &Path) -> Result<Self, DbcError> {
+        let bytes = std::fs::read(path).map_err(|source| DbcError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        // DBC files are often Windows-1252; decode bytes that are not UTF-8
+        // from it rather than refusing the file.
+        let text = match String::from_utf8(bytes) {
+            Ok(text) => text,
+            Err(e) => can_dbc::decode_cp1252(e.as_bytes())
+                .map(|c| c.into_owned())
+                .ok_or_else(|| DbcError::Parse {
+                    path: path.to_owned(),
+                    line: None,
+                    message: "neither UTF-8 nor Windows-1252 text".into(),
+                })?,
+        };
+        Self::parse(&text, path)
+    }
+
+    /// Parses text; `path` is used in messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, DbcError> {
+        let (dbc, filtered_lines) = match Dbc::try_from(text) {
+            Ok(dbc) => (dbc, Vec::new()),
+            Err(first) => {
+                let (filtered, blanked) = blank_bare_message_comments(text);
+                if blanked.is_empty() {
+                    return Err(parse_error(path, &first));
+                }
+                match Dbc::try_from(filtered.as_str()) {
+                    Ok(dbc) => (dbc, blanked),
+                    Err(_) => return Err(parse_error(path, &first)),
+                }
+            }
+        };
+        let (message_lines, signal_lines) = index_lines(text);
+        Ok(Self {
+            path: path.to_owned(),
+            dbc,
+            message_lines,
+            signal_lines,
+            filtered_lines,
+        })
+    }
+
+    pub fn message(&self, name: &str) -> Option<&Message> {
+        self.dbc.messages.iter().find(|m| m.name == name)
+    }
+
+    pub fn message_line(&self, message: &Message) -> Option<usize> {
+        self.message_lines.get(&key_of(message.id)).copied()
+    }
+
+    pub fn signal_line(&self, message: &Message, signal: &str) -> Option<usize> {
+        self.signal_lines
+            .get(&(key_of(message.id), signal.to_owned()))
+            .copied()
+    }
+
+    /// `path:line` for messages.
+    pub fn at(&self, line: Option<usize>) -> String {
+        match line {
+            Some(line) => format!("{}:{line}", self.path.display()),
+            None => self.path.display().to_string(),
+        }
+    }
+
+    /// `GenMsgCycleTime` in ms, when set and non-zero.
+    pub fn cycle_time_ms(&self, message: &Message) -> Option<f64> {
+        match self
+            .dbc
+            .resolved_message_attribute(message.id, "GenMsgCycleTime")?
+        {
+            AttributeValue::Uint(v) => Some(*v as f64),
+            AttributeValue::Int(v) => Some(*v as f64),
+            AttributeValue::Double(v) => Some(*v),
+            AttributeValue::String(s) => s.trim().parse().ok(),
+        }
+        .filter(|ms| *ms > 0.0)
+    }
+
+    /// Whether the DBC marks the message as CAN FD (`VFrameFormat`
+    /// `StandardCAN_FD` / `ExtendedCAN_FD`), or it is longer than 8 bytes.
+    pub fn is_fd(&self, message: &Message) -> bool {
+        if message.size > 8 {
+            return true;
+        }
+        let Some(value) = self
+            .dbc
+            .resolved_message_attribute(message.id, "VFrameFormat")
+        else {
+            return false;
+        };
+        let name = match value {
+            AttributeValue::String(s) => Some(s.clone()),
+            AttributeValue::Uint(i) => self.enum_name("VFrameFormat", *i as usize),
+            AttributeValue::Int(i) => self.enum_name("VFrameFormat", *i as usize),
+            AttributeValue::Double(_) => None,
+        };
+        name.is_some_and(|n| n.ends_with("_FD"))
+    }
+
+    fn enum_name(&self, attribute: &str, index: usize) -> Option<String> {
+        self.dbc.attribute_definitions.iter().find_map(|d| match d {
+            can_dbc::AttributeDefinition::Message(name, AttributeValueType::Enum(values))
+                if name == attribute =>
+            {
+                values.get(index).cloned()
+            }
+            _ => None,
+        })
+    }
+
+    /// `VAL_` descriptions of a signal.
+    pub fn value_descriptions(&self, message: &Message, signal: &str) -> &[can_dbc::ValDescription] {
+        self.dbc
+            .value_descriptions_for_signal(message.id, signal)
+            .unwrap_or(&[])
+    }
+
+    /// Whether the signal is an IEEE float (`SIG_VALTYPE_`), which the
+    /// decoder does not handle.
+    pub fn is_float(&self, message: &Message, signal: &str) -> bool {
+        self.dbc
+            .extended_value_type_for_signal(message.id, signal)
+            .is_some_and(|t| *t != can_dbc::SignalExtendedValueType::SignedOrUnsignedInteger)
+    }
+}
+
+/// The layout of a parsed signal in its message.
+pub fn layout_of(signal: &Signal, message_len: usize) -> Result<SignalLayout, LayoutError> {
+    SignalLayout::new(
+        signal.start_bit,
+        signal.size,
+        match signal.byte_order {
+            can_dbc::ByteOrder::LittleEndian => ByteOrder::Intel,
+            can_dbc::ByteOrder::BigEndian => ByteOrder::Motorola,
+        },
+        signal.value_type == can_dbc::ValueType::Signed,
+        signal.factor,
+        signal.offset,
+        message_len,
+    )
+}
+
+/// Whether a `VAL_` description names a "no value" state. Matches what DBC
+/// authors write for it: SNA, signal not available, invalid, init, fault,
+/// error, no data, unknown.
+pub fn is_sna_description(description: &str) -> bool {
+    let d: String = description
+        .chars()
+        .filter(char::is_ascii_alphanumeric)
+        .collect::<String>()
+        .to_ascii_lowercase();
+    const WORDS: [&str; 9] = [
+        "sna",
+        "notavailable",
+        "unavailable",
+        "invalid",
+        "fault",
+        "error",
+        "nodata",
+        "unknown",
+        "notdefined",
+    ];
+    WORDS.iter().any(|w| d.contains(w))
+}
+
+fn numeric(v: &can_dbc::NumericValue) -> f64 {
+    match v {
+        can_dbc::NumericValue::Uint(u) => *u as f64,
+        can_dbc::NumericValue::Int(i) => *i as f64,
+        can_dbc::NumericValue::Double(d) => *d,
+    }
+}
+
+/// The signal's `[min|max]`, or `None` when the DBC leaves it open (0|0).
+pub fn dbc_range(signal: &Signal) -> Option<(f64, f64)> {
+    let (lo, hi) = (numeric(&signal.min), numeric(&signal.max));
+    (lo < hi).then_some((lo, hi))
+}
+
+fn parse_error(path: &Path, error: &can_dbc::DbcError) -> DbcError {
+    let (line, message) = match error {
+        can_dbc::DbcError::Pest(e) => {
+            let line = match e.line_col {
+                LineColLocation::Pos((l, _)) | LineColLocation::Span((l, _), _) => l,
+            };
+            (Some(line), format!("cannot parse DBC: expected {}", pest_expected(e)))
+        }
+        other => (None, format!("cannot parse DBC: {other}")),
+    };
+    DbcError::Parse {
+        path: path.to_owned(),
+        line,
+        message,
+    }
+}
+
+fn pest_expected<R: pest::RuleType>(e: &pest::error::Error<R>) -> String {
+    match &e.variant {
+        ErrorVariant::ParsingError { positives, .. } if !positives.is_empty() => {
+            let names: Vec<String> = positives.iter().map(|r| format!("{r:?}")).collect();
+            format!("one of {}", names.join(", "))
+        }
+        ErrorVariant::CustomError { message } => message.clone(),
+        _ => "valid DBC syntax".to_owned(),
+    }
+}
+
+/// Blanks `CM_ <id> "..."` comments (message comments without `BO_`),
+/// including their continuation lines, keeping the line count.
+pub fn blank_bare_message_comments(text: &str) -> (String, Vec<usize>) {
+    let mut out = String::with_capacity(text.len());
+    let mut blanked = Vec::new();
+    let mut in_comment = false;
+    for (i, line) in text.split_inclusive('\n').enumerate() {
+        let body = line.trim_end_matches(['\n', '\r']);
+        let starts = is_bare_message_comment(body);
+        if starts || in_comment {
+            blanked.push(i + 1);
+            in_comment = !body.trim_end().ends_with("\";") && !(starts && ends_statement(body));
+            out.push_str(&line[body.len()..]);
+        } else {
+            out.push_str(line);
+        }
+    }
+    (out, blanked)
+}
+
+fn ends_statement(body: &str) -> bool {
+    body.trim_end().ends_with(';')
+}
+
+/// `CM_ 145 "..."`: `CM_`, spaces, digits, spaces, a quote.
+pub fn is_bare_message_comment(line: &str) -> bool {
+    let Some(rest) = line.trim_start().strip_prefix("CM_") else {
+        return false;
+    };
+    let rest = rest.trim_start();
+    let digits = rest.bytes().take_while(u8::is_ascii_digit).count();
+    digits > 0 && rest[digits..].trim_start().starts_with('"')
+}
+
+type LineMaps = (HashMap<u32, usize>, HashMap<(u32, String), usize>);
+
+fn index_lines(text: &str) -> LineMaps {
+    let mut messages = HashMap::new();
+    let mut signals = HashMap::new();
+    let mut current: Option<u32> = None;
+    for (i, line) in text.lines().enumerate() {
+        let trimmed = line.trim_start();
+        let mut words = trimmed.split_whitespace();
+        match words.next() {
+            Some("BO_") => {
+                current = words.next().and_then(|id| id.parse::<u32>().ok());
+                if let Some(key) = current {
+                    messages.entry(key).or_insert(i + 1);
+                }
+            }
+            Some("SG_") => {
+                if let (Some(key), Some(name)) = (current, words.next()) {
+                    signals.entry((key, name.to_owned())).or_insert(i + 1);
+                }
+            }
+            Some(_) => current = None,
+            None => {}
+        }
+    }
+    (messages, signals)
+}
