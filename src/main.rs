@@ -22,6 +22,9 @@ enum Command {
     /// Ask the model about one instant: expected trailer heading, jackknife
     /// limits, steering advice.
     Predict(cmd::predict::Args),
+    /// Load a configuration and its DBC and print the resolved CAN decoding
+    /// plan; on a problem, name the file, the line and the reason.
+    Check(cmd::check::Args),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +38,7 @@ fn main() -> ExitCode {
         .init();
     let result = match cli.command {
         Command::Predict(args) => cmd::predict::run(&args),
+        Command::Check(args) => cmd::check::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -22,6 +22,11 @@ pub struct CanConfig {
     /// DBC file, relative to this config file's directory; `${VAR}` is
     /// replaced by the environment variable `VAR`.
     pub dbc: Spanned<String>,
+    /// More DBC files (same path rules), searched after `dbc` for message
+    /// names: e.g. a retrofit hitch-angle sensor described by
+    /// `dbc/reference.dbc` on a car whose own DBC has none.
+    #[serde(default)]
+    pub extra_dbc: Vec<Spanned<String>>,
     /// Timeout as a multiple of the message's cycle time (openpilot: 10).
     #[serde(default = "default_timeout_cycles")]
     pub timeout_cycles: f64,
@@ -201,14 +206,7 @@ impl RoleSignal {
                 "a finite, non-zero number",
             ));
         }
-        check_range(
-            path,
-            &format!("{key}.offset"),
-            self.offset,
-            -1e6,
-            1e6,
-            "",
-        )?;
+        check_range(path, &format!("{key}.offset"), self.offset, -1e6, 1e6, "")?;
         for (name, v) in [("min", self.min), ("max", self.max)] {
             if let Some(v) = v {
                 check_range(path, &format!("{key}.{name}"), v, -1e9, 1e9, "")?;
@@ -251,7 +249,10 @@ fn e2e_fields(
             path,
             &format!("{key}.counter"),
             "(missing)",
-            &format!("the alive-counter signal's name, as e2e = \"{}\"", e2e.name()),
+            &format!(
+                "the alive-counter signal's name, as e2e = \"{}\"",
+                e2e.name()
+            ),
         ));
     }
     if e2e.has_crc() {
@@ -425,7 +426,9 @@ pub fn resolve_path(
                     config_path,
                     key,
                     format!("{text:?}"),
-                    &format!("the environment variable {name} to be set (for OPENDBC_DIR: run scripts/fetch-test-deps)"),
+                    &format!(
+                        "the environment variable {name} to be set (for OPENDBC_DIR: run scripts/fetch-test-deps)"
+                    ),
                 ));
             }
         }

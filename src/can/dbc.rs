@@ -162,7 +162,11 @@ impl DbcFile {
     }
 
     /// `VAL_` descriptions of a signal.
-    pub fn value_descriptions(&self, message: &Message, signal: &str) -> &[can_dbc::ValDescription] {
+    pub fn value_descriptions(
+        &self,
+        message: &Message,
+        signal: &str,
+    ) -> &[can_dbc::ValDescription] {
         self.dbc
             .value_descriptions_for_signal(message.id, signal)
             .unwrap_or(&[])
@@ -213,6 +217,10 @@ pub fn is_sna_description(description: &str) -> bool {
         "unknown",
         "notdefined",
     ];
+    // "NoError", "NoFault" describe the healthy state.
+    if d.starts_with("no") && (d.contains("error") || d.contains("fault")) {
+        return false;
+    }
     WORDS.iter().any(|w| d.contains(w))
 }
 
@@ -236,7 +244,10 @@ fn parse_error(path: &Path, error: &can_dbc::DbcError) -> DbcError {
             let line = match e.line_col {
                 LineColLocation::Pos((l, _)) | LineColLocation::Span((l, _), _) => l,
             };
-            (Some(line), format!("cannot parse DBC: expected {}", pest_expected(e)))
+            (
+                Some(line),
+                format!("cannot parse DBC: expected {}", pest_expected(e)),
+            )
         }
         other => (None, format!("cannot parse DBC: {other}")),
     };
@@ -269,17 +280,14 @@ pub fn blank_bare_message_comments(text: &str) -> (String, Vec<usize>) {
         let starts = is_bare_message_comment(body);
         if starts || in_comment {
             blanked.push(i + 1);
-            in_comment = !body.trim_end().ends_with("\";") && !(starts && ends_statement(body));
+            // The statement ends with `";` (possibly lines later).
+            in_comment = !body.trim_end().ends_with("\";");
             out.push_str(&line[body.len()..]);
         } else {
             out.push_str(line);
         }
     }
     (out, blanked)
-}
-
-fn ends_statement(body: &str) -> bool {
-    body.trim_end().ends_with(';')
 }
 
 /// `CM_ 145 "..."`: `CM_`, spaces, digits, spaces, a quote.

@@ -106,13 +106,10 @@ impl MessageEncoder {
                 .map(|d| layout.raw_value(layout.bits_of(d.id)))
                 // Prefer "SNA" itself when several values qualify.
                 .min_by_key(|raw| {
-                    let sna_named = dbc
-                        .value_descriptions(m, &s.name)
-                        .iter()
-                        .any(|d| {
-                            layout.raw_value(layout.bits_of(d.id)) == *raw
-                                && d.description.eq_ignore_ascii_case("sna")
-                        });
+                    let sna_named = dbc.value_descriptions(m, &s.name).iter().any(|d| {
+                        layout.raw_value(layout.bits_of(d.id)) == *raw
+                            && d.description.eq_ignore_ascii_case("sna")
+                    });
                     !sna_named
                 });
             signals.push(EncoderSignal {
@@ -188,7 +185,10 @@ impl MessageEncoder {
     }
 
     pub fn signal(&self, name: &str) -> Option<SignalId> {
-        self.signals.iter().position(|s| s.name == name).map(SignalId)
+        self.signals
+            .iter()
+            .position(|s| s.name == name)
+            .map(SignalId)
     }
 
     pub fn e2e(&self) -> E2eFill {

@@ -7,8 +7,8 @@
 //! monotonic clock, replay the log's). Nothing allocates per frame.
 //!
 //! Rules, per message:
-//! - wrong frame format (CAN FD where classical is expected, or the
-//!   reverse) or fewer bytes than the DBC length: `BadFrame`;
+//! - a CAN FD frame where the DBC declares classical CAN, or fewer bytes
+//!   than the DBC length: `BadFrame`;
 //! - CRC (when configured) not matching: `CrcMismatch`;
 //! - alive counter: must be the previous value + 1 modulo the counter's
 //!   range. The first frame, and the first after a timeout, resynchronise.
@@ -36,10 +36,10 @@ use super::plan::{DecodePlan, Gear, MessagePlan, Role, RoleKind, RolePlan};
 pub enum BadFrame {
     /// Fewer data bytes than the DBC length.
     Short { len: u8, expected: u8 },
-    /// A CAN FD frame on an id the DBC declares classical.
+    /// A CAN FD frame on an id the DBC declares classical. (A classical
+    /// frame for a CAN FD message is accepted when long enough: FD
+    /// controllers send short messages either way.)
     FdWhereClassical,
-    /// A classical frame on an id the DBC declares CAN FD.
-    ClassicalWhereFd,
 }
 
 /// Why a role is not valid.
@@ -50,14 +50,28 @@ pub enum InvalidReason {
     NeverReceived,
     /// No accepted frame for the timeout.
     Timeout,
-    CounterJump { expected: u8, received: u8 },
-    CrcMismatch { computed: u8, received: u8 },
+    CounterJump {
+        expected: u8,
+        received: u8,
+    },
+    CrcMismatch {
+        computed: u8,
+        received: u8,
+    },
     /// The raw value is one that means "not available".
-    Sna { raw: i64 },
-    OutOfRange { value: f64 },
-    ImplausibleRate { rate_per_s: f64 },
+    Sna {
+        raw: i64,
+    },
+    OutOfRange {
+        value: f64,
+    },
+    ImplausibleRate {
+        rate_per_s: f64,
+    },
     /// Hitch status not in the `ok` list.
-    StatusNotOk { raw: i64 },
+    StatusNotOk {
+        raw: i64,
+    },
     BadFrame(BadFrame),
 }
 
@@ -87,7 +101,10 @@ impl std::fmt::Display for InvalidReason {
                 write!(f, "counter jump (expected {expected}, got {received})")
             }
             InvalidReason::CrcMismatch { computed, received } => {
-                write!(f, "CRC mismatch (computed 0x{computed:02X}, got 0x{received:02X})")
+                write!(
+                    f,
+                    "CRC mismatch (computed 0x{computed:02X}, got 0x{received:02X})"
+                )
             }
             InvalidReason::Sna { raw } => write!(f, "signal not available (raw {raw})"),
             InvalidReason::OutOfRange { value } => write!(f, "out of range ({value})"),
@@ -100,9 +117,6 @@ impl std::fmt::Display for InvalidReason {
             }
             InvalidReason::BadFrame(BadFrame::FdWhereClassical) => {
                 write!(f, "CAN FD frame where classical CAN is expected")
-            }
-            InvalidReason::BadFrame(BadFrame::ClassicalWhereFd) => {
-                write!(f, "classical frame where CAN FD is expected")
             }
         }
     }
@@ -123,14 +137,19 @@ pub enum IngestOutcome {
     Ignored(IgnoreReason),
     /// Accepted; `invalid_roles` has a bit (by [`Role`] index) for each role
     /// of the message whose value was refused (SNA, range, rate, status).
-    Decoded { message: usize, invalid_roles: u16 },
+    Decoded {
+        message: usize,
+        invalid_roles: u16,
+    },
     /// The whole frame was refused; its roles carry `reason`.
     Rejected {
         message: usize,
         reason: InvalidReason,
     },
     /// An error frame, counted by class.
-    ErrorFrame { class_bits: u32 },
+    ErrorFrame {
+        class_bits: u32,
+    },
 }
 
 /// Error counts of one message, for the per-minute summary.
@@ -379,7 +398,15 @@ impl Decoder {
         }
         let now = timed.timestamp_ns;
         state.last_frame_ns = Some(now);
-        if let Err(reason) = check_frame(plan, state, &timed.frame.data, frame.is_fd(), frame.len, now, self.plan.max_bad_counters) {
+        if let Err(reason) = check_frame(
+            plan,
+            state,
+            &timed.frame.data,
+            frame.is_fd(),
+            frame.len,
+            now,
+            self.plan.max_bad_counters,
+        ) {
             let counters = &mut state.counters;
             match reason {
                 InvalidReason::BadFrame(_) => counters.bad_frame += 1,
@@ -427,7 +454,10 @@ impl Decoder {
     /// out. Validity itself is computed by [`Self::snapshot`].
     pub fn tick(&mut self, now_ns: i64) {
         for (plan, state) in self.plan.messages.iter().zip(&mut self.messages) {
-            if state.last_accept_ns.is_some() && !state.timed_out && stale(state.last_accept_ns, now_ns, plan.timeout_ns) {
+            if state.last_accept_ns.is_some()
+                && !state.timed_out
+                && stale(state.last_accept_ns, now_ns, plan.timeout_ns)
+            {
                 state.timed_out = true;
                 state.counters.timeouts += 1;
             }
@@ -512,9 +542,6 @@ fn check_frame(
     if fd && !plan.fd {
         return Err(InvalidReason::BadFrame(BadFrame::FdWhereClassical));
     }
-    if !fd && plan.fd {
-        return Err(InvalidReason::BadFrame(BadFrame::ClassicalWhereFd));
-    }
     if len < plan.len {
         return Err(InvalidReason::BadFrame(BadFrame::Short {
             len,
@@ -580,9 +607,9 @@ fn judge(
     match &plan.kind {
         RoleKind::Value => {}
         RoleKind::Direction(map) => {
-            let gear = map.gear(raw).ok_or(InvalidReason::OutOfRange {
-                value: dbc_value,
-            })?;
+            let gear = map
+                .gear(raw)
+                .ok_or(InvalidReason::OutOfRange { value: dbc_value })?;
             state.gear = Some(gear);
             set(state, dbc_value, now);
             return Ok(());

@@ -44,15 +44,19 @@ pub fn output_encoder(
     let Some(output) = &can.output else {
         return Ok(None);
     };
-    let fail = |kind, reason: String| PlanErrors(vec![PlanError {
-        kind,
-        location: String::new(),
-        reason,
-    }]);
+    let fail = |kind, reason: String| {
+        PlanErrors(vec![PlanError {
+            kind,
+            location: String::new(),
+            reason,
+        }])
+    };
     let path = match (&output.dbc, dbc_override) {
-        (Some(dbc), _) => config::resolve_path(dbc.get_ref(), "can.output.dbc", &config.source, |v| {
-            std::env::var(v).ok()
-        }),
+        (Some(dbc), _) => {
+            config::resolve_path(dbc.get_ref(), "can.output.dbc", &config.source, |v| {
+                std::env::var(v).ok()
+            })
+        }
         (None, Some(p)) => Ok(p.to_owned()),
         (None, None) => can.dbc_path(&config.source),
     }

@@ -243,7 +243,7 @@ pub struct MessagePlan {
     pub key: u32,
     /// DBC length in bytes; shorter frames are rejected.
     pub len: u8,
-    /// CAN FD expected (classical frames are rejected, and vice versa).
+    /// The DBC declares CAN FD (else FD frames are rejected).
     pub fd: bool,
     pub cycle_ms: f64,
     pub timeout_ns: i64,
@@ -258,7 +258,8 @@ pub struct MessagePlan {
 #[derive(Debug, Clone, PartialEq)]
 pub struct DecodePlan {
     pub config_path: PathBuf,
-    pub dbc_path: PathBuf,
+    /// `can.dbc` first, then `can.extra_dbc`.
+    pub dbc_paths: Vec<PathBuf>,
     pub messages: Vec<MessagePlan>,
     pub roles: Vec<RolePlan>,
     pub max_bad_counters: u8,
@@ -322,7 +323,7 @@ impl PlanErrors {
 /// Collects errors while compiling.
 struct Compiler<'a> {
     can: &'a CanConfig,
-    dbc: &'a DbcFile,
+    dbcs: &'a [DbcFile],
     toml: &'a ConfigLocator,
     errors: Vec<PlanError>,
     messages: Vec<MessagePlan>,
@@ -338,28 +339,42 @@ impl DecodePlan {
                 "no [can] section: add one naming the DBC and the signal of each input role",
             ));
         };
-        let dbc_path = match dbc_override {
-            Some(p) => p.to_owned(),
-            None => can.dbc_path(&config.source).map_err(|e| {
-                PlanErrors::one(PlanErrorKind::Config, "", e.to_string().trim_start_matches(": "))
-            })?,
+        let config_error = |e: crate::config::ConfigError| {
+            PlanErrors::one(PlanErrorKind::Config, "", e.to_string())
         };
-        let dbc = DbcFile::load(&dbc_path).map_err(|e| {
-            PlanErrors::one(PlanErrorKind::Dbc, "", e.to_string())
-        })?;
+        let mut paths = vec![match dbc_override {
+            Some(p) => p.to_owned(),
+            None => can.dbc_path(&config.source).map_err(config_error)?,
+        }];
+        for extra in &can.extra_dbc {
+            paths.push(
+                super::config::resolve_path(
+                    extra.get_ref(),
+                    "can.extra_dbc",
+                    &config.source,
+                    |v| std::env::var(v).ok(),
+                )
+                .map_err(config_error)?,
+            );
+        }
+        let dbcs = paths
+            .iter()
+            .map(|p| DbcFile::load(p))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| PlanErrors::one(PlanErrorKind::Dbc, "", e.to_string()))?;
         let locator = ConfigLocator::new(&config.source);
-        Self::compile(can, &dbc, &locator)
+        Self::compile(can, &dbcs, &locator)
     }
 
-    /// Compiles against an already loaded DBC.
+    /// Compiles against already loaded DBCs (`can.dbc`, then the extra ones).
     pub fn compile(
         can: &CanConfig,
-        dbc: &DbcFile,
+        dbcs: &[DbcFile],
         toml: &ConfigLocator,
     ) -> Result<Self, PlanErrors> {
         let mut c = Compiler {
             can,
-            dbc,
+            dbcs,
             toml,
             errors: Vec::new(),
             messages: Vec::new(),
@@ -375,7 +390,9 @@ impl DecodePlan {
         // Messages listed under [can.messages] but carrying no role are
         // still checked (their names must exist).
         for name in can.messages.keys() {
-            if !c.messages.iter().any(|m| &m.name == name.get_ref()) && c.dbc.message(name.get_ref()).is_none() {
+            if !c.messages.iter().any(|m| &m.name == name.get_ref())
+                && c.find(name.get_ref()).is_none()
+            {
                 c.unknown_message(name, "can.messages");
             }
         }
@@ -390,17 +407,14 @@ impl DecodePlan {
             new_index[old] = new;
         }
         let mut messages: Vec<Option<MessagePlan>> = c.messages.into_iter().map(Some).collect();
-        let messages: Vec<MessagePlan> = order
-            .iter()
-            .filter_map(|&i| messages[i].take())
-            .collect();
+        let messages: Vec<MessagePlan> = order.iter().filter_map(|&i| messages[i].take()).collect();
         for r in &mut roles {
             r.message = new_index[r.message];
         }
         roles.sort_by_key(|r: &RolePlan| r.role);
         Ok(Self {
             config_path: toml.path.clone(),
-            dbc_path: dbc.path.clone(),
+            dbc_paths: dbcs.iter().map(|d| d.path.clone()).collect(),
             messages,
             roles,
             max_bad_counters: can.max_bad_counters,
@@ -448,7 +462,11 @@ fn role_mappings(can: &CanConfig) -> Vec<(Role, Mapping<'_>)> {
             out.push((role, Mapping::Value(r)));
         }
     }
-    value(&mut out, Role::SteeringWheelAngle, &can.steering_wheel_angle);
+    value(
+        &mut out,
+        Role::SteeringWheelAngle,
+        &can.steering_wheel_angle,
+    );
     value(&mut out, Role::SteeringWheelRate, &can.steering_wheel_rate);
     if let Some(w) = &can.wheel_speeds {
         out.push((Role::WheelSpeedFrontLeft, Mapping::Value(&w.front_left)));
@@ -467,7 +485,7 @@ fn role_mappings(can: &CanConfig) -> Vec<(Role, Mapping<'_>)> {
     out
 }
 
-impl Compiler<'_> {
+impl<'a> Compiler<'a> {
     fn err(&mut self, kind: PlanErrorKind, location: String, reason: String) {
         self.errors.push(PlanError {
             kind,
@@ -476,25 +494,35 @@ impl Compiler<'_> {
         });
     }
 
+    /// The DBC and message with this name (first DBC that has it).
+    fn find(&self, name: &str) -> Option<(&'a DbcFile, &'a Message)> {
+        let dbcs: &'a [DbcFile] = self.dbcs;
+        dbcs.iter().find_map(|d| d.message(name).map(|m| (d, m)))
+    }
+
     fn unknown_message(&mut self, name: &Spanned<String>, key: &str) {
         let suggestion = self.similar_message(name.get_ref());
+        let files: Vec<String> = self
+            .dbcs
+            .iter()
+            .map(|d| d.path.display().to_string())
+            .collect();
         self.err(
             PlanErrorKind::UnknownMessage,
             self.toml.at(name),
             format!(
                 "{key}: message `{}` is not in {}{suggestion}",
                 name.get_ref(),
-                self.dbc.path.display()
+                files.join(" or ")
             ),
         );
     }
 
     fn similar_message(&self, name: &str) -> String {
         let lower = name.to_ascii_lowercase();
-        self.dbc
-            .dbc
-            .messages
+        self.dbcs
             .iter()
+            .flat_map(|d| d.dbc.messages.iter())
             .find(|m| m.name.to_ascii_lowercase() == lower)
             .map(|m| format!(" (did you mean `{}`?)", m.name))
             .unwrap_or_default()
@@ -505,7 +533,8 @@ impl Compiler<'_> {
         let at = self.toml.header("[can");
         let mut missing = Vec::new();
         if !has(Role::SteeringWheelAngle) {
-            missing.push("steering_wheel_angle ([can.steering_wheel_angle] with message and signal)");
+            missing
+                .push("steering_wheel_angle ([can.steering_wheel_angle] with message and signal)");
         }
         if !has(Role::WheelSpeedFrontLeft) && !has(Role::VehicleSpeed) {
             missing.push("speed ([can.wheel_speeds] with front_left/front_right/rear_left/rear_right, or [can.vehicle_speed])");
@@ -530,41 +559,56 @@ impl Compiler<'_> {
         if let Some(i) = self.messages.iter().position(|m| &m.name == name.get_ref()) {
             return Some(i);
         }
-        let Some(message) = self.dbc.message(name.get_ref()) else {
+        let Some((dbc, message)) = self.find(name.get_ref()) else {
             self.unknown_message(name, key);
             return None;
         };
+        let key_taken = self.messages.iter().find(|m| m.key == key_of(message.id));
+        if let Some(other) = key_taken {
+            let reason = format!(
+                "{key}: message {} ({}) has the same id as {}, from another DBC",
+                message.name,
+                dbc.at(dbc.message_line(message)),
+                other.name
+            );
+            self.err(PlanErrorKind::Dbc, self.toml.at(name), reason);
+            return None;
+        }
         let config = self
             .can
             .messages
             .iter()
             .find(|(k, _)| k.get_ref() == name.get_ref())
             .map(|(_, v)| v);
-        let plan = self.message_plan(message, config)?;
+        let plan = self.message_plan(dbc, message, config)?;
         self.messages.push(plan);
         Some(self.messages.len() - 1)
     }
 
     fn message_plan(
         &mut self,
+        dbc: &DbcFile,
         message: &Message,
         config: Option<&MessageConfig>,
     ) -> Option<MessagePlan> {
         let errors_before = self.errors.len();
-        let dbc_at = self.dbc.at(self.dbc.message_line(message));
+        let dbc_at = dbc.at(dbc.message_line(message));
         if message.size > 64 {
             self.err(
                 PlanErrorKind::TooWide,
                 dbc_at.clone(),
-                format!("message {} has {} bytes: at most 64", message.name, message.size),
+                format!(
+                    "message {} has {} bytes: at most 64",
+                    message.name, message.size
+                ),
             );
             return None;
         }
         let len = message.size as usize;
-        self.check_layouts(message);
+        self.check_layouts(dbc, message);
         let cycle_ms = config
             .and_then(|c| c.cycle_ms)
-            .or_else(|| self.dbc.cycle_time_ms(message));
+            .or_else(|| dbc.cycle_time_ms(message));
         let cycle_ms = match cycle_ms {
             Some(ms) => ms,
             None => {
@@ -584,11 +628,14 @@ impl Compiler<'_> {
             .unwrap_or(self.can.timeout_cycles);
         let e2e = config.map_or(E2eKind::None, |c| c.e2e);
         let counter = match config.and_then(|c| c.counter.as_ref()) {
-            Some(name) if e2e.has_counter() => self.counter(message, name),
+            Some(name) if e2e.has_counter() => self.counter(dbc, message, name),
             _ => None,
         };
-        let crc = match (config.and_then(|c| c.crc.as_ref()), config.and_then(|c| c.data_id)) {
-            (Some(name), Some(data_id)) if e2e.has_crc() => self.crc(message, name, data_id),
+        let crc = match (
+            config.and_then(|c| c.crc.as_ref()),
+            config.and_then(|c| c.data_id),
+        ) {
+            (Some(name), Some(data_id)) if e2e.has_crc() => self.crc(dbc, message, name, data_id),
             _ => None,
         };
         if self.errors.len() > errors_before {
@@ -601,7 +648,7 @@ impl Compiler<'_> {
             extended: key & 0x8000_0000 != 0,
             key,
             len: len as u8,
-            fd: self.dbc.is_fd(message),
+            fd: dbc.is_fd(message),
             cycle_ms,
             timeout_ns: (cycle_ms * timeout_cycles * 1e6).round() as i64,
             e2e,
@@ -612,11 +659,11 @@ impl Compiler<'_> {
     }
 
     /// Every plain signal of the message must fit and not overlap another.
-    fn check_layouts(&mut self, message: &Message) {
+    fn check_layouts(&mut self, dbc: &DbcFile, message: &Message) {
         let len = message.size as usize;
         let mut owner: Vec<Option<usize>> = vec![None; len * 8];
         for (i, signal) in message.signals.iter().enumerate() {
-            let at = self.dbc.at(self.dbc.signal_line(message, &signal.name));
+            let at = dbc.at(dbc.signal_line(message, &signal.name));
             let layout = match layout_of(signal, len) {
                 Ok(l) => l,
                 Err(e) => {
@@ -629,7 +676,11 @@ impl Compiler<'_> {
                             signal.name,
                             signal.start_bit,
                             signal.size,
-                            if signal.byte_order == can_dbc::ByteOrder::LittleEndian { 1 } else { 0 },
+                            if signal.byte_order == can_dbc::ByteOrder::LittleEndian {
+                                1
+                            } else {
+                                0
+                            },
                             message.size
                         ),
                     );
@@ -648,7 +699,7 @@ impl Compiler<'_> {
                 match slot {
                     Some(other) => {
                         let other_name = &message.signals[*other].name;
-                        let other_at = self.dbc.signal_line(message, other_name);
+                        let other_at = dbc.signal_line(message, other_name);
                         self.err(
                             PlanErrorKind::OverlappingBits,
                             at.clone(),
@@ -670,6 +721,7 @@ impl Compiler<'_> {
 
     fn signal<'m>(
         &mut self,
+        dbc: &DbcFile,
         message: &'m Message,
         name: &Spanned<String>,
         key: &str,
@@ -683,13 +735,13 @@ impl Compiler<'_> {
                     "{key}: signal `{}` is not in message {} ({}); it has: {}",
                     name.get_ref(),
                     message.name,
-                    self.dbc.at(self.dbc.message_line(message)),
+                    dbc.at(dbc.message_line(message)),
                     known.join(", ")
                 ),
             );
             return None;
         };
-        let at = self.dbc.at(self.dbc.signal_line(message, &signal.name));
+        let at = dbc.at(dbc.signal_line(message, &signal.name));
         if signal.multiplexer_indicator != MultiplexIndicator::Plain {
             self.err(
                 PlanErrorKind::Unsupported,
@@ -701,7 +753,7 @@ impl Compiler<'_> {
             );
             return None;
         }
-        if self.dbc.is_float(message, &signal.name) {
+        if dbc.is_float(message, &signal.name) {
             self.err(
                 PlanErrorKind::Unsupported,
                 at,
@@ -717,14 +769,22 @@ impl Compiler<'_> {
         Some((signal, layout))
     }
 
-    fn counter(&mut self, message: &Message, name: &Spanned<String>) -> Option<CounterPlan> {
+    fn counter(
+        &mut self,
+        dbc: &DbcFile,
+        message: &Message,
+        name: &Spanned<String>,
+    ) -> Option<CounterPlan> {
         let key = format!("can.messages.{}.counter", message.name);
-        let (signal, layout) = self.signal(message, name, &key)?;
+        let (signal, layout) = self.signal(dbc, message, name, &key)?;
         if layout.length > 8 || layout.signed {
             self.err(
                 PlanErrorKind::E2e,
                 self.toml.at(name),
-                format!("{key}: {} must be an unsigned counter of at most 8 bits", signal.name),
+                format!(
+                    "{key}: {} must be an unsigned counter of at most 8 bits",
+                    signal.name
+                ),
             );
             return None;
         }
@@ -740,15 +800,24 @@ impl Compiler<'_> {
         })
     }
 
-    fn crc(&mut self, message: &Message, name: &Spanned<String>, data_id: u16) -> Option<CrcPlan> {
+    fn crc(
+        &mut self,
+        dbc: &DbcFile,
+        message: &Message,
+        name: &Spanned<String>,
+        data_id: u16,
+    ) -> Option<CrcPlan> {
         let key = format!("can.messages.{}.crc", message.name);
-        let (signal, layout) = self.signal(message, name, &key)?;
+        let (signal, layout) = self.signal(dbc, message, name, &key)?;
         let (first, last) = layout.byte_span();
         if layout.length != 8 || first != last {
             self.err(
                 PlanErrorKind::E2e,
                 self.toml.at(name),
-                format!("{key}: {} must be one whole byte (8 bits, byte aligned) to hold a CRC-8", signal.name),
+                format!(
+                    "{key}: {} must be one whole byte (8 bits, byte aligned) to hold a CRC-8",
+                    signal.name
+                ),
             );
             return None;
         }
@@ -763,21 +832,30 @@ impl Compiler<'_> {
     fn role(&mut self, role: Role, mapping: &Mapping<'_>) -> Option<RolePlan> {
         let (message_name, signal_name) = mapping.names();
         let index = self.message(message_name, role.key())?;
-        let dbc_message = self.dbc.message(message_name.get_ref())?;
-        let (signal, layout) = self.signal(dbc_message, signal_name, role.key())?;
-        let mut sna: Vec<i64> = self
-            .dbc
-            .value_descriptions(dbc_message, &signal.name)
-            .iter()
-            .filter(|d| is_sna_description(&d.description))
-            .map(|d| d.id)
-            .collect();
+        let (dbc, dbc_message) = self.find(message_name.get_ref())?;
+        let (signal, layout) = self.signal(dbc, dbc_message, signal_name, role.key())?;
+        // A status signal's fault values are what `ok` judges, reported as
+        // StatusNotOk with the raw value: only configured SNA values there.
+        let mut sna: Vec<i64> = if matches!(mapping, Mapping::Status(_)) {
+            Vec::new()
+        } else {
+            dbc.value_descriptions(dbc_message, &signal.name)
+                .iter()
+                .filter(|d| is_sna_description(&d.description))
+                .map(|d| d.id)
+                .collect()
+        };
         // VAL_ lines may write negative values as their unsigned bits
         // (or the reverse); compare as this signal's raw integer.
         for v in &mut sna {
             *v = layout.raw_value(layout.bits_of(*v));
         }
-        sna.extend(mapping.extra_sna().iter().map(|v| layout.raw_value(layout.bits_of(*v))));
+        sna.extend(
+            mapping
+                .extra_sna()
+                .iter()
+                .map(|v| layout.raw_value(layout.bits_of(*v))),
+        );
         sna.sort_unstable();
         sna.dedup();
         let (kind, invert, scale, offset, range, max_rate) = match mapping {
@@ -841,7 +919,9 @@ impl DecodePlan {
     pub fn describe(&self) -> String {
         let mut out = String::new();
         let _ = writeln!(out, "config: {}", self.config_path.display());
-        let _ = writeln!(out, "dbc:    {}", self.dbc_path.display());
+        for path in &self.dbc_paths {
+            let _ = writeln!(out, "dbc:    {}", path.display());
+        }
         let _ = writeln!(out, "\nmessages:");
         let _ = writeln!(
             out,
@@ -859,7 +939,11 @@ impl DecodePlan {
                 let _ = write!(e2e, " counter={} (mod {})", c.signal, c.modulus);
             }
             if let Some(c) = &m.crc {
-                let _ = write!(e2e, " crc={} (byte {}, data id 0x{:04X})", c.signal, c.byte, c.data_id);
+                let _ = write!(
+                    e2e,
+                    " crc={} (byte {}, data id 0x{:04X})",
+                    c.signal, c.byte, c.data_id
+                );
             }
             let _ = writeln!(
                 out,
@@ -875,8 +959,17 @@ impl DecodePlan {
         let _ = writeln!(out, "\nroles:");
         let _ = writeln!(
             out,
-            "  {:<22} {:<28} {:>5} {:>3} {:<8} {:<6} {:>10} {:>10}  {:<22} {:<18} transform / rate / meaning",
-            "role", "message.signal", "start", "len", "order", "sign", "factor", "offset", "dbc range", "sna (raw)"
+            "  {:<26} {:<44} {:>5} {:>3} {:<8} {:<6} {:>10} {:>10}  {:<22} {:<18} transform / rate / meaning",
+            "role",
+            "message.signal",
+            "start",
+            "len",
+            "order",
+            "sign",
+            "factor",
+            "offset",
+            "dbc range",
+            "sna (raw)"
         );
         for r in &self.roles {
             let m = &self.messages[r.message];
@@ -907,13 +1000,7 @@ impl DecodePlan {
                     if r.offset != 0.0 {
                         let _ = write!(t, " + {}", r.offset);
                     }
-                    let _ = write!(
-                        t,
-                        " in [{}, {}] {}",
-                        r.range.0,
-                        r.range.1,
-                        r.role.unit()
-                    );
+                    let _ = write!(t, " in [{}, {}] {}", r.range.0, r.range.1, r.role.unit());
                     match r.max_rate_per_s {
                         Some(rate) => {
                             let _ = write!(t, ", rate <= {rate} {}/s", r.role.unit());
@@ -937,7 +1024,7 @@ impl DecodePlan {
             };
             let _ = writeln!(
                 out,
-                "  {:<22} {:<28} {:>5} {:>3} {:<8} {:<6} {:>10} {:>10}  {:<22} {:<18} {meaning}",
+                "  {:<26} {:<44} {:>5} {:>3} {:<8} {:<6} {:>10} {:>10}  {:<22} {:<18} {meaning}",
                 r.role.name(),
                 format!("{}.{}", m.name, r.signal),
                 l.start_bit,

@@ -45,12 +45,9 @@ fn from_parts(id: u32, extended: bool, kind: FrameKind, payload: &[u8]) -> CanFr
 impl From<&CanAnyFrame> for CanFrame {
     fn from(frame: &CanAnyFrame) -> Self {
         match frame {
-            CanAnyFrame::Normal(f) => from_parts(
-                f.raw_id(),
-                f.is_extended(),
-                FrameKind::Classical,
-                f.data(),
-            ),
+            CanAnyFrame::Normal(f) => {
+                from_parts(f.raw_id(), f.is_extended(), FrameKind::Classical, f.data())
+            }
             CanAnyFrame::Remote(f) => {
                 let mut out = from_parts(f.raw_id(), f.is_extended(), FrameKind::Remote, &[]);
                 out.len = f.dlc().min(8) as u8;
