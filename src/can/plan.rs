@@ -331,7 +331,17 @@ struct Compiler<'a> {
 
 impl DecodePlan {
     /// Loads the config's DBC (or `dbc_override`) and compiles the plan.
+    /// `${VAR}` in DBC paths comes from the process environment.
     pub fn load(config: &Config, dbc_override: Option<&Path>) -> Result<Self, PlanErrors> {
+        Self::load_with_env(config, dbc_override, &|var| std::env::var(var).ok())
+    }
+
+    /// As [`Self::load`], with `${VAR}` looked up by `env`.
+    pub fn load_with_env(
+        config: &Config,
+        dbc_override: Option<&Path>,
+        env: &dyn Fn(&str) -> Option<String>,
+    ) -> Result<Self, PlanErrors> {
         let Some(can) = &config.can else {
             return Err(PlanErrors::one(
                 PlanErrorKind::NoCanSection,
@@ -344,17 +354,14 @@ impl DecodePlan {
         };
         let mut paths = vec![match dbc_override {
             Some(p) => p.to_owned(),
-            None => can.dbc_path(&config.source).map_err(config_error)?,
+            None => can
+                .dbc_path_with(&config.source, env)
+                .map_err(config_error)?,
         }];
         for extra in &can.extra_dbc {
             paths.push(
-                super::config::resolve_path(
-                    extra.get_ref(),
-                    "can.extra_dbc",
-                    &config.source,
-                    |v| std::env::var(v).ok(),
-                )
-                .map_err(config_error)?,
+                super::config::resolve_path(extra.get_ref(), "can.extra_dbc", &config.source, env)
+                    .map_err(config_error)?,
             );
         }
         let dbcs = paths
