@@ -2,6 +2,8 @@
 //! by hand (with an independent bit-by-bit CRC), for Intel and Motorola,
 //! signed and unsigned signals with factor and offset; then every signal
 //! health reason, driven by a clock the test passes in.
+// Helpers outside #[test] functions unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used)]
 
 mod can_support;
 

@@ -1,6 +1,8 @@
 //! Shared helpers of the CAN tests: loading the shipped configs, the opendbc
 //! DBCs that scripts/fetch-test-deps unpacks, an independent CRC-8, and
 //! frame builders.
+// Helpers outside #[test] functions unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used)]
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
