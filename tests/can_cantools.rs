@@ -263,7 +263,7 @@ fn reference_dbc_matches_cantools() {
     assert_eq!(n, 40 * (4 + 7 + 5 + 10));
     for config in ["default.toml", "semi-tractor.toml"] {
         let plan = plan(config);
-        let n = compare_roles(&plan, &[dbc.clone()], &[false], 2);
+        let n = compare_roles(&plan, std::slice::from_ref(&dbc), &[false], 2);
         assert_eq!(n, 30 * 9, "{config}");
     }
     // The advisory frames the encoder builds carry the CRC cantools'
@@ -295,7 +295,10 @@ fn reference_dbc_matches_cantools() {
 }
 
 /// One hand-made frame: its bytes, and (signal, hand-computed value) pairs.
-fn hand_frames(dbc: &Path, strip: bool, frames: &[(u32, &[u8], &[(&str, f64)])]) {
+/// (id, bytes, [(signal, hand-computed value)]).
+type HandFrame<'a> = (u32, &'a [u8], &'a [(&'a str, f64)]);
+
+fn hand_frames(dbc: &Path, strip: bool, frames: &[HandFrame<'_>]) {
     let dbc_file = DbcFile::load(dbc).unwrap();
     let sample: Sample = frames
         .iter()
