@@ -241,12 +241,15 @@ pub fn dbc_range(signal: &Signal) -> Option<(f64, f64)> {
 fn parse_error(path: &Path, error: &can_dbc::DbcError) -> DbcError {
     let (line, message) = match error {
         can_dbc::DbcError::Pest(e) => {
-            let line = match e.line_col {
-                LineColLocation::Pos((l, _)) | LineColLocation::Span((l, _), _) => l,
+            let (line, column) = match e.line_col {
+                LineColLocation::Pos(at) | LineColLocation::Span(at, _) => at,
             };
             (
                 Some(line),
-                format!("cannot parse DBC: expected {}", pest_expected(e)),
+                format!(
+                    "cannot parse DBC: column {column}: expected {}",
+                    pest_expected(e)
+                ),
             )
         }
         other => (None, format!("cannot parse DBC: {other}")),
@@ -260,12 +263,16 @@ fn parse_error(path: &Path, error: &can_dbc::DbcError) -> DbcError {
 
 fn pest_expected<R: pest::RuleType>(e: &pest::error::Error<R>) -> String {
     match &e.variant {
-        ErrorVariant::ParsingError { positives, .. } if !positives.is_empty() => {
+        ErrorVariant::ParsingError { positives, .. }
+            if !positives.is_empty() && positives.len() <= 4 =>
+        {
             let names: Vec<String> = positives.iter().map(|r| format!("{r:?}")).collect();
             format!("one of {}", names.join(", "))
         }
+        ErrorVariant::ParsingError { .. } => {
+            "a DBC statement (BO_, SG_, CM_, BA_, VAL_, ...)".to_owned()
+        }
         ErrorVariant::CustomError { message } => message.clone(),
-        _ => "valid DBC syntax".to_owned(),
     }
 }
 

@@ -283,7 +283,7 @@ pub enum PlanErrorKind {
 
 /// One problem, with where it is (`file:line`) and why.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{location}: {reason}")]
+#[error("{}{reason}", if location.is_empty() { String::new() } else { format!("{location}: ") })]
 pub struct PlanError {
     pub kind: PlanErrorKind,
     pub location: String,
@@ -327,6 +327,8 @@ struct Compiler<'a> {
     toml: &'a ConfigLocator,
     errors: Vec<PlanError>,
     messages: Vec<MessagePlan>,
+    /// Messages already reported as unusable (reported once).
+    failed: Vec<String>,
 }
 
 impl DecodePlan {
@@ -385,6 +387,7 @@ impl DecodePlan {
             toml,
             errors: Vec::new(),
             messages: Vec::new(),
+            failed: Vec::new(),
         };
         let mut roles = Vec::new();
         let mapped: Vec<(Role, Mapping<'_>)> = role_mappings(can);
@@ -566,6 +569,10 @@ impl<'a> Compiler<'a> {
         if let Some(i) = self.messages.iter().position(|m| &m.name == name.get_ref()) {
             return Some(i);
         }
+        if self.failed.contains(name.get_ref()) {
+            return None;
+        }
+        self.failed.push(name.get_ref().clone());
         let Some((dbc, message)) = self.find(name.get_ref()) else {
             self.unknown_message(name, key);
             return None;
@@ -588,6 +595,7 @@ impl<'a> Compiler<'a> {
             .find(|(k, _)| k.get_ref() == name.get_ref())
             .map(|(_, v)| v);
         let plan = self.message_plan(dbc, message, config)?;
+        self.failed.pop();
         self.messages.push(plan);
         Some(self.messages.len() - 1)
     }
@@ -838,9 +846,11 @@ impl<'a> Compiler<'a> {
 
     fn role(&mut self, role: Role, mapping: &Mapping<'_>) -> Option<RolePlan> {
         let (message_name, signal_name) = mapping.names();
-        let index = self.message(message_name, role.key())?;
+        let index = self.message(message_name, role.key());
+        // The signal name is checked even when its message has problems.
         let (dbc, dbc_message) = self.find(message_name.get_ref())?;
         let (signal, layout) = self.signal(dbc, dbc_message, signal_name, role.key())?;
+        let index = index?;
         // A status signal's fault values are what `ok` judges, reported as
         // StatusNotOk with the raw value: only configured SNA values there.
         let mut sna: Vec<i64> = if matches!(mapping, Mapping::Status(_)) {

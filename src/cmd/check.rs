@@ -34,8 +34,13 @@ fn locate(path: &Path, key: &str) -> Option<String> {
 
 fn load_config(path: &Path) -> Result<Config> {
     Config::load(path).map_err(|e| match &e {
-        ConfigError::Invalid { key, .. } => match locate(path, key) {
-            Some(at) => anyhow!("{at}: {e}"),
+        ConfigError::Invalid {
+            key,
+            value,
+            expected,
+            ..
+        } => match locate(path, key) {
+            Some(at) => anyhow!("{at}: {key} = {value}: expected {expected}"),
             None => anyhow!(e),
         },
         _ => anyhow!(e),
