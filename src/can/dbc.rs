@@ -334,3 +334,62 @@ fn index_lines(text: &str) -> LineMaps {
     }
     (messages, signals)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const WITH_BARE_COMMENTS: &str = "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: A\n\n\
+BO_ 145 ACCEL: 8 A\n SG_ Pedal : 0|8@1+ (1,0) [0|255] \"\" A\n\n\
+CM_ 145 \"Accelerator pedal,\nsecond line of the comment.\";\n\
+CM_ SG_ 145 Pedal \"a signal comment\";\n";
+
+    #[test]
+    fn bare_message_comments_are_accepted() {
+        let dbc = DbcFile::parse(WITH_BARE_COMMENTS, Path::new("bare.dbc")).unwrap();
+        let m = dbc.message("ACCEL").unwrap();
+        assert_eq!(dbc.message_line(m), Some(9));
+        assert_eq!(dbc.signal_line(m, "Pedal"), Some(10));
+        // can-dbc 10 reads them itself; the pre-filter is not needed.
+        assert!(dbc.filtered_lines.is_empty());
+    }
+
+    #[test]
+    fn the_pre_filter_blanks_bare_comments_and_their_continuations() {
+        let (text, blanked) = blank_bare_message_comments(WITH_BARE_COMMENTS);
+        assert_eq!(blanked, vec![12, 13]);
+        assert_eq!(text.lines().count(), WITH_BARE_COMMENTS.lines().count());
+        assert!(!text.contains("Accelerator"));
+        assert!(text.contains("CM_ SG_ 145 Pedal"));
+        assert!(is_bare_message_comment("CM_ 145 \"x\";"));
+        assert!(!is_bare_message_comment("CM_ BO_ 145 \"x\";"));
+    }
+
+    #[test]
+    fn parse_errors_name_file_and_line() {
+        let broken = WITH_BARE_COMMENTS.replace("BO_ 145 ACCEL: 8 A", "BO_ 145 ACCEL 8 A");
+        let e = DbcFile::parse(&broken, Path::new("broken.dbc")).unwrap_err();
+        assert!(
+            e.to_string().starts_with("broken.dbc:9: cannot parse DBC"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn sna_descriptions() {
+        for yes in [
+            "SNA",
+            "Signal not available",
+            "Invalid",
+            "Faulty",
+            "NoDataExists",
+            "Unknown_Position",
+            "Error",
+        ] {
+            assert!(is_sna_description(yes), "{yes}");
+        }
+        for no in ["OK", "Reverse", "NoError", "No_Fault", "Park"] {
+            assert!(!is_sna_description(no), "{no}");
+        }
+    }
+}
