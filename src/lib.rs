@@ -6,6 +6,8 @@
 
 pub mod advisor;
 pub mod advisory;
+pub mod can;
+pub mod candump;
 pub mod config;
 pub mod model;
 pub mod plots;
