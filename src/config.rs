@@ -137,6 +137,26 @@ impl Default for WarningConfig {
     }
 }
 
+/// The daemon's own rates.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DaemonConfig {
+    /// Advisory cycle rate: one prediction and one `TRAILER_ADVISORY` per
+    /// cycle.
+    pub cycle_hz: f64,
+    /// Period of the rates-and-errors summary log line.
+    pub summary_interval_s: f64,
+}
+
+impl Default for DaemonConfig {
+    fn default() -> Self {
+        Self {
+            cycle_hz: 50.0,
+            summary_interval_s: 60.0,
+        }
+    }
+}
+
 /// A whole configuration file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -147,6 +167,8 @@ pub struct Config {
     pub prediction: PredictionConfig,
     #[serde(default)]
     pub warning: WarningConfig,
+    #[serde(default)]
+    pub daemon: DaemonConfig,
     /// CAN input and output (`[can]`): absent for model-only use.
     #[serde(default)]
     pub can: Option<crate::can::CanConfig>,
@@ -341,6 +363,13 @@ impl Config {
             w.imminent_distance_m,
             0.0..=100.0,
             "m",
+        )?;
+        self.check("daemon.cycle_hz", self.daemon.cycle_hz, 1.0..=1000.0, "Hz")?;
+        self.check(
+            "daemon.summary_interval_s",
+            self.daemon.summary_interval_s,
+            1.0..=86400.0,
+            "s",
         )?;
         if let Some(can) = &self.can {
             can.validate(&self.source)?;

@@ -10,6 +10,7 @@ pub mod can;
 pub mod candump;
 pub mod config;
 pub mod model;
+pub mod pipeline;
 pub mod plots;
 pub mod predict;
 pub mod review;

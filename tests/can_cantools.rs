@@ -387,8 +387,9 @@ fn hyundai_genesis_matches_cantools_and_hand_values() {
     );
     assert_close(
         inputs.speed_magnitude_mps().unwrap(),
-        (10.0 + 20.0 + 3.0 + 50.0) / 4.0 / 3.6,
-        "mean",
+        // The rear-axle speed: mean of the rear wheels (RL 3, RR 50 km/h).
+        (3.0 + 50.0) / 2.0 / 3.6,
+        "rear-axle speed",
     );
     assert_eq!(inputs.gear, Some(trailer_advisor::can::Gear::Reverse));
     // The hitch is the retrofit sensor (reference DBC): not yet received.

@@ -108,7 +108,8 @@ fn reference_frames_decode_to_hand_computed_values() {
     close(inputs.valid(Role::WheelSpeedRearRight), 10.11, 1e-9, "RR");
     close(inputs.hitch_angle_deg(), -45.67, 1e-9, "hitch");
     assert_eq!(inputs.gear, Some(Gear::Reverse));
-    let mean = (1.23 + 4.56 + 7.89 + 10.11) / 4.0;
+    // Rear-axle speed: the mean of the rear wheels (RL 7.89, RR 10.11).
+    let mean = (7.89 + 10.11) / 2.0;
     close(inputs.signed_speed_mps(0.05), -mean, 1e-9, "signed speed");
     // Every mapped role valid: bits 0..=5, 7, 8, 9 (no vehicle speed).
     assert_eq!(inputs.valid_mask(), 0b11_1011_1111);

@@ -262,23 +262,17 @@ impl Inputs {
         self.valid(Role::HitchAngle)
     }
 
-    /// Speed magnitude: the vehicle-speed signal when mapped, else the
-    /// mean of the four wheels (all four must be valid).
+    /// Speed magnitude of the rear axle: the vehicle-speed signal when
+    /// mapped, else the mean of the two rear wheels (both must be valid),
+    /// which is exactly the rear-axle speed the model needs; the front
+    /// wheels turn faster in a curve (`v / cos(delta)`) and are not used.
     pub fn speed_magnitude_mps(&self) -> Option<f64> {
         if self.get(Role::VehicleSpeed).is_some() {
             return self.valid(Role::VehicleSpeed).map(f64::abs);
         }
-        let wheels = [
-            Role::WheelSpeedFrontLeft,
-            Role::WheelSpeedFrontRight,
-            Role::WheelSpeedRearLeft,
-            Role::WheelSpeedRearRight,
-        ];
-        let mut sum = 0.0;
-        for w in wheels {
-            sum += self.valid(w)?.abs();
-        }
-        Some(sum / 4.0)
+        let left = self.valid(Role::WheelSpeedRearLeft)?.abs();
+        let right = self.valid(Role::WheelSpeedRearRight)?.abs();
+        Some((left + right) / 2.0)
     }
 
     /// Signed rear-axle speed for the model (negative = reversing), from the

@@ -1,0 +1,242 @@
+//! One pipeline core for every source: timestamped frames and cycle ticks in,
+//! one advisory (and its `TRAILER_ADVISORY` frame) per cycle out.
+//!
+//! The live daemon calls [`Pipeline::ingest`] for each frame read and
+//! [`Pipeline::cycle`] on its fixed-rate timer (monotonic clock); the replay
+//! and the simulator call [`Pipeline::feed`], which runs the cycles that fall
+//! due on the recorded clock before each frame. No clock of its own, so the
+//! same frames at the same times give the same advisories live and offline.
+
+use crate::advisor::{Advisor, CycleInputs, Direction};
+use crate::can::{
+    CanFrame, DecodePlan, Decoder, Gear, IngestOutcome, Inputs, MessageEncoder, PlanErrors,
+    SignalId, TimedFrame,
+};
+use crate::config::{Config, ConfigError};
+use std::path::Path;
+
+/// Why a pipeline could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error("{0}")]
+    Plan(#[from] PlanErrors),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("{path}: [can.output] message lacks signal {signal}")]
+    OutputSignal { path: String, signal: &'static str },
+}
+
+/// The `TRAILER_ADVISORY` encoder with its signals looked up once.
+#[derive(Debug, Clone)]
+struct Output {
+    encoder: MessageEncoder,
+    heading_change: SignalId,
+    hitch: SignalId,
+    jackknife: SignalId,
+    margin: SignalId,
+    advice: SignalId,
+    warning: SignalId,
+    inputs_valid: SignalId,
+    distance: Option<SignalId>,
+}
+
+impl Output {
+    fn new(encoder: MessageEncoder, source: &Path) -> Result<Self, PipelineError> {
+        let find = |signal: &'static str| {
+            encoder
+                .signal(signal)
+                .ok_or_else(|| PipelineError::OutputSignal {
+                    path: source.display().to_string(),
+                    signal,
+                })
+        };
+        Ok(Self {
+            heading_change: find("PredTrailerHeadingChange")?,
+            hitch: find("HitchAngle")?,
+            jackknife: find("JackknifeAngle")?,
+            margin: find("JackknifeMargin")?,
+            advice: find("AdviceSteeringWheelAngle")?,
+            warning: find("WarningLevel")?,
+            inputs_valid: find("InputsValid")?,
+            distance: encoder.signal("DistanceToJackknife"),
+            encoder,
+        })
+    }
+
+    fn encode(&mut self, cycle: &crate::advisor::Advisory, valid_mask: u16) -> CanFrame {
+        let p = cycle.prediction.as_ref();
+        let deg = |v: Option<f64>| v.map_or(f64::NAN, f64::to_degrees);
+        // A value out of the signal's range saturates; the advisory is still
+        // sent (the cluster shows the limit), so the error is not propagated.
+        let e = &mut self.encoder;
+        let _ = e.set(
+            self.heading_change,
+            deg(p.map(|p| p.trailer_heading_change_rad)),
+        );
+        let _ = e.set(self.hitch, deg(p.and(cycle.inputs.hitch_angle_rad)));
+        let _ = e.set(self.jackknife, deg(p.map(|p| p.jackknife.angle_rad)));
+        let _ = e.set(self.margin, deg(cycle.jackknife_margin_rad));
+        let _ = e.set(self.advice, deg(cycle.advice.map(|a| a.steering_wheel_rad)));
+        e.set_raw(self.warning, i64::from(cycle.warning.code()));
+        e.set_raw(self.inputs_valid, i64::from(valid_mask));
+        if let Some(distance) = self.distance {
+            let _ = e.set(
+                distance,
+                p.and_then(|p| p.distance_to_jackknife_m)
+                    .unwrap_or(f64::NAN),
+            );
+        }
+        e.finish()
+    }
+}
+
+/// What one cycle produced.
+#[derive(Debug, Clone)]
+pub struct CycleOutput {
+    pub advisory: crate::advisor::Advisory,
+    /// Every role's reading and health at the cycle time.
+    pub inputs: Inputs,
+    /// The `TRAILER_ADVISORY` frame to send (when the config has an output).
+    pub frame: Option<CanFrame>,
+}
+
+impl CycleOutput {
+    /// `role: reason` for each invalid role, `; `-separated.
+    pub fn invalid_summary(&self) -> String {
+        self.inputs
+            .invalid_roles()
+            .iter()
+            .map(|(role, why)| format!("{}: {}", role.name(), why.name()))
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+}
+
+/// Decoder, advisor and output encoder, driven by frames and ticks.
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    pub decoder: Decoder,
+    pub advisor: Advisor,
+    output: Option<Output>,
+    cycle_ns: i64,
+    next_cycle_ns: Option<i64>,
+    standstill_mps: f64,
+}
+
+impl Pipeline {
+    /// Builds the pipeline from a validated config (and an optional DBC
+    /// path overriding `can.dbc`).
+    pub fn new(config: &Config, dbc_override: Option<&Path>) -> Result<Self, PipelineError> {
+        let plan = DecodePlan::load(config, dbc_override)?;
+        let output = crate::can::output_encoder(config, dbc_override)?
+            .map(|e| Output::new(e, &config.source))
+            .transpose()?;
+        Ok(Self {
+            decoder: Decoder::new(plan),
+            advisor: Advisor::new(config)?,
+            output,
+            cycle_ns: (1e9 / config.daemon.cycle_hz).round() as i64,
+            next_cycle_ns: None,
+            standstill_mps: config.prediction.standstill_speed_mps,
+        })
+    }
+
+    /// Swaps in a new configuration (SIGHUP), keeping the pose and the cycle
+    /// phase. Built completely before anything is replaced, so an error
+    /// leaves the old pipeline running.
+    pub fn reconfigure(
+        &mut self,
+        config: &Config,
+        dbc_override: Option<&Path>,
+    ) -> Result<(), PipelineError> {
+        let mut fresh = Self::new(config, dbc_override)?;
+        fresh.advisor.set_pose(
+            self.advisor.pose().rear_axle(),
+            self.advisor.pose().vehicle_yaw_rad(),
+            self.advisor.pose().trailer_yaw_rad(),
+        );
+        fresh.next_cycle_ns = self.next_cycle_ns;
+        *self = fresh;
+        Ok(())
+    }
+
+    pub fn cycle_ns(&self) -> i64 {
+        self.cycle_ns
+    }
+
+    /// Hands one frame to the decoder.
+    pub fn ingest(&mut self, frame: &TimedFrame) -> IngestOutcome {
+        self.decoder.ingest(frame)
+    }
+
+    /// One advisory cycle at `now_ns`.
+    pub fn cycle(&mut self, now_ns: i64) -> CycleOutput {
+        self.decoder.tick(now_ns);
+        let inputs = self.decoder.snapshot(now_ns);
+        let cycle_inputs = CycleInputs {
+            steering_wheel_rad: inputs.steering_wheel_angle_deg().map(f64::to_radians),
+            speed_abs_mps: inputs.speed_magnitude_mps(),
+            direction: direction(&inputs, self.standstill_mps),
+            hitch_angle_rad: inputs.hitch_angle_deg().map(f64::to_radians),
+        };
+        let advisory = self.advisor.cycle(now_ns, cycle_inputs);
+        let valid_mask = inputs.valid_mask();
+        let frame = self
+            .output
+            .as_mut()
+            .map(|o| o.encode(&advisory, valid_mask));
+        CycleOutput {
+            advisory,
+            inputs,
+            frame,
+        }
+    }
+
+    /// Offline: runs every cycle due before `frame` on the recorded clock
+    /// (the first cycle at the first frame's time), then ingests the frame.
+    pub fn feed(
+        &mut self,
+        frame: &TimedFrame,
+        on_cycle: &mut impl FnMut(CycleOutput),
+    ) -> IngestOutcome {
+        self.run_until(frame.timestamp_ns, on_cycle);
+        self.ingest(frame)
+    }
+
+    /// Runs the cycles due up to and including `end_ns`.
+    pub fn finish(&mut self, end_ns: i64, on_cycle: &mut impl FnMut(CycleOutput)) {
+        self.run_until(end_ns + 1, on_cycle);
+    }
+
+    /// Cycles strictly before `t_ns`.
+    fn run_until(&mut self, t_ns: i64, on_cycle: &mut impl FnMut(CycleOutput)) {
+        let next = *self.next_cycle_ns.get_or_insert(t_ns);
+        if t_ns < next {
+            return;
+        }
+        // A gap in the log longer than a second (the recording paused):
+        // resume the cycle grid, in phase, just before the new time instead
+        // of emitting a row for every silent cycle.
+        let mut next = next;
+        if t_ns - next > 1_000_000_000 {
+            next += (t_ns - next) / self.cycle_ns * self.cycle_ns;
+        }
+        while next < t_ns {
+            on_cycle(self.cycle(next));
+            next += self.cycle_ns;
+        }
+        self.next_cycle_ns = Some(next);
+    }
+}
+
+fn direction(inputs: &Inputs, standstill_mps: f64) -> Option<Direction> {
+    match inputs.gear? {
+        Gear::Forward => Some(Direction::Forward),
+        Gear::Reverse => Some(Direction::Reverse),
+        // Park or neutral: stopped only while the wheels say so.
+        Gear::Neutral | Gear::Park => inputs
+            .speed_magnitude_mps()
+            .filter(|v| *v <= standstill_mps)
+            .map(|_| Direction::Stopped),
+    }
+}
