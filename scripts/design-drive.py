@@ -24,6 +24,7 @@ p.add_argument("--hold", type=float, default=1.0)
 p.add_argument("--k1", type=float, default=0.5)
 p.add_argument("--k2", type=float, default=1.2)
 p.add_argument("--max-hitch", type=float, default=25.0)
+p.add_argument("--steer-rate", type=float, default=40.0, help="road-wheel rate, deg/s (the scenario's steer_rate_deg_s)")
 a = p.parse_args()
 D = math.pi / 180
 
@@ -47,6 +48,15 @@ def clamp(x, m):
     return max(-m, min(m, x))
 
 s = [0.0, 0.0, 0.0, 0.0]
+actual = [0.0]  # road-wheel angle reached, ramping at --steer-rate
+
+def drive(v, target, seconds):
+    global s
+    step = a.steer_rate * D * 1e-3
+    for _ in range(int(round(seconds * 1000))):
+        actual[0] += max(-step, min(step, target - actual[0]))
+        s = rk4(s, v, actual[0], 1e-3)
+
 segs = [(1.0, 0.0, 0.0)]
 travelled = 0.0
 pulled = a.pull_forward_at == 0
@@ -58,11 +68,12 @@ while travelled < a.distance:
     if not pulled and s[3] < a.pull_forward_at * D:
         # stop, straighten the wheel, pull forward 2 m to reduce the hitch angle
         segs.append((1.0, 0.0, 0.0))
+        drive(0.0, 0.0, 1.0)
         steer = clamp(-0.8 * phi, lock)
         segs.append((2.0, 1.0, round(steer / D, 1)))
-        for _ in range(2000):
-            s = rk4(s, 1.0, round(steer / D, 1) * D, 1e-3)
+        drive(1.0, round(steer / D, 1) * D, 2.0)
         segs.append((1.0, 0.0, round(steer / D, 1)))
+        drive(0.0, round(steer / D, 1) * D, 1.0)
         pulled = True
         continue
     phi_d = clamp(a.k1 * err, a.max_hitch * D)
@@ -70,10 +81,10 @@ while travelled < a.distance:
     steer_deg = round(steer / D, 1)
     if prev is not None and abs(steer_deg - prev) > 3:
         segs.append((1.0, 0.0, steer_deg))  # stop and try the new steering first
+        drive(0.0, steer_deg * D, 1.0)
     segs.append((a.hold, -1.0, steer_deg))
     prev = steer_deg
-    for _ in range(int(a.hold * 1000)):
-        s = rk4(s, -1.0, steer_deg * D, 1e-3)
+    drive(-1.0, steer_deg * D, a.hold)
     travelled += a.hold
 segs.append((1.0, 0.0, 0.0))
 # merge equal consecutive segments

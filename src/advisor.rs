@@ -125,6 +125,8 @@ pub struct Advisor {
     /// Largest dead-reckoning step; longer gaps (a paused replay, a lost
     /// bus) are not integrated.
     max_step_ns: i64,
+    /// The configured path length, kept while paths are switched off.
+    path_length_m: f64,
 }
 
 impl Advisor {
@@ -136,13 +138,31 @@ impl Advisor {
             pose: RigState::at_origin(0.0),
             last_time_ns: None,
             max_step_ns: 500_000_000,
+            path_length_m: config.prediction.path_length_m,
         })
+    }
+
+    /// Predicted paths on or off. Only the overlay draws them; a replay
+    /// that renders no frame skips them (three quarters of a prediction's
+    /// cost) and asks [`Self::predictor_with_paths`] when it draws one.
+    pub fn set_paths(&mut self, on: bool) {
+        self.predictor.horizon.path_length_m = if on { self.path_length_m } else { 0.0 };
+    }
+
+    /// The predictor with paths, whatever [`Self::set_paths`] says.
+    pub fn predictor_with_paths(&self) -> Predictor {
+        let mut p = self.predictor.clone();
+        p.horizon.path_length_m = self.path_length_m;
+        p
     }
 
     /// Replaces the configuration, keeping the dead-reckoned pose (SIGHUP).
     pub fn reconfigure(&mut self, config: &Config) -> Result<(), crate::config::ConfigError> {
         self.steering = config.steering_table()?;
+        let paths_on = self.predictor.horizon.path_length_m > 0.0;
         self.predictor = config.predictor();
+        self.path_length_m = config.prediction.path_length_m;
+        self.set_paths(paths_on);
         self.warning = config.warning.clone();
         Ok(())
     }

@@ -13,6 +13,7 @@ pub mod model;
 pub mod pipeline;
 pub mod plots;
 pub mod predict;
+pub mod replay;
 pub mod review;
 pub mod sim;
 pub mod steering;

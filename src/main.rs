@@ -24,6 +24,9 @@ enum Command {
     Predict(cmd::predict::Args),
     /// Simulate drives through the model; reproduce the paper's studies.
     Sim(cmd::sim::Args),
+    /// Replay candump logs through the advisor into a review folder (no
+    /// arguments: the bundled drive).
+    Replay(cmd::replay::Args),
     /// Load a configuration and its DBC and print the resolved CAN decoding
     /// plan; on a problem, name the file, the line and the reason.
     Check(cmd::check::Args),
@@ -41,6 +44,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Predict(args) => cmd::predict::run(&args),
         Command::Sim(args) => cmd::sim::run(&args),
+        Command::Replay(args) => cmd::replay::run(&args),
         Command::Check(args) => cmd::check::run(&args),
     };
     match result {

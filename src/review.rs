@@ -14,12 +14,82 @@ use plotters::style::RGBColor;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// One cycle as the review records it.
-#[derive(Debug, Clone)]
-pub struct ReviewCycle {
-    pub advisory: Advisory,
-    /// Why inputs are invalid, e.g. `hitch_angle: timeout`; empty when all valid.
-    pub invalid: String,
+/// One cycle as the review records it: the advisory and why inputs are
+/// invalid (`hitch_angle: timeout; ...`, empty when all are valid).
+#[derive(Debug, Clone, Copy)]
+pub struct ReviewCycle<'a> {
+    pub advisory: &'a Advisory,
+    pub invalid: &'a str,
+}
+
+/// What the plots need of a cycle: kept for the whole drive, so small.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlotRow {
+    pub time_s: f64,
+    pub rear_axle: (f64, f64),
+    pub trailer_axle: (f64, f64),
+    pub hitch_deg: Option<f64>,
+    pub jackknife_deg: Option<f64>,
+    pub equilibrium_deg: Option<f64>,
+    pub road_wheel_deg: Option<f64>,
+    pub speed_mps: Option<f64>,
+}
+
+impl PlotRow {
+    pub fn of(advisory: &Advisory, hitch_offset_m: f64, trailer_length_m: f64) -> Self {
+        let p = advisory.pose;
+        let e1 = crate::model::heading_unit(p.vehicle_yaw_rad());
+        let e2 = crate::model::heading_unit(p.trailer_yaw_rad());
+        let axle = p.rear_axle() - e1 * hitch_offset_m - e2 * trailer_length_m;
+        let prediction = advisory.prediction.as_ref();
+        Self {
+            time_s: advisory.time_ns as f64 * 1e-9,
+            rear_axle: (p.rear_axle().x, p.rear_axle().y),
+            trailer_axle: (axle.x, axle.y),
+            hitch_deg: advisory.inputs.hitch_angle_rad.map(f64::to_degrees),
+            jackknife_deg: prediction.map(|p| p.jackknife.angle_rad.to_degrees()),
+            equilibrium_deg: prediction
+                .and_then(|p| p.equilibrium_hitch_rad)
+                .map(f64::to_degrees),
+            road_wheel_deg: advisory.road_wheel_rad.map(f64::to_degrees),
+            speed_mps: advisory.speed_mps,
+        }
+    }
+}
+
+/// Collects events as cycles go by.
+#[derive(Debug, Clone, Default)]
+pub struct EventTracker {
+    pub events: Vec<Event>,
+    last_warning: Option<WarningLevel>,
+    last_invalid: Option<String>,
+}
+
+impl EventTracker {
+    pub fn observe(&mut self, time_s: f64, warning: WarningLevel, invalid: &str) {
+        if self.last_warning != Some(warning) {
+            self.events.push(Event {
+                time_s,
+                what: format!(
+                    "warning level {} ({})",
+                    warning.code(),
+                    warning_name(warning)
+                ),
+            });
+            self.last_warning = Some(warning);
+        }
+        if self.last_invalid.as_deref() != Some(invalid) {
+            self.events.push(Event {
+                time_s,
+                what: if invalid.is_empty() {
+                    "all inputs valid".to_owned()
+                } else {
+                    format!("invalid inputs: {invalid}")
+                },
+            });
+            self.last_invalid = Some(invalid.to_owned());
+        }
+    }
 }
 
 /// Something worth a line in the report.
@@ -55,7 +125,8 @@ distance_to_jackknife_m,warning_level,advice,advice_road_wheel_deg,advice_steeri
 rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg\n";
 
 fn opt(value: Option<f64>, digits: usize) -> String {
-    value.map_or_else(String::new, |v| format!("{v:.digits$}"))
+    // `+ 0.0` turns -0.0 into 0.0, so a still rig does not print "-0.000".
+    value.map_or_else(String::new, |v| format!("{:.digits$}", v + 0.0))
 }
 
 fn deg(value: Option<f64>) -> String {
@@ -81,8 +152,8 @@ pub fn warning_name(level: WarningLevel) -> &'static str {
 }
 
 /// One CSV row (with its newline).
-pub fn csv_row(cycle: &ReviewCycle) -> String {
-    let a = &cycle.advisory;
+pub fn csv_row(cycle: &ReviewCycle<'_>) -> String {
+    let a = cycle.advisory;
     let i = &a.inputs;
     let p = a.prediction.as_ref();
     let bit = |b: bool| if b { "1" } else { "0" };
@@ -124,39 +195,6 @@ pub fn csv_row(cycle: &ReviewCycle) -> String {
     row
 }
 
-/// Warning-level and validity changes, in order.
-pub fn events(cycles: &[ReviewCycle]) -> Vec<Event> {
-    let mut events = Vec::new();
-    let mut last_warning = None;
-    let mut last_invalid: Option<&str> = None;
-    for c in cycles {
-        let t = c.advisory.time_ns as f64 * 1e-9;
-        if last_warning != Some(c.advisory.warning) {
-            events.push(Event {
-                time_s: t,
-                what: format!(
-                    "warning level {} ({})",
-                    c.advisory.warning.code(),
-                    warning_name(c.advisory.warning)
-                ),
-            });
-            last_warning = Some(c.advisory.warning);
-        }
-        if last_invalid != Some(c.invalid.as_str()) {
-            events.push(Event {
-                time_s: t,
-                what: if c.invalid.is_empty() {
-                    "all inputs valid".to_owned()
-                } else {
-                    format!("invalid inputs: {}", c.invalid)
-                },
-            });
-            last_invalid = Some(c.invalid.as_str());
-        }
-    }
-    events
-}
-
 const VEHICLE: RGBColor = RGBColor(31, 119, 180);
 const TRAILER: RGBColor = RGBColor(214, 39, 40);
 const TRUTH: RGBColor = RGBColor(120, 120, 120);
@@ -169,43 +207,25 @@ pub struct PlotExtras {
     pub slot: Option<[Point2<f64>; 4]>,
     /// True trailer-axle path (from a simulator's ground truth).
     pub true_trailer_path: Vec<(f64, f64)>,
-    /// Trailer length for the trailer-axle path from the pose.
-    pub hitch_offset_m: f64,
-    pub trailer_length_m: f64,
 }
 
 /// The three paper-style figures (Figs. 11/12 (a), (b), (c)).
 pub fn plots(
     dir: &Path,
-    cycles: &[ReviewCycle],
+    rows: &[PlotRow],
     extras: &PlotExtras,
 ) -> Result<Vec<&'static str>, ReviewError> {
-    let t = |c: &ReviewCycle| c.advisory.time_ns as f64 * 1e-9;
-    let rear: Vec<(f64, f64)> = cycles
-        .iter()
-        .map(|c| (c.advisory.pose.rear_axle().x, c.advisory.pose.rear_axle().y))
-        .collect();
-    let trailer: Vec<(f64, f64)> = cycles
-        .iter()
-        .map(|c| {
-            let p = c.advisory.pose;
-            let e1 = crate::model::heading_unit(p.vehicle_yaw_rad());
-            let e2 = crate::model::heading_unit(p.trailer_yaw_rad());
-            let axle = p.rear_axle() - e1 * extras.hitch_offset_m - e2 * extras.trailer_length_m;
-            (axle.x, axle.y)
-        })
-        .collect();
     let mut series = vec![
         Series {
             label: "vehicle rear axle".into(),
             color: VEHICLE,
-            points: rear,
+            points: rows.iter().map(|r| r.rear_axle).collect(),
             dashed: false,
         },
         Series {
             label: "trailer axle (dead-reckoned)".into(),
             color: TRAILER,
-            points: trailer,
+            points: rows.iter().map(|r| r.trailer_axle).collect(),
             dashed: false,
         },
     ];
@@ -241,35 +261,15 @@ pub fn plots(
         }],
     )?;
 
-    let hitch: Vec<(f64, f64)> = cycles
-        .iter()
-        .filter_map(|c| {
-            c.advisory
-                .inputs
-                .hitch_angle_rad
-                .map(|h| (t(c), h.to_degrees()))
-        })
-        .collect();
-    let jk: Vec<(f64, f64)> = cycles
-        .iter()
-        .filter_map(|c| {
-            c.advisory
-                .prediction
-                .as_ref()
-                .map(|p| (t(c), p.jackknife.angle_rad.to_degrees()))
-        })
-        .collect();
+    let pick = |f: &dyn Fn(&PlotRow) -> Option<f64>| -> Vec<(f64, f64)> {
+        rows.iter()
+            .filter_map(|r| f(r).map(|v| (r.time_s, v)))
+            .collect()
+    };
+    let hitch = pick(&|r| r.hitch_deg);
+    let jk = pick(&|r| r.jackknife_deg);
     let jk_neg: Vec<(f64, f64)> = jk.iter().map(|&(x, y)| (x, -y)).collect();
-    let eq: Vec<(f64, f64)> = cycles
-        .iter()
-        .filter_map(|c| {
-            c.advisory
-                .prediction
-                .as_ref()
-                .and_then(|p| p.equilibrium_hitch_rad)
-                .map(|e| (t(c), e.to_degrees().clamp(-90.0, 90.0)))
-        })
-        .collect();
+    let eq = pick(&|r| r.equilibrium_deg.map(|e| e.clamp(-90.0, 90.0)));
     figure(
         &dir.join("hitch.png"),
         900,
@@ -309,14 +309,8 @@ pub fn plots(
         }],
     )?;
 
-    let steer: Vec<(f64, f64)> = cycles
-        .iter()
-        .filter_map(|c| c.advisory.road_wheel_rad.map(|d| (t(c), d.to_degrees())))
-        .collect();
-    let speed: Vec<(f64, f64)> = cycles
-        .iter()
-        .filter_map(|c| c.advisory.speed_mps.map(|v| (t(c), v)))
-        .collect();
+    let steer = pick(&|r| r.road_wheel_deg);
+    let speed = pick(&|r| r.speed_mps);
     figure(
         &dir.join("inputs.png"),
         900,

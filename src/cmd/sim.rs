@@ -19,6 +19,9 @@ pub struct Args {
     /// of the inputs chosen.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Play the drive onto this SocketCAN interface in real time instead.
+    #[arg(long)]
+    to: Option<String>,
     /// As in the paper: pause every second and ask for speed and steering.
     #[arg(long)]
     interactive: bool,
@@ -65,7 +68,7 @@ pub fn run(args: &Args) -> Result<()> {
         }) => virtual_steer(behind, in_front, out),
         None if args.interactive => interactive(args),
         None => match &args.scenario {
-            Some(path) => drive(path, args.out.as_deref()),
+            Some(path) => drive(path, args.out.as_deref(), args.to.as_deref()),
             None => anyhow::bail!("sim: give a scenario file or `study virtual-steer`"),
         },
     }
@@ -163,12 +166,12 @@ fn virtual_steer(behind: &Path, in_front: &Path, out: &Path) -> Result<()> {
 }
 
 /// The ground-truth CSV of a drive.
-pub fn truth_csv(scenario: &scenario::Scenario, config: &Config) -> String {
+pub fn truth_csv(truth: &[scenario::TruthSample], config: &Config) -> String {
     let geometry = config.geometry();
     let mut csv = String::from(
         "time_s,rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg,hitch_deg,trailer_x_m,trailer_y_m,speed_mps,road_wheel_deg\n",
     );
-    scenario::drive(scenario, config, 0.001, 0.01, |s| {
+    for s in truth {
         let k = geometry.key_points(&s.state);
         csv.push_str(&format!(
             "{:.2},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3}\n",
@@ -183,26 +186,76 @@ pub fn truth_csv(scenario: &scenario::Scenario, config: &Config) -> String {
             s.inputs.speed_mps,
             s.inputs.road_wheel_angle_rad.to_degrees()
         ));
-    });
+    }
     csv
 }
 
-fn drive(path: &Path, out: Option<&Path>) -> Result<()> {
+fn drive(path: &Path, out: Option<&Path>, to: Option<&str>) -> Result<()> {
     let (scenario, config) = scenario::Scenario::load(path)?;
-    let csv = truth_csv(&scenario, &config);
-    match out {
-        Some(out) => {
-            let truth = out.with_extension("truth.csv");
-            std::fs::write(&truth, &csv)
-                .with_context(|| format!("{}: cannot write", truth.display()))?;
-            println!("wrote {}", truth.display());
+    let (truth, frames) = trailer_advisor::sim::simulate(&scenario, &config)?;
+    if let Some(iface) = to {
+        return play(iface, &frames);
+    }
+    let Some(out) = out else {
+        if let Some(last) = truth_csv(&truth, &config).lines().last() {
+            println!("{last}");
         }
-        None => {
-            if let Some(last) = csv.lines().last() {
-                println!("{last}");
+        return Ok(());
+    };
+    let mut log = Vec::with_capacity(frames.len() * 40);
+    for f in &frames {
+        trailer_advisor::candump::write_line(&mut log, f.timestamp_ns, "can0", &f.frame)?;
+    }
+    write_whole(out, &log)?;
+    let truth_path = out.with_extension("truth.csv");
+    write_whole(&truth_path, truth_csv(&truth, &config).as_bytes())?;
+    println!(
+        "wrote {} ({} frames, {:.1} s) and {}",
+        out.display(),
+        frames.len(),
+        scenario.duration_s(),
+        truth_path.display()
+    );
+    Ok(())
+}
+
+/// Writes a file under a temporary name and renames it into place, so a
+/// failure never leaves a truncated file that looks whole.
+fn write_whole(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_extension("partial");
+    std::fs::write(&tmp, bytes).with_context(|| format!("{}: cannot write", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("{}: cannot rename into place", path.display()))?;
+    Ok(())
+}
+
+/// Plays frames onto a SocketCAN interface in real time.
+fn play(iface: &str, frames: &[trailer_advisor::can::TimedFrame]) -> Result<()> {
+    use socketcan::{CanFdSocket, Socket};
+    let socket =
+        CanFdSocket::open(iface).with_context(|| format!("{iface}: cannot open CAN socket"))?;
+    let start = std::time::Instant::now();
+    let first = frames.first().map_or(0, |f| f.timestamp_ns);
+    let mut sent = 0usize;
+    for f in frames {
+        let due = std::time::Duration::from_nanos((f.timestamp_ns - first).max(0) as u64);
+        if let Some(wait) = due.checked_sub(start.elapsed()) {
+            std::thread::sleep(wait);
+        }
+        let any = socketcan::CanAnyFrame::try_from(&f.frame).map_err(|e| anyhow::anyhow!("{e}"))?;
+        match socket.write_frame(&any) {
+            Ok(()) => sent += 1,
+            // A full queue (ENOBUFS) drops the frame as a real bus would; go on.
+            Err(e) if e.raw_os_error() == Some(105) => {}
+            Err(e) => {
+                return Err(e).with_context(|| format!("{iface}: write failed after {sent} frames"));
             }
         }
     }
+    println!(
+        "sent {sent} frames on {iface} in {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
     Ok(())
 }
 

@@ -113,8 +113,16 @@ pub struct Scenario {
     pub faults: Vec<Fault>,
     #[serde(default)]
     pub noise: Noise,
+    /// How fast the road wheels follow a new steering input (a driver turns
+    /// the wheel, the rack does not jump): degrees of road-wheel angle per s.
+    #[serde(default = "default_steer_rate")]
+    pub steer_rate_deg_s: f64,
     #[serde(skip)]
     pub source: PathBuf,
+}
+
+fn default_steer_rate() -> f64 {
+    40.0
 }
 
 /// A scenario problem, naming the file.
@@ -207,6 +215,12 @@ impl Scenario {
                 ));
             }
         }
+        if !(1.0..=1000.0).contains(&self.steer_rate_deg_s) {
+            return Err(format!(
+                "steer_rate_deg_s = {}: expected 1..=1000 deg/s",
+                self.steer_rate_deg_s
+            ));
+        }
         let n = &self.noise;
         for (key, v) in [
             ("noise.steering_wheel_deg", n.steering_wheel_deg),
@@ -281,24 +295,35 @@ pub fn drive(
     let samples = (scenario.duration_s() / sample_dt_s).round() as usize;
     let mut state = scenario.start_state();
     let mut collided = false;
-    let stopped = |inputs: Inputs| Inputs {
-        speed_mps: 0.0,
-        ..inputs
-    };
+    let max_step = scenario.steer_rate_deg_s.to_radians() * dt;
+    // The road-wheel angle actually reached, ramping towards the input.
+    let mut delta = scenario.inputs_at(0.0).road_wheel_angle_rad;
     for i in 0..=samples {
         let t = i as f64 * sample_dt_s;
-        let inputs = scenario.inputs_at(t);
+        let inputs = Inputs {
+            speed_mps: if collided {
+                0.0
+            } else {
+                scenario.inputs_at(t).speed_mps
+            },
+            road_wheel_angle_rad: delta,
+        };
         visit(&TruthSample {
             time_s: t,
             state,
-            inputs: if collided { stopped(inputs) } else { inputs },
+            inputs,
             collided,
         });
         for k in 0..per_sample {
+            let target = scenario.inputs_at(t + k as f64 * dt);
+            delta += (target.road_wheel_angle_rad - delta).clamp(-max_step, max_step);
             if collided {
-                break;
+                continue;
             }
-            let inputs = scenario.inputs_at(t + k as f64 * dt);
+            let inputs = Inputs {
+                speed_mps: target.speed_mps,
+                road_wheel_angle_rad: delta,
+            };
             let next = geometry.rk4_step(&state, inputs, dt);
             if next.hitch_angle_rad().abs() >= geometry.mechanical_hitch_limit_rad {
                 collided = true;
