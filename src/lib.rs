@@ -9,6 +9,7 @@ pub mod advisory;
 pub mod can;
 pub mod candump;
 pub mod config;
+pub mod daemon;
 pub mod model;
 pub mod pipeline;
 pub mod plots;

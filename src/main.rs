@@ -24,6 +24,8 @@ enum Command {
     Predict(cmd::predict::Args),
     /// Simulate drives through the model; reproduce the paper's studies.
     Sim(cmd::sim::Args),
+    /// The daemon: read the CAN bus, publish TRAILER_ADVISORY, draw the overlay.
+    Run(cmd::run::Args),
     /// Replay candump logs through the advisor into a review folder (no
     /// arguments: the bundled drive).
     Replay(cmd::replay::Args),
@@ -40,11 +42,13 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let result = match cli.command {
         Command::Predict(args) => cmd::predict::run(&args),
         Command::Sim(args) => cmd::sim::run(&args),
         Command::Replay(args) => cmd::replay::run(&args),
+        Command::Run(args) => cmd::run::run(&args),
         Command::Check(args) => cmd::check::run(&args),
     };
     match result {

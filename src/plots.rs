@@ -19,6 +19,21 @@ fn err(path: &Path, e: impl std::fmt::Display) -> PlotError {
     }
 }
 
+/// DejaVu Sans, shipped with the project (assets/fonts, its licence beside
+/// it): plots look the same on every machine, and the binary needs no
+/// fontconfig at run time (the head unit has none).
+static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+
+fn register_font() -> Result<(), String> {
+    static REGISTERED: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    REGISTERED
+        .get_or_init(|| {
+            plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, FONT)
+                .map_err(|_| "the bundled font does not load".to_owned())
+        })
+        .clone()
+}
+
 /// One series of a panel.
 #[derive(Debug, Clone)]
 pub struct Series {
@@ -69,6 +84,7 @@ pub fn figure(
     columns: usize,
     panels: &[Panel],
 ) -> Result<(), PlotError> {
+    register_font().map_err(|e| err(path, e))?;
     let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     let rows = panels.len().div_ceil(columns.max(1));

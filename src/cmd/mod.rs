@@ -2,6 +2,7 @@
 pub mod check;
 pub mod predict;
 pub mod replay;
+pub mod run;
 pub mod sim;
 
 use anyhow::{Result, bail};

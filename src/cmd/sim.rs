@@ -248,7 +248,8 @@ fn play(iface: &str, frames: &[trailer_advisor::can::TimedFrame]) -> Result<()> 
             // A full queue (ENOBUFS) drops the frame as a real bus would; go on.
             Err(e) if e.raw_os_error() == Some(105) => {}
             Err(e) => {
-                return Err(e).with_context(|| format!("{iface}: write failed after {sent} frames"));
+                return Err(e)
+                    .with_context(|| format!("{iface}: write failed after {sent} frames"));
             }
         }
     }
