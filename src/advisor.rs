@@ -6,7 +6,7 @@
 //! Inputs arrive already judged (value or `None` when invalid or stale), so
 //! nothing here can use a stale value.
 
-use crate::advisory::{WarningLevel, jackknife_margin_rad, warning_level};
+use crate::advisory::{WarningLevel, jackknife_margin_rad, margin_warning, warning_level};
 use crate::config::{Config, WarningConfig};
 use crate::model::{Inputs, RigState};
 use crate::predict::{Prediction, PredictionInput, Predictor, SteerAdvice};
@@ -198,6 +198,13 @@ impl Advisor {
                 Some(jackknife_margin_rad(p, hitch)),
                 self.advice(p),
             ),
+            // Hitch angle without steering: no prediction, but the margin to
+            // the jackknife angle (a property of the rig) still warns.
+            (None, Some(hitch)) => {
+                let jackknife = self.predictor.geometry.jackknife_limit().angle_rad;
+                let margin = jackknife - hitch.abs();
+                (margin_warning(margin, &self.warning), Some(margin), None)
+            }
             _ => (WarningLevel::Unavailable, None, None),
         };
         Advisory {

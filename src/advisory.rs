@@ -53,3 +53,16 @@ pub fn warning_level(
         WarningLevel::None
     }
 }
+
+/// The warning from the margin alone (no prediction, e.g. the steering
+/// angle is missing).
+pub fn margin_warning(margin_rad: f64, thresholds: &WarningConfig) -> WarningLevel {
+    let margin_deg = margin_rad.to_degrees();
+    if margin_deg <= thresholds.imminent_margin_deg {
+        WarningLevel::JackknifeImminent
+    } else if margin_deg <= thresholds.caution_margin_deg {
+        WarningLevel::Caution
+    } else {
+        WarningLevel::None
+    }
+}

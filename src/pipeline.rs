@@ -73,8 +73,13 @@ impl Output {
             self.heading_change,
             deg(p.map(|p| p.trailer_heading_change_rad)),
         );
-        let _ = e.set(self.hitch, deg(p.and(cycle.inputs.hitch_angle_rad)));
-        let _ = e.set(self.jackknife, deg(p.map(|p| p.jackknife.angle_rad)));
+        let hitch = cycle.inputs.hitch_angle_rad;
+        let _ = e.set(self.hitch, deg(hitch));
+        let jackknife = cycle
+            .jackknife_margin_rad
+            .zip(hitch)
+            .map(|(m, h)| m + h.abs());
+        let _ = e.set(self.jackknife, deg(jackknife));
         let _ = e.set(self.margin, deg(cycle.jackknife_margin_rad));
         let _ = e.set(self.advice, deg(cycle.advice.map(|a| a.steering_wheel_rad)));
         e.set_raw(self.warning, i64::from(cycle.warning.code()));

@@ -28,6 +28,7 @@ pub struct PlotRow {
     pub time_s: f64,
     pub rear_axle: (f64, f64),
     pub trailer_axle: (f64, f64),
+    pub trailer_yaw_deg: f64,
     pub hitch_deg: Option<f64>,
     pub jackknife_deg: Option<f64>,
     pub equilibrium_deg: Option<f64>,
@@ -46,6 +47,7 @@ impl PlotRow {
             time_s: advisory.time_ns as f64 * 1e-9,
             rear_axle: (p.rear_axle().x, p.rear_axle().y),
             trailer_axle: (axle.x, axle.y),
+            trailer_yaw_deg: p.trailer_yaw_rad().to_degrees(),
             hitch_deg: advisory.inputs.hitch_angle_rad.map(f64::to_degrees),
             jackknife_deg: prediction.map(|p| p.jackknife.angle_rad.to_degrees()),
             equilibrium_deg: prediction

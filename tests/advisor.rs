@@ -137,3 +137,17 @@ fn dead_reckoning_follows_closed_forms() {
             && (p.y - radius * (1.0 - heading.cos())).abs() < 1e-6
     );
 }
+
+#[test]
+fn missing_steering_keeps_the_margin_warning_but_no_prediction() {
+    let mut a = advisor("default.toml");
+    let mut i = inputs(Some(40.0), 0.0, -1.0);
+    i.steering_wheel_rad = None;
+    let out = a.cycle(0, i);
+    assert!(out.prediction.is_none());
+    // 47.975 - 40 = 7.975 deg: inside the 15 deg caution margin.
+    assert_eq!(out.warning, WarningLevel::Caution);
+    assert!((out.jackknife_margin_rad.unwrap_or(0.0) / DEG - 7.9754).abs() < 1e-3);
+    assert!(out.advice.is_none());
+    assert_eq!(out.inputs.valid_bits() & valid_bits::STEERING, 0);
+}

@@ -334,16 +334,26 @@ fn replay_one(
 /// trailer heading, at the cycle times (truth at 10 ms, nearest sample).
 fn compare_with_truth(truth: &[[f64; 5]], rows: &[PlotRow]) -> serde_json::Value {
     let mut max_hitch: f64 = 0.0;
+    let mut max_heading: f64 = 0.0;
+    let mut max_position: f64 = 0.0;
     let mut compared = 0usize;
     for r in rows {
-        let Some(h) = r.hitch_deg else { continue };
         let index = ((r.time_s / 0.01).round() as usize).min(truth.len().saturating_sub(1));
-        if let Some(t) = truth.get(index) {
+        let Some(t) = truth.get(index) else { continue };
+        compared += 1;
+        if let Some(h) = r.hitch_deg {
             max_hitch = max_hitch.max((h - t[1]).abs());
-            compared += 1;
         }
+        max_heading = max_heading.max((r.trailer_yaw_deg - t[2]).abs());
+        max_position = max_position.max((r.trailer_axle.0 - t[3]).hypot(r.trailer_axle.1 - t[4]));
     }
-    serde_json::json!({ "cycles_compared": compared, "max_hitch_error_deg": max_hitch })
+    let round = |v: f64| (v * 1e4).round() / 1e4;
+    serde_json::json!({
+        "cycles_compared": compared,
+        "max_hitch_error_deg": round(max_hitch),
+        "max_trailer_heading_error_deg": round(max_heading),
+        "max_trailer_axle_error_m": round(max_position),
+    })
 }
 
 fn summary_json(
