@@ -93,6 +93,16 @@ pub struct Advisory {
     pub pose: RigState,
 }
 
+impl Advisory {
+    /// The jackknife angle, whenever the hitch angle is valid (it needs no
+    /// steering: it is a property of the rig).
+    pub fn jackknife_angle_rad(&self) -> Option<f64> {
+        self.jackknife_margin_rad
+            .zip(self.inputs.hitch_angle_rad)
+            .map(|(margin, hitch)| margin + hitch.abs())
+    }
+}
+
 /// The advice published on the bus and drawn as the steering hint.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct SteeringAdviceOut {

@@ -49,7 +49,7 @@ impl PlotRow {
             trailer_axle: (axle.x, axle.y),
             trailer_yaw_deg: p.trailer_yaw_rad().to_degrees(),
             hitch_deg: advisory.inputs.hitch_angle_rad.map(f64::to_degrees),
-            jackknife_deg: prediction.map(|p| p.jackknife.angle_rad.to_degrees()),
+            jackknife_deg: advisory.jackknife_angle_rad().map(f64::to_degrees),
             equilibrium_deg: prediction
                 .and_then(|p| p.equilibrium_hitch_rad)
                 .map(f64::to_degrees),
@@ -178,7 +178,7 @@ pub fn csv_row(cycle: &ReviewCycle<'_>) -> String {
         deg(p.map(|p| p.trailer_heading_change_rad)),
         deg(p.map(|p| p.hitch_after_rad)),
         deg(p.and_then(|p| p.equilibrium_hitch_rad)),
-        deg(p.map(|p| p.jackknife.angle_rad)),
+        deg(a.jackknife_angle_rad()),
         deg(a.jackknife_margin_rad),
         opt(p.and_then(|p| p.distance_to_jackknife_m), 3),
         a.warning.code(),

@@ -391,14 +391,14 @@ impl Decoder {
             return IngestOutcome::Ignored(IgnoreReason::Remote);
         }
         let now = timed.timestamp_ns;
-        state.last_frame_ns = Some(now);
+        let previous_frame_ns = state.last_frame_ns.replace(now);
         if let Err(reason) = check_frame(
             plan,
             state,
             &timed.frame.data,
             frame.is_fd(),
             frame.len,
-            now,
+            (now, previous_frame_ns),
             self.plan.max_bad_counters,
         ) {
             let counters = &mut state.counters;
@@ -530,7 +530,7 @@ fn check_frame(
     data: &[u8; 64],
     fd: bool,
     len: u8,
-    now: i64,
+    (now, previous_frame_ns): (i64, Option<i64>),
     max_bad_counters: u8,
 ) -> Result<(), InvalidReason> {
     if fd && !plan.fd {
@@ -551,8 +551,11 @@ fn check_frame(
     }
     if let Some(counter) = &plan.counter {
         let received = counter.layout.extract(data) as u8;
-        // Resynchronise on the first frame and after a timeout.
-        let previous = if stale(state.last_accept_ns, now, plan.timeout_ns) {
+        // Resynchronise on the first frame and after the sender fell silent
+        // for a timeout. Not after a timeout of *accepted* frames: a sender
+        // whose counter keeps jumping would then get a frame accepted every
+        // timeout period.
+        let previous = if stale(previous_frame_ns, now, plan.timeout_ns) {
             None
         } else {
             state.last_counter
