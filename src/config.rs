@@ -147,6 +147,9 @@ pub struct Config {
     pub prediction: PredictionConfig,
     #[serde(default)]
     pub warning: WarningConfig,
+    /// The overlay's panel, pixel format, frame rate and PNG dumps.
+    #[serde(default)]
+    pub display: crate::overlay::DisplayConfig,
     /// Where the file came from, for error messages.
     #[serde(skip)]
     pub source: PathBuf,
@@ -339,6 +342,7 @@ impl Config {
             0.0..=100.0,
             "m",
         )?;
+        self.display.validate(&self.source)?;
         Ok(())
     }
 

@@ -7,5 +7,6 @@
 pub mod advisory;
 pub mod config;
 pub mod model;
+pub mod overlay;
 pub mod predict;
 pub mod steering;

@@ -22,6 +22,9 @@ enum Command {
     /// Ask the model about one instant: expected trailer heading, jackknife
     /// limits, steering advice.
     Predict(cmd::predict::Args),
+    /// Draw one overlay frame from a given state: PNG, raw framebuffer bytes,
+    /// or straight onto a framebuffer device.
+    Render(cmd::render::Args),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +38,7 @@ fn main() -> ExitCode {
         .init();
     let result = match cli.command {
         Command::Predict(args) => cmd::predict::run(&args),
+        Command::Render(args) => cmd::render::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

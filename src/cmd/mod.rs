@@ -1,5 +1,6 @@
 //! One module per subcommand.
 pub mod predict;
+pub mod render;
 
 use anyhow::{Result, bail};
 

@@ -1,0 +1,171 @@
+//! `trailer-advisor render`: one overlay frame from a given state, as a PNG
+//! (`--out`), as the raw bytes the framebuffer would hold (`--raw`), or
+//! drawn on a framebuffer device (`--fb`). For reviews, the golden tests and
+//! the framebuffer test in the VM.
+
+use super::check_arg;
+use anyhow::{Context, Result, bail};
+use embedded_graphics::Drawable;
+use std::path::PathBuf;
+use trailer_advisor::config::Config;
+use trailer_advisor::overlay::display::{MAX_SIDE_PX, MIN_SHORT_SIDE_PX};
+use trailer_advisor::overlay::fbdev::FbSink;
+use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation, Scene, png};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Vehicle configuration (TOML); its [display] section gives the
+    /// defaults for size, rotation and pixel format.
+    #[arg(long, default_value = "firmware-config/default.toml")]
+    config: PathBuf,
+    /// Hitch angle phi = vehicle yaw - trailer yaw, degrees, left positive.
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        required_unless_present = "hitch_lost"
+    )]
+    hitch_deg: Option<f64>,
+    /// Draw the state without a valid hitch angle (sensor lost): no trailer,
+    /// no prediction, "HITCH SENSOR LOST" in the status line.
+    #[arg(long, conflicts_with = "hitch_deg")]
+    hitch_lost: bool,
+    /// Front road-wheel angle, degrees, left positive (as in `predict`).
+    #[arg(long, allow_negative_numbers = true)]
+    steer_deg: f64,
+    /// Signed rear-axle speed, m/s (negative = reversing).
+    #[arg(long, default_value_t = -1.0, allow_negative_numbers = true)]
+    speed: f64,
+    /// A status-line message (repeatable), e.g. "CRC ERRORS: STEERING".
+    #[arg(long = "status", value_name = "TEXT")]
+    status: Vec<String>,
+    /// Pixel format (rgb565, bgr565, xrgb8888, xbgr8888, rgb888, bgr888).
+    #[arg(long)]
+    pixel_format: Option<PixelFormat>,
+    /// Physical width, pixels.
+    #[arg(long)]
+    width: Option<u32>,
+    /// Physical height, pixels.
+    #[arg(long)]
+    height: Option<u32>,
+    /// Clockwise rotation on the panel: 0, 90, 180, 270.
+    #[arg(long)]
+    rotation: Option<u32>,
+    /// Write the frame as PNG (8-bit RGB, physical orientation).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Write the raw framebuffer bytes, as the device would hold them.
+    #[arg(long)]
+    raw: Option<PathBuf>,
+    /// Draw the frame on this framebuffer device (e.g. /dev/fb0), setting
+    /// its mode if it differs and [display] set_mode allows. --raw and --out
+    /// then hold the frame as presented, in the device's format.
+    #[arg(long)]
+    fb: Option<PathBuf>,
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    if args.out.is_none() && args.raw.is_none() && args.fb.is_none() {
+        bail!("nothing to write: give --out FILE.png, --raw FILE or --fb DEVICE");
+    }
+    let config = Config::load(&args.config)?;
+    let mut display = config.display.clone();
+    if let Some(format) = args.pixel_format {
+        display.pixel_format = format;
+    }
+    let side = |flag: &str, v: u32| {
+        check_arg(
+            flag,
+            f64::from(v),
+            f64::from(MIN_SHORT_SIDE_PX),
+            f64::from(MAX_SIDE_PX),
+            "pixels",
+        )
+        .map(|_| v)
+    };
+    if let Some(w) = args.width {
+        display.width = side("--width", w)?;
+    }
+    if let Some(h) = args.height {
+        display.height = side("--height", h)?;
+    }
+    if let Some(r) = args.rotation {
+        if Rotation::from_degrees(r).is_none() {
+            bail!("--rotation {r}: expected 0, 90, 180 or 270");
+        }
+        display.rotation_deg = r;
+    }
+    if let Some(device) = &args.fb {
+        display.device = device.clone();
+    }
+    display
+        .validate(&args.config)
+        .context("--width / --height / --rotation give an invalid display")?;
+
+    let lock = config.vehicle.max_road_wheel_angle_deg;
+    let limit = config.trailer.mechanical_hitch_limit_deg;
+    let vmax = config.prediction.max_speed_mps;
+    let steer = check_arg(
+        "--steer-deg",
+        args.steer_deg,
+        -lock,
+        lock,
+        "deg (vehicle.max_road_wheel_angle_deg)",
+    )?;
+    let speed = check_arg(
+        "--speed",
+        args.speed,
+        -vmax,
+        vmax,
+        "m/s (prediction.max_speed_mps)",
+    )?;
+    let mut scene = match args.hitch_deg {
+        Some(hitch) => {
+            let hitch = check_arg(
+                "--hitch-deg",
+                hitch,
+                -limit,
+                limit,
+                "deg (trailer.mechanical_hitch_limit_deg)",
+            )?;
+            Scene::from_state(&config, hitch, steer, speed)?
+        }
+        None => {
+            let mut scene = Scene::without_hitch(&config, steer, speed)?;
+            scene.status.push("HITCH SENSOR LOST".into());
+            scene
+        }
+    };
+    scene.status.extend(args.status.iter().cloned());
+
+    let sink = args
+        .fb
+        .as_ref()
+        .map(|_| FbSink::open(&display))
+        .transpose()?;
+    let mut frame = match &sink {
+        Some(sink) => sink.framebuffer()?,
+        None => Framebuffer::new(
+            display.width,
+            display.height,
+            display.pixel_format,
+            display.rotation(),
+        )?,
+    };
+    let Ok(()) = Overlay::new(&scene).draw(&mut frame);
+    if let Some(sink) = &sink {
+        sink.present(&frame)?;
+        eprintln!(
+            "drew on {}: {} ({})",
+            sink.device().display(),
+            sink.mode(),
+            sink.pixel_format()
+        );
+    }
+    if let Some(raw) = &args.raw {
+        png::write_atomically(raw, frame.bytes())?;
+    }
+    if let Some(out) = &args.out {
+        png::save(&frame, out)?;
+    }
+    Ok(())
+}

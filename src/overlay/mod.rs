@@ -1,0 +1,117 @@
+//! The overlay: what the driver sees, drawn with embedded-graphics.
+//!
+//! *What* to draw is a [`Scene`] (plain data, filled from CAN by the daemon
+//! or from a given state by `render`) and the [`Overlay`] `Drawable` that
+//! paints it: the top view on the left ([`topview`]), the hitch-angle view on
+//! the right ([`hitchview`]) and the status line ([`widgets::StatusLine`]).
+//! *Where* the pixels go is any `DrawTarget<Color = Rgb888>`: the in-memory
+//! [`Framebuffer`] that holds the device's bytes, which [`fbdev::FbSink`]
+//! writes to `/dev/fb0` and [`png`] encodes for dumps, or a `MockDisplay` in
+//! the tests.
+//!
+//! ```
+//! use embedded_graphics::prelude::*;
+//! use trailer_advisor::config::Config;
+//! use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation, Scene};
+//!
+//! let config = Config::load("firmware-config/default.toml".as_ref())?;
+//! let scene = Scene::from_state(&config, 20.0, 5.0, -1.0)?;
+//! let mut frame = Framebuffer::new(800, 480, PixelFormat::Rgb565, Rotation::Deg0)?;
+//! Overlay::new(&scene).draw(&mut frame)?;
+//! assert_eq!(frame.bytes().len(), 800 * 480 * 2);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+pub mod display;
+pub mod dump;
+pub mod fbdev;
+pub mod framebuffer;
+pub mod hitchview;
+pub mod layout;
+pub mod palette;
+pub mod pixel;
+pub mod png;
+pub mod scene;
+pub mod topview;
+pub mod widgets;
+
+pub use display::DisplayConfig;
+pub use framebuffer::{Framebuffer, FramebufferError, Rotation};
+pub use layout::{Layout, TopViewCamera};
+pub use pixel::PixelFormat;
+pub use scene::{Direction, JackknifeZones, Readouts, RigOutline, RigPose, Scene, SteeringHint};
+
+use embedded_graphics::pixelcolor::Rgb888;
+use embedded_graphics::prelude::*;
+use hitchview::HitchView;
+use topview::TopView;
+use widgets::{StatusLine, StatusStyle};
+
+/// One frame of the advisory: a [`Scene`] laid out for the target's size.
+///
+/// Stateless: the top view's camera is fitted to the scene unless one is
+/// given with [`Overlay::with_camera`] (the daemon keeps one across frames
+/// and calls [`TopViewCamera::follow`], so the view does not jump).
+#[derive(Debug, Clone, Copy)]
+pub struct Overlay<'a> {
+    pub scene: &'a Scene,
+    pub camera: Option<TopViewCamera>,
+}
+
+impl<'a> Overlay<'a> {
+    pub fn new(scene: &'a Scene) -> Self {
+        Self {
+            scene,
+            camera: None,
+        }
+    }
+
+    pub fn with_camera(scene: &'a Scene, camera: TopViewCamera) -> Self {
+        Self {
+            scene,
+            camera: Some(camera),
+        }
+    }
+}
+
+impl Drawable for Overlay<'_> {
+    type Color = Rgb888;
+    type Output = ();
+
+    fn draw<D>(&self, target: &mut D) -> Result<(), D::Error>
+    where
+        D: DrawTarget<Color = Rgb888>,
+    {
+        let layout = Layout::for_size(target.bounding_box().size);
+        target.clear(palette::BACKGROUND)?;
+        let camera = self
+            .camera
+            .unwrap_or_else(|| TopViewCamera::fit(self.scene, &layout.top_view));
+        TopView {
+            scene: self.scene,
+            panel: layout.top_view,
+            camera,
+            fonts: layout.fonts,
+        }
+        .draw(target)?;
+        HitchView {
+            scene: self.scene,
+            panel: layout.hitch_view,
+            fonts: layout.fonts,
+        }
+        .draw(target)?;
+        let font = layout.fonts.value;
+        let block_width = widgets::text_width("NO ADVICE", font) + 28;
+        StatusLine {
+            area: layout.status_line,
+            block_width,
+            level: widgets::level_text(self.scene.warning),
+            messages: &self.scene.status,
+            quiet_text: &self.scene.rig_name,
+            font,
+            small_font: Some(layout.fonts.small),
+            style: StatusStyle::for_level(self.scene.warning),
+        }
+        .draw(target)
+    }
+}

@@ -1,0 +1,321 @@
+//! What one overlay frame shows, as plain data: the rig's outlines from the
+//! configuration, its pose in the local world frame, the prediction, the
+//! trail, the parking slot, the readouts, the warning and the status
+//! messages. The daemon and the replay fill a [`Scene`] from decoded CAN
+//! signals; `render` and the golden tests build one from a given state with
+//! [`Scene::from_state`]. Nothing here knows about CAN or pixels.
+//!
+//! Every input is an `Option`: what is not valid is `None`, and the overlay
+//! draws nothing for it rather than a stale or made-up value.
+
+use crate::advisory::{WarningLevel, warning_level};
+use crate::config::{Config, ConfigError, HitchType};
+use crate::model::{Geometry, JackknifeLimit, RigState};
+use crate::predict::{Prediction, PredictionInput, SteerAdvice};
+use crate::steering::SteeringTable;
+use nalgebra::Point2;
+use std::f64::consts::FRAC_PI_2;
+
+/// The rig's dimensions for drawing, from the configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigOutline {
+    pub geometry: Geometry,
+    pub hitch_type: HitchType,
+    /// Front axle to front bumper.
+    pub front_overhang_m: f64,
+    /// Rear axle to rear bumper.
+    pub rear_overhang_m: f64,
+    pub vehicle_width_m: f64,
+    pub vehicle_track_m: f64,
+    /// Hitch to the trailer body's front face, along the trailer axis
+    /// (negative: the body reaches ahead of the kingpin).
+    pub trailer_body_front_m: f64,
+    pub trailer_body_rear_m: f64,
+    pub trailer_width_m: f64,
+    pub trailer_track_m: f64,
+    /// Length of the predicted paths (`prediction.path_length_m`), so the
+    /// top view's scale does not change when the prediction comes and goes.
+    pub predicted_path_m: f64,
+}
+
+impl RigOutline {
+    pub fn from_config(config: &Config) -> Self {
+        let v = &config.vehicle;
+        let t = &config.trailer;
+        Self {
+            geometry: config.geometry(),
+            hitch_type: t.hitch_type,
+            front_overhang_m: v.front_overhang_m,
+            rear_overhang_m: v.rear_overhang_m,
+            vehicle_width_m: v.width_m,
+            vehicle_track_m: v.track_m,
+            trailer_body_front_m: t.body_front_m,
+            trailer_body_rear_m: t.body_rear_m,
+            trailer_width_m: t.width_m,
+            trailer_track_m: t.track_m,
+            predicted_path_m: config.prediction.path_length_m,
+        }
+    }
+
+    /// The longest straight extent of the rig, front bumper to trailer rear,
+    /// plus the predicted path: what the top view's scale must fit.
+    pub fn drawn_length_m(&self) -> f64 {
+        let g = &self.geometry;
+        let vehicle = self.front_overhang_m + g.wheelbase_m + self.rear_overhang_m;
+        // Front bumper to the trailer's rear face, straight.
+        let rig = self.front_overhang_m
+            + g.wheelbase_m
+            + g.hitch_offset_m
+            + self.trailer_body_rear_m.max(g.trailer_length_m);
+        vehicle.max(rig) + self.predicted_path_m
+    }
+}
+
+/// Where the rig is in the local world frame (origin where the drive
+/// started, x/y in metres, yaw counter-clockwise from +x).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigPose {
+    pub rear_axle: Point2<f64>,
+    pub vehicle_yaw_rad: f64,
+    /// `None` while the hitch angle is unknown: the trailer is not drawn.
+    pub trailer_yaw_rad: Option<f64>,
+}
+
+impl RigPose {
+    /// The pose `render` uses: rear axle at the origin, vehicle pointing up
+    /// the screen.
+    pub fn upright(hitch_angle_rad: Option<f64>) -> Self {
+        Self {
+            rear_axle: Point2::origin(),
+            vehicle_yaw_rad: FRAC_PI_2,
+            trailer_yaw_rad: hitch_angle_rad.map(|phi| FRAC_PI_2 - phi),
+        }
+    }
+
+    pub fn rig_state(&self) -> Option<RigState> {
+        self.trailer_yaw_rad
+            .map(|t| RigState::new(self.rear_axle, self.vehicle_yaw_rad, t))
+    }
+}
+
+/// Which way the rig moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    Forward,
+    Reverse,
+    Stopped,
+}
+
+impl Direction {
+    /// From a signed speed, with `standstill_mps` as the dead band.
+    pub fn from_speed(speed_mps: f64, standstill_mps: f64) -> Self {
+        if speed_mps.abs() < standstill_mps {
+            Self::Stopped
+        } else if speed_mps > 0.0 {
+            Self::Forward
+        } else {
+            Self::Reverse
+        }
+    }
+}
+
+/// The numbers shown in the hitch view; `None` = not valid, shown as "--".
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Readouts {
+    /// Left positive (vehicle yaw minus trailer yaw).
+    pub hitch_angle_deg: Option<f64>,
+    /// Steering-wheel angle, left positive.
+    pub steering_wheel_deg: Option<f64>,
+    /// Front road-wheel angle, left positive.
+    pub road_wheel_deg: Option<f64>,
+    /// Speed magnitude; the direction says which way.
+    pub speed_mps: Option<f64>,
+    pub direction: Option<Direction>,
+}
+
+/// The steering hint in steering-wheel degrees (what the driver turns).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SteeringHint {
+    /// Steering-wheel angle now, left positive.
+    pub current_wheel_deg: f64,
+    /// Steering-wheel angle that backs the trailer straight (virtual steer
+    /// angle zero); `None` with the hitch on the axle, where steering cannot
+    /// set it.
+    pub straight_back_wheel_deg: Option<f64>,
+    /// The exact answer lies beyond the lock: full lock is shown.
+    pub straight_back_at_lock: bool,
+    /// Steering-wheel angle that holds the current hitch angle.
+    pub hold_wheel_deg: Option<f64>,
+    pub hold_at_lock: bool,
+    /// The hitch angle is at or beyond the jackknife angle: only pulling
+    /// forward straightens the rig.
+    pub pull_forward: bool,
+}
+
+impl SteeringHint {
+    /// The prediction's road-wheel advice, converted with the steering table.
+    pub fn from_prediction(
+        prediction: &Prediction,
+        table: &SteeringTable,
+        road_wheel_rad: f64,
+        hitch_angle_rad: f64,
+    ) -> Self {
+        let wheel = |a: &SteerAdvice| {
+            a.road_wheel_angle_rad()
+                .map(|r| table.steering_wheel_from_road_wheel(r).to_degrees())
+        };
+        Self {
+            current_wheel_deg: table
+                .steering_wheel_from_road_wheel(road_wheel_rad)
+                .to_degrees(),
+            straight_back_wheel_deg: wheel(&prediction.straight_back_steer),
+            straight_back_at_lock: prediction.straight_back_steer.clamped() == Some(true),
+            hold_wheel_deg: wheel(&prediction.hold_steer),
+            hold_at_lock: prediction.hold_steer.clamped() == Some(true),
+            pull_forward: hitch_angle_rad.abs() >= prediction.jackknife.angle_rad,
+        }
+    }
+}
+
+/// The hitch-angle zones: green inside `jackknife - caution`, yellow to
+/// `jackknife - imminent`, red beyond (the same thresholds as
+/// [`warning_level`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JackknifeZones {
+    pub jackknife: JackknifeLimit,
+    pub caution_margin_deg: f64,
+    pub imminent_margin_deg: f64,
+    /// Cab/trailer contact: the zones end here.
+    pub mechanical_limit_deg: f64,
+}
+
+impl JackknifeZones {
+    pub fn from_config(config: &Config) -> Self {
+        Self {
+            jackknife: config.geometry().jackknife_limit(),
+            caution_margin_deg: config.warning.caution_margin_deg,
+            imminent_margin_deg: config.warning.imminent_margin_deg,
+            mechanical_limit_deg: config.trailer.mechanical_hitch_limit_deg,
+        }
+    }
+
+    pub fn jackknife_deg(&self) -> f64 {
+        self.jackknife.angle_rad.to_degrees()
+    }
+
+    /// Where yellow begins, degrees either side.
+    pub fn caution_from_deg(&self) -> f64 {
+        (self.jackknife_deg() - self.caution_margin_deg).max(0.0)
+    }
+
+    /// Where red begins.
+    pub fn imminent_from_deg(&self) -> f64 {
+        (self.jackknife_deg() - self.imminent_margin_deg).max(0.0)
+    }
+}
+
+/// Everything one frame shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    /// Shown in the status line when there is nothing to report: the
+    /// trailer's name, so a wrong trailer configuration is noticed.
+    pub rig_name: String,
+    pub rig: RigOutline,
+    pub zones: JackknifeZones,
+    /// `None` without dead reckoning: the rig is drawn upright and world
+    /// items (trail, slot) are left out.
+    pub pose: Option<RigPose>,
+    /// `None` without a valid hitch angle: no prediction is drawn.
+    pub prediction: Option<Prediction>,
+    /// Recent trailer-axle positions in the world frame, oldest first; drawn
+    /// fading with age.
+    pub trail: Vec<Point2<f64>>,
+    /// Parking slot corners in the world frame, in order round the slot.
+    pub parking_slot: Option<[Point2<f64>; 4]>,
+    pub readouts: Readouts,
+    pub warning: WarningLevel,
+    pub steering_hint: Option<SteeringHint>,
+    /// Short upper-case messages naming what is missing or invalid, e.g.
+    /// "HITCH SENSOR LOST", most important first.
+    pub status: Vec<String>,
+}
+
+impl Scene {
+    /// A scene with nothing valid: outlines and zones only, warning
+    /// unavailable. The daemon fills in what its inputs give.
+    pub fn new(config: &Config) -> Self {
+        Self {
+            rig_name: config.trailer.name.clone(),
+            rig: RigOutline::from_config(config),
+            zones: JackknifeZones::from_config(config),
+            pose: None,
+            prediction: None,
+            trail: Vec::new(),
+            parking_slot: None,
+            readouts: Readouts::default(),
+            warning: WarningLevel::Unavailable,
+            steering_hint: None,
+            status: Vec::new(),
+        }
+    }
+
+    /// The scene for one given state, as `render` draws it: the predictor
+    /// run at this hitch angle, road-wheel angle and signed speed, the rig
+    /// upright at the origin, every readout valid.
+    pub fn from_state(
+        config: &Config,
+        hitch_deg: f64,
+        road_wheel_deg: f64,
+        speed_mps: f64,
+    ) -> Result<Self, ConfigError> {
+        let mut scene = Self::without_hitch(config, road_wheel_deg, speed_mps)?;
+        let table = config.steering_table()?;
+        let phi = hitch_deg.to_radians();
+        let delta = road_wheel_deg.to_radians();
+        let prediction = config.predictor().predict(&PredictionInput {
+            hitch_angle_rad: phi,
+            road_wheel_angle_rad: delta,
+            speed_mps,
+            requested_virtual_steer_rad: None,
+        });
+        scene.pose = Some(RigPose::upright(Some(phi)));
+        scene.readouts.hitch_angle_deg = Some(hitch_deg);
+        scene.warning = warning_level(&prediction, phi, speed_mps, &config.warning);
+        scene.steering_hint = Some(SteeringHint::from_prediction(
+            &prediction,
+            &table,
+            delta,
+            phi,
+        ));
+        scene.prediction = Some(prediction);
+        Ok(scene)
+    }
+
+    /// The state without a valid hitch angle: steering and speed shown, no
+    /// trailer, no prediction, warning unavailable. The caller adds the
+    /// status message that says why.
+    pub fn without_hitch(
+        config: &Config,
+        road_wheel_deg: f64,
+        speed_mps: f64,
+    ) -> Result<Self, ConfigError> {
+        let table = config.steering_table()?;
+        let mut scene = Self::new(config);
+        scene.pose = Some(RigPose::upright(None));
+        scene.readouts = Readouts {
+            hitch_angle_deg: None,
+            steering_wheel_deg: Some(
+                table
+                    .steering_wheel_from_road_wheel(road_wheel_deg.to_radians())
+                    .to_degrees(),
+            ),
+            road_wheel_deg: Some(road_wheel_deg),
+            speed_mps: Some(speed_mps.abs()),
+            direction: Some(Direction::from_speed(
+                speed_mps,
+                config.prediction.standstill_speed_mps,
+            )),
+        };
+        Ok(scene)
+    }
+}

@@ -1,0 +1,357 @@
+//! The left panel: the rig seen from above in the local world frame, with
+//! the paper's predicted trailer heading line, the predicted wheel tracks
+//! and trailer path, the swept envelope of the trailer corners, the fading
+//! trail, the parking slot and a scale bar.
+//!
+//! The prediction comes in the rig frame of its instant (rear axle at the
+//! origin, vehicle along +x) and is placed with the scene's pose.
+
+use super::layout::{
+    Fonts, TopViewCamera, drawn_pose, heading_line, rig_to_world, trailer_corners, vehicle_corners,
+};
+use super::palette;
+use super::scene::{RigPose, Scene};
+use super::widgets::{self, Px, ScaleBar};
+use crate::advisory::WarningLevel;
+use crate::model::heading_unit;
+use embedded_graphics::pixelcolor::Rgb888;
+use embedded_graphics::prelude::*;
+use embedded_graphics::primitives::Rectangle;
+use embedded_graphics::text::Alignment;
+use nalgebra::{Point2, Rotation2, Vector2};
+
+/// The top view of one scene in `panel`.
+#[derive(Debug, Clone, Copy)]
+pub struct TopView<'a> {
+    pub scene: &'a Scene,
+    pub panel: Rectangle,
+    pub camera: TopViewCamera,
+    pub fonts: Fonts,
+}
+
+/// Distance between the trailer body outlines of the swept envelope: close
+/// enough that consecutive boxes overlap for any real trailer.
+const ENVELOPE_STEP_M: f64 = 0.4;
+
+impl TopView<'_> {
+    fn px(&self, world: Point2<f64>) -> Px {
+        self.camera.to_screen(world, &self.panel)
+    }
+
+    fn rig_px(&self, pose: &RigPose, rig: Point2<f64>) -> Px {
+        self.px(rig_to_world(pose, rig))
+    }
+
+    fn grid<D: DrawTarget<Color = Rgb888>>(
+        &self,
+        target: &mut D,
+        step_m: f64,
+    ) -> Result<(), D::Error> {
+        // World-fixed lines, so the ground visibly moves under a moving rig.
+        let s = self.camera.px_per_m;
+        let half_w = f64::from(self.panel.size.width) / 2.0 / s;
+        let half_h = f64::from(self.panel.size.height) / 2.0 / s;
+        let c = self.camera.centre;
+        let mut x = ((c.x - half_w) / step_m).floor() * step_m;
+        while x <= c.x + half_w {
+            let a = self.px(Point2::new(x, c.y - half_h));
+            let b = self.px(Point2::new(x, c.y + half_h));
+            widgets::segment(target, a, b, palette::GRID, 1)?;
+            x += step_m;
+        }
+        let mut y = ((c.y - half_h) / step_m).floor() * step_m;
+        while y <= c.y + half_h {
+            let a = self.px(Point2::new(c.x - half_w, y));
+            let b = self.px(Point2::new(c.x + half_w, y));
+            widgets::segment(target, a, b, palette::GRID, 1)?;
+            y += step_m;
+        }
+        Ok(())
+    }
+
+    fn slot_and_trail<D: DrawTarget<Color = Rgb888>>(
+        &self,
+        target: &mut D,
+    ) -> Result<(), D::Error> {
+        if let Some(slot) = &self.scene.parking_slot {
+            for (i, &a) in slot.iter().enumerate() {
+                let b = slot[(i + 1) % slot.len()];
+                widgets::dashed(target, self.px(a), self.px(b), palette::SLOT, 2, 10.0, 6.0)?;
+            }
+        }
+        let trail = &self.scene.trail;
+        let n = trail.len();
+        for (i, pair) in trail.windows(2).enumerate() {
+            // Oldest first: the newest segment is full colour.
+            let age = 1.0 - (i + 1) as f64 / (n.max(2) - 1) as f64;
+            let color = palette::mix(palette::TRAIL, palette::PANEL, 0.85 * age);
+            widgets::segment(target, self.px(pair[0]), self.px(pair[1]), color, 2)?;
+        }
+        Ok(())
+    }
+
+    fn path_px(&self, pose: &RigPose, path: &[Point2<f64>]) -> Vec<Px> {
+        path.iter().map(|&q| self.rig_px(pose, q)).collect()
+    }
+
+    fn envelope<D: DrawTarget<Color = Rgb888>>(
+        &self,
+        target: &mut D,
+        pose: &RigPose,
+    ) -> Result<(), D::Error> {
+        let Some(p) = &self.scene.prediction else {
+            return Ok(());
+        };
+        let corners = &p.paths.trailer_corners;
+        // Swept envelope: trailer boxes along the path, filled, then the
+        // corner traces as its edges.
+        let samples = corners[0].len();
+        if samples > 1 {
+            let path_len: f64 = p
+                .paths
+                .trailer_axle
+                .windows(2)
+                .map(|w| (w[1] - w[0]).norm())
+                .sum();
+            let per_step = (path_len / (samples - 1) as f64).max(1e-6);
+            let every = ((ENVELOPE_STEP_M / per_step).floor() as usize).max(1);
+            let mut indices: Vec<usize> = (0..samples).step_by(every).collect();
+            if indices.last() != Some(&(samples - 1)) {
+                indices.push(samples - 1);
+            }
+            for i in indices {
+                // Corner order front-left, front-right, rear-left, rear-right:
+                // round the box it is 0, 1, 3, 2.
+                let quad = [corners[0][i], corners[1][i], corners[3][i], corners[2][i]]
+                    .map(|q| self.rig_px(pose, q));
+                widgets::fill_polygon(target, &quad, palette::ENVELOPE_FILL)?;
+            }
+            for trace in corners {
+                widgets::path(target, &self.path_px(pose, trace), palette::ENVELOPE_EDGE, 1)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn predicted_lines<D: DrawTarget<Color = Rgb888>>(
+        &self,
+        target: &mut D,
+        pose: &RigPose,
+        trailer_yaw: f64,
+    ) -> Result<(), D::Error> {
+        let Some(p) = &self.scene.prediction else {
+            return Ok(());
+        };
+        let to_px = |path: &[Point2<f64>]| self.path_px(pose, path);
+        widgets::path(
+            target,
+            &to_px(&p.paths.left_rear_wheel),
+            palette::WHEEL_TRACK,
+            3,
+        )?;
+        widgets::path(
+            target,
+            &to_px(&p.paths.right_rear_wheel),
+            palette::WHEEL_TRACK,
+            3,
+        )?;
+        widgets::path(
+            target,
+            &to_px(&p.paths.trailer_axle),
+            palette::TRAILER_PATH,
+            3,
+        )?;
+
+        // The paper's advisory line: the trailer axis as it will point after
+        // the horizon (1 s at 1 m/s), drawn from the trailer axle backwards.
+        let (axle, end) = heading_line(self.scene, pose, trailer_yaw, p.trailer_heading_change_rad);
+        widgets::dashed(
+            target,
+            self.px(axle),
+            self.px(end),
+            palette::HEADING,
+            3,
+            12.0,
+            6.0,
+        )?;
+        Ok(())
+    }
+
+    fn trailer<D: DrawTarget<Color = Rgb888>>(
+        &self,
+        target: &mut D,
+        pose: &RigPose,
+        trailer_yaw: f64,
+        fill: bool,
+    ) -> Result<(), D::Error> {
+        let Some(corners) = trailer_corners(self.scene, pose) else {
+            return Ok(());
+        };
+        let box_px = corners.map(|c| self.px(c));
+        if fill {
+            widgets::fill_polygon(target, &box_px, palette::TRAILER_FILL)?;
+            return Ok(());
+        }
+        let r = &self.scene.rig;
+        let g = &r.geometry;
+        let e1 = heading_unit(pose.vehicle_yaw_rad);
+        let e2 = heading_unit(trailer_yaw);
+        let n2 = Vector2::new(-e2.y, e2.x);
+        let hitch = pose.rear_axle - e1 * g.hitch_offset_m;
+        let axle = hitch - e2 * g.trailer_length_m;
+        // Wheels: 0.7 m x 0.25 m at the ends of the axle.
+        for side in [-1.0, 1.0] {
+            let c = axle + n2 * (side * r.trailer_track_m / 2.0);
+            self.wheel(target, c, e2, 0.7, 0.25)?;
+        }
+        // Drawbar from the hitch to the body, when the body starts behind it.
+        if r.trailer_body_front_m > 0.0 {
+            let front = hitch - e2 * r.trailer_body_front_m;
+            widgets::segment(
+                target,
+                self.px(hitch),
+                self.px(front),
+                palette::TRAILER_EDGE,
+                3,
+            )?;
+        }
+        let edge = match self.scene.warning {
+            WarningLevel::Caution | WarningLevel::JackknifeImminent => {
+                palette::warning(self.scene.warning)
+            }
+            _ => palette::TRAILER_EDGE,
+        };
+        widgets::outline(target, &box_px, edge, 2)?;
+        Ok(())
+    }
+
+    fn wheel<D: DrawTarget<Color = Rgb888>>(
+        &self,
+        target: &mut D,
+        centre: Point2<f64>,
+        along: Vector2<f64>,
+        length_m: f64,
+        width_m: f64,
+    ) -> Result<(), D::Error> {
+        let across = Vector2::new(-along.y, along.x);
+        let a = along * (length_m / 2.0);
+        let b = across * (width_m / 2.0);
+        let quad = [
+            centre + a + b,
+            centre + a - b,
+            centre - a - b,
+            centre - a + b,
+        ]
+        .map(|c| self.px(c));
+        widgets::fill_polygon(target, &quad, palette::WHEEL)
+    }
+
+    fn vehicle<D: DrawTarget<Color = Rgb888>>(
+        &self,
+        target: &mut D,
+        pose: &RigPose,
+    ) -> Result<(), D::Error> {
+        let r = &self.scene.rig;
+        let g = &r.geometry;
+        let body = vehicle_corners(self.scene, pose).map(|c| self.px(c));
+        widgets::fill_polygon(target, &body, palette::VEHICLE_FILL)?;
+        let e = heading_unit(pose.vehicle_yaw_rad);
+        let n = Vector2::new(-e.y, e.x);
+        let front_axle = pose.rear_axle + e * g.wheelbase_m;
+        let wheel_len = (g.wheelbase_m * 0.25).clamp(0.5, 1.1);
+        for side in [-1.0, 1.0] {
+            let rear = pose.rear_axle + n * (side * r.vehicle_track_m / 2.0);
+            self.wheel(target, rear, e, wheel_len, 0.25)?;
+            // Front wheels turned by the road-wheel angle, when it is known.
+            let steer = self
+                .scene
+                .readouts
+                .road_wheel_deg
+                .unwrap_or(0.0)
+                .to_radians();
+            let front = front_axle + n * (side * r.vehicle_track_m / 2.0);
+            let dir = Rotation2::new(steer) * e;
+            self.wheel(target, front, dir, wheel_len, 0.25)?;
+        }
+        widgets::outline(target, &body, palette::VEHICLE_EDGE, 2)?;
+        // Windscreen: a bar across the body a third of the way back from the
+        // front bumper, so the heading reads at a glance.
+        let front = pose.rear_axle + e * (g.wheelbase_m + r.front_overhang_m);
+        let length = g.wheelbase_m + r.front_overhang_m + r.rear_overhang_m;
+        let screen = front - e * (length * 0.3);
+        let half = n * (r.vehicle_width_m * 0.42);
+        widgets::segment(
+            target,
+            self.px(screen + half),
+            self.px(screen - half),
+            palette::VEHICLE_EDGE,
+            2,
+        )?;
+        Ok(())
+    }
+}
+
+impl Drawable for TopView<'_> {
+    type Color = Rgb888;
+    type Output = ();
+
+    fn draw<D>(&self, target: &mut D) -> Result<(), D::Error>
+    where
+        D: DrawTarget<Color = Rgb888>,
+    {
+        let mut target = target.clipped(&self.panel);
+        let target = &mut target;
+        target.fill_solid(&self.panel, palette::PANEL)?;
+        let bar_max = f64::from(self.panel.size.width) * 0.28;
+        let bar_m = ScaleBar::nice_length_m(self.camera.px_per_m, bar_max);
+        self.grid(target, bar_m)?;
+
+        let pose = drawn_pose(self.scene);
+        if self.scene.pose.is_some() {
+            self.slot_and_trail(target)?;
+        }
+        if let Some(trailer_yaw) = pose.trailer_yaw_rad {
+            self.envelope(target, &pose)?;
+            self.trailer(target, &pose, trailer_yaw, true)?;
+            self.predicted_lines(target, &pose, trailer_yaw)?;
+        }
+        // The vehicle over the paths that start under it; then the trailer's
+        // outline over the vehicle, as a semi-trailer's box sits over the
+        // tractor.
+        self.vehicle(target, &pose)?;
+        if let Some(trailer_yaw) = pose.trailer_yaw_rad {
+            self.trailer(target, &pose, trailer_yaw, false)?;
+        }
+        let g = &self.scene.rig.geometry;
+        let hitch = pose.rear_axle - heading_unit(pose.vehicle_yaw_rad) * g.hitch_offset_m;
+        widgets::disc(target, self.px(hitch), 3.5, palette::HITCH)?;
+
+        // Title and scale bar, on the panel's edges.
+        let pad = 8;
+        let tl = self.panel.top_left;
+        widgets::label(
+            target,
+            "TOP VIEW",
+            Point::new(tl.x + pad, tl.y + pad),
+            self.fonts.small,
+            palette::TEXT_DIM,
+            Alignment::Left,
+        )?;
+        let bar_text = if bar_m < 1.0 {
+            format!("{:.1} m", bar_m)
+        } else {
+            format!("{bar_m:.0} m")
+        };
+        let bottom = tl.y + self.panel.size.height as i32 - pad - 2;
+        ScaleBar {
+            origin: Point::new(tl.x + pad + 2, bottom),
+            length_px: (bar_m * self.camera.px_per_m).round() as u32,
+            thickness_px: 3,
+            tick_px: 6,
+            color: palette::TEXT,
+            label: Some((&bar_text, self.fonts.small)),
+        }
+        .draw(target)?;
+        Ok(())
+    }
+}

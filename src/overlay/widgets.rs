@@ -1,0 +1,554 @@
+//! Drawing primitives and small widgets the panels are built from, each
+//! usable on any [`DrawTarget`] (the tests paint them on a `MockDisplay`).
+//!
+//! Coordinates here are screen pixels as `f64` (x right, y down), so shapes
+//! computed from metres keep their sub-pixel position until they are
+//! rasterised. Thick paths are drawn as individual [`Line`] segments, never a
+//! thick `Polyline` (NOTES section 4: 5.6 ms against 0.12 ms per frame), and
+//! clipped to the target first, so a path far off screen costs nothing.
+//! Filled shapes are scanline polygons drawn with `fill_solid` rows.
+
+use super::palette;
+use crate::advisory::WarningLevel;
+use embedded_graphics::mono_font::{MonoFont, MonoTextStyle};
+use embedded_graphics::pixelcolor::Rgb888;
+use embedded_graphics::prelude::*;
+use embedded_graphics::primitives::{Line, PrimitiveStyle, Rectangle};
+use embedded_graphics::text::{Alignment, Baseline, Text, TextStyleBuilder};
+use nalgebra::Point2;
+
+/// A point in screen pixels.
+pub type Px = Point2<f64>;
+
+/// Pixel coordinates beyond this are never rasterised (they are clipped
+/// first), which also keeps every `i32` conversion in range.
+const FAR_PX: f64 = 1.0e6;
+
+fn to_point(p: Px) -> Point {
+    Point::new(
+        p.x.clamp(-FAR_PX, FAR_PX).round() as i32,
+        p.y.clamp(-FAR_PX, FAR_PX).round() as i32,
+    )
+}
+
+/// Clips segment `a`-`b` to `rect` grown by `margin` (Liang-Barsky); `None`
+/// when nothing of it is inside.
+pub fn clip_segment(a: Px, b: Px, rect: &Rectangle, margin: f64) -> Option<(Px, Px)> {
+    if !(a.x.is_finite() && a.y.is_finite() && b.x.is_finite() && b.y.is_finite()) {
+        return None;
+    }
+    let x0 = f64::from(rect.top_left.x) - margin;
+    let y0 = f64::from(rect.top_left.y) - margin;
+    let x1 = f64::from(rect.top_left.x) + f64::from(rect.size.width) + margin;
+    let y1 = f64::from(rect.top_left.y) + f64::from(rect.size.height) + margin;
+    let (dx, dy) = (b.x - a.x, b.y - a.y);
+    let mut t0 = 0.0f64;
+    let mut t1 = 1.0f64;
+    for (p, q) in [
+        (-dx, a.x - x0),
+        (dx, x1 - a.x),
+        (-dy, a.y - y0),
+        (dy, y1 - a.y),
+    ] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return None;
+            }
+        } else {
+            let r = q / p;
+            if p < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+        }
+    }
+    (t0 <= t1).then(|| {
+        (
+            Px::new(a.x + t0 * dx, a.y + t0 * dy),
+            Px::new(a.x + t1 * dx, a.y + t1 * dy),
+        )
+    })
+}
+
+/// One straight segment of `width` pixels.
+pub fn segment<D>(target: &mut D, a: Px, b: Px, color: Rgb888, width: u32) -> Result<(), D::Error>
+where
+    D: DrawTarget<Color = Rgb888>,
+{
+    let area = target.bounding_box();
+    let Some((a, b)) = clip_segment(a, b, &area, f64::from(width) + 2.0) else {
+        return Ok(());
+    };
+    Line::new(to_point(a), to_point(b))
+        .into_styled(PrimitiveStyle::with_stroke(color, width))
+        .draw(target)
+}
+
+/// A path as consecutive segments. Points closer than half a pixel to the
+/// last drawn one are skipped: the predicted paths have a point every 5 cm.
+pub fn path<D>(target: &mut D, points: &[Px], color: Rgb888, width: u32) -> Result<(), D::Error>
+where
+    D: DrawTarget<Color = Rgb888>,
+{
+    let Some((&first, rest)) = points.split_first() else {
+        return Ok(());
+    };
+    let mut from = first;
+    let last = rest.len().saturating_sub(1);
+    for (i, &p) in rest.iter().enumerate() {
+        if (p - from).norm() < 1.5 && i != last {
+            continue;
+        }
+        segment(target, from, p, color, width)?;
+        from = p;
+    }
+    Ok(())
+}
+
+/// A dashed segment: `dash` pixels drawn, `gap` pixels left out.
+pub fn dashed<D>(
+    target: &mut D,
+    a: Px,
+    b: Px,
+    color: Rgb888,
+    width: u32,
+    dash: f64,
+    gap: f64,
+) -> Result<(), D::Error>
+where
+    D: DrawTarget<Color = Rgb888>,
+{
+    let area = target.bounding_box();
+    let length = (b - a).norm();
+    if length < 0.5 || dash <= 0.0 {
+        return segment(target, a, b, color, width);
+    }
+    // Dashes start at `a` whatever the clipping, so they do not crawl.
+    let Some((ca, cb)) = clip_segment(a, b, &area, f64::from(width) + 2.0) else {
+        return Ok(());
+    };
+    let unit = (b - a) / length;
+    let (s_from, s_to) = ((ca - a).norm(), (cb - a).norm());
+    let period = dash + gap;
+    let mut s = (s_from / period).floor() * period;
+    while s < s_to {
+        let d0 = s.max(s_from);
+        let d1 = (s + dash).min(s_to);
+        if d1 > d0 {
+            segment(target, a + unit * d0, a + unit * d1, color, width)?;
+        }
+        s += period;
+    }
+    Ok(())
+}
+
+/// Fills a simple polygon (convex or not) by scanlines: a pixel is filled
+/// when its centre is inside (even-odd rule), left edges inclusive, right
+/// edges exclusive, so polygons sharing an edge neither overlap nor leave a
+/// gap.
+pub fn fill_polygon<D>(target: &mut D, points: &[Px], color: Rgb888) -> Result<(), D::Error>
+where
+    D: DrawTarget<Color = Rgb888>,
+{
+    if points.len() < 3 || points.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
+        return Ok(());
+    }
+    let area = target.bounding_box();
+    let (ymin, ymax) = points
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.y), hi.max(p.y))
+        });
+    let top = f64::from(area.top_left.y);
+    let bottom = top + f64::from(area.size.height);
+    let left = f64::from(area.top_left.x);
+    let right = left + f64::from(area.size.width);
+    let row_from = (ymin - 0.5).ceil().max(top) as i32;
+    let row_to = ((ymax - 0.5).floor().min(bottom - 1.0)) as i32;
+    let mut crossings: Vec<f64> = Vec::with_capacity(8);
+    for row in row_from..=row_to {
+        let y = f64::from(row) + 0.5;
+        crossings.clear();
+        for (i, a) in points.iter().enumerate() {
+            let b = points[(i + 1) % points.len()];
+            // Half-open in y so a vertex on the scanline counts once.
+            if (a.y <= y && b.y > y) || (b.y <= y && a.y > y) {
+                crossings.push(a.x + (y - a.y) / (b.y - a.y) * (b.x - a.x));
+            }
+        }
+        crossings.sort_by(f64::total_cmp);
+        for pair in crossings.chunks_exact(2) {
+            let x0 = (pair[0] - 0.5).ceil().max(left);
+            let x1 = (pair[1] - 0.5).ceil().min(right);
+            if x1 > x0 {
+                target.fill_solid(
+                    &Rectangle::new(Point::new(x0 as i32, row), Size::new((x1 - x0) as u32, 1)),
+                    color,
+                )?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A closed outline through `points`.
+pub fn outline<D>(target: &mut D, points: &[Px], color: Rgb888, width: u32) -> Result<(), D::Error>
+where
+    D: DrawTarget<Color = Rgb888>,
+{
+    for (i, &a) in points.iter().enumerate() {
+        segment(target, a, points[(i + 1) % points.len()], color, width)?;
+    }
+    Ok(())
+}
+
+/// A filled disc of radius `r` pixels around `c`.
+pub fn disc<D>(target: &mut D, c: Px, r: f64, color: Rgb888) -> Result<(), D::Error>
+where
+    D: DrawTarget<Color = Rgb888>,
+{
+    let n = 16;
+    let pts: Vec<Px> = (0..n)
+        .map(|i| {
+            let a = std::f64::consts::TAU * f64::from(i) / f64::from(n);
+            Px::new(c.x + r * a.cos(), c.y + r * a.sin())
+        })
+        .collect();
+    fill_polygon(target, &pts, color)
+}
+
+/// The point at `radius` from `centre` in the direction of hitch-view angle
+/// `angle_deg`: 0 = straight down the screen (a trailer in line), positive
+/// towards screen left (a positive, leftward hitch angle).
+pub fn polar_down(centre: Px, radius: f64, angle_deg: f64) -> Px {
+    let (s, c) = angle_deg.to_radians().sin_cos();
+    Px::new(centre.x - radius * s, centre.y + radius * c)
+}
+
+/// Angular step of arcs built from chords, degrees.
+const ARC_STEP_DEG: f64 = 3.0;
+
+/// A band of the hitch view's zones: the annulus between two radii over an
+/// angle range (hitch-view angles, see [`polar_down`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ZoneBand {
+    pub centre: Px,
+    pub inner_radius: f64,
+    pub outer_radius: f64,
+    pub from_deg: f64,
+    pub to_deg: f64,
+    pub color: Rgb888,
+}
+
+impl Drawable for ZoneBand {
+    type Color = Rgb888;
+    type Output = ();
+
+    fn draw<D>(&self, target: &mut D) -> Result<(), D::Error>
+    where
+        D: DrawTarget<Color = Rgb888>,
+    {
+        let span = self.to_deg - self.from_deg;
+        if span <= 0.0 || self.outer_radius <= self.inner_radius {
+            return Ok(());
+        }
+        let steps = (span / ARC_STEP_DEG).ceil().max(1.0) as usize;
+        let angle = |i: usize| self.from_deg + span * i as f64 / steps as f64;
+        let mut pts = Vec::with_capacity(2 * steps + 2);
+        pts.extend((0..=steps).map(|i| polar_down(self.centre, self.outer_radius, angle(i))));
+        pts.extend(
+            (0..=steps)
+                .rev()
+                .map(|i| polar_down(self.centre, self.inner_radius, angle(i))),
+        );
+        fill_polygon(target, &pts, self.color)
+    }
+}
+
+/// A scale bar: a horizontal bar with end ticks and an optional label to
+/// its right.
+#[derive(Debug, Clone, Copy)]
+pub struct ScaleBar<'a> {
+    /// Left end of the bar's bottom edge.
+    pub origin: Point,
+    pub length_px: u32,
+    pub thickness_px: u32,
+    /// Tick height above the bar.
+    pub tick_px: u32,
+    pub color: Rgb888,
+    pub label: Option<(&'a str, &'a MonoFont<'a>)>,
+}
+
+impl ScaleBar<'_> {
+    /// The bar length in metres for a scale: the longest of 0.5, 1, 2, 5,
+    /// 10, 20, 50 m that spans at most `max_px`.
+    pub fn nice_length_m(px_per_m: f64, max_px: f64) -> f64 {
+        const STEPS: [f64; 7] = [0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0];
+        STEPS
+            .iter()
+            .copied()
+            .rev()
+            .find(|m| m * px_per_m <= max_px)
+            .unwrap_or(STEPS[0])
+    }
+}
+
+impl Drawable for ScaleBar<'_> {
+    type Color = Rgb888;
+    type Output = ();
+
+    fn draw<D>(&self, target: &mut D) -> Result<(), D::Error>
+    where
+        D: DrawTarget<Color = Rgb888>,
+    {
+        let t = self.thickness_px.max(1);
+        let bar_top = self.origin.y - t as i32 + 1;
+        target.fill_solid(
+            &Rectangle::new(
+                Point::new(self.origin.x, bar_top),
+                Size::new(self.length_px + 1, t),
+            ),
+            self.color,
+        )?;
+        for x in [
+            self.origin.x,
+            self.origin.x + self.length_px as i32 - t as i32 + 1,
+        ] {
+            target.fill_solid(
+                &Rectangle::new(
+                    Point::new(x, bar_top - self.tick_px as i32),
+                    Size::new(t, self.tick_px),
+                ),
+                self.color,
+            )?;
+        }
+        if let Some((text, font)) = self.label {
+            let style = MonoTextStyle::new(font, self.color);
+            Text::with_baseline(
+                text,
+                Point::new(self.origin.x + self.length_px as i32 + 8, self.origin.y + 1),
+                style,
+                Baseline::Bottom,
+            )
+            .draw(target)?;
+        }
+        Ok(())
+    }
+}
+
+/// Text that fits `max_px` in a monospace font: cut with ".." if it is
+/// longer.
+pub fn fit_text(text: &str, font: &MonoFont<'_>, max_px: u32) -> String {
+    let advance = font.character_size.width + font.character_spacing;
+    let max_chars = (max_px / advance.max(1)) as usize;
+    let count = text.chars().count();
+    if count <= max_chars {
+        text.to_owned()
+    } else if max_chars <= 2 {
+        text.chars().take(max_chars).collect()
+    } else {
+        let mut cut: String = text.chars().take(max_chars - 2).collect();
+        cut.push_str("..");
+        cut
+    }
+}
+
+/// Width of `text` in pixels in a monospace font.
+pub fn text_width(text: &str, font: &MonoFont<'_>) -> u32 {
+    let n = text.chars().count() as u32;
+    n * (font.character_size.width + font.character_spacing)
+}
+
+/// Draws text with its top at `top_left.y`, aligned about `top_left.x`.
+pub fn label<D>(
+    target: &mut D,
+    text: &str,
+    anchor: Point,
+    font: &MonoFont<'_>,
+    color: Rgb888,
+    alignment: Alignment,
+) -> Result<(), D::Error>
+where
+    D: DrawTarget<Color = Rgb888>,
+{
+    let style = MonoTextStyle::new(font, color);
+    let text_style = TextStyleBuilder::new()
+        .alignment(alignment)
+        .baseline(Baseline::Top)
+        .build();
+    Text::with_text_style(text, anchor, style, text_style).draw(target)?;
+    Ok(())
+}
+
+/// Colours of the status line.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StatusStyle {
+    pub background: Rgb888,
+    pub block: Rgb888,
+    pub block_text: Rgb888,
+    pub message: Rgb888,
+    /// For the rig name when there is nothing to report.
+    pub quiet: Rgb888,
+}
+
+impl StatusStyle {
+    pub fn for_level(level: WarningLevel) -> Self {
+        Self {
+            background: palette::BACKGROUND,
+            block: palette::warning(level),
+            block_text: palette::on_warning(level),
+            message: palette::MESSAGE,
+            quiet: palette::TEXT_DIM,
+        }
+    }
+}
+
+/// What a warning level is called in the status block.
+pub fn level_text(level: WarningLevel) -> &'static str {
+    match level {
+        WarningLevel::None => "OK",
+        WarningLevel::Caution => "CAUTION",
+        WarningLevel::JackknifeImminent => "JACKKNIFE",
+        WarningLevel::Unavailable => "NO ADVICE",
+    }
+}
+
+/// The status line: a block in the warning's colour naming the level, then
+/// the messages (what is missing or invalid), or the rig's name when there
+/// are none. Messages that do not fit are counted ("+2") instead of cut.
+#[derive(Debug, Clone, Copy)]
+pub struct StatusLine<'a> {
+    pub area: Rectangle,
+    pub block_width: u32,
+    pub level: &'a str,
+    pub messages: &'a [String],
+    pub quiet_text: &'a str,
+    pub font: &'a MonoFont<'a>,
+    /// Used for text too long for `font`.
+    pub small_font: Option<&'a MonoFont<'a>>,
+    pub style: StatusStyle,
+}
+
+impl Drawable for StatusLine<'_> {
+    type Color = Rgb888;
+    type Output = ();
+
+    fn draw<D>(&self, target: &mut D) -> Result<(), D::Error>
+    where
+        D: DrawTarget<Color = Rgb888>,
+    {
+        let a = self.area;
+        target.fill_solid(&a, self.style.background)?;
+        let block_w = self.block_width.min(a.size.width);
+        let block = Rectangle::new(a.top_left, Size::new(block_w, a.size.height));
+        target.fill_solid(&block, self.style.block)?;
+        let font_h = self.font.character_size.height as i32;
+        let text_y = a.top_left.y + (a.size.height as i32 - font_h) / 2;
+        let pad = 10u32;
+        if !self.level.is_empty() {
+            let text = fit_text(self.level, self.font, block_w.saturating_sub(2 * pad));
+            label(
+                target,
+                &text,
+                Point::new(a.top_left.x + block_w as i32 / 2, text_y),
+                self.font,
+                self.style.block_text,
+                Alignment::Center,
+            )?;
+        }
+        let x = a.top_left.x + (block_w + pad) as i32;
+        let room = a.size.width.saturating_sub(block_w + 2 * pad);
+        let (whole, color) = if self.messages.is_empty() {
+            (self.quiet_text.to_owned(), self.style.quiet)
+        } else {
+            (
+                join_fitting(self.messages, self.font, u32::MAX),
+                self.style.message,
+            )
+        };
+        // What does not fit steps down to the smaller font before anything
+        // is cut.
+        let font = match self.small_font {
+            Some(small) if text_width(&whole, self.font) > room => small,
+            _ => self.font,
+        };
+        let text = if self.messages.is_empty() {
+            fit_text(&whole, font, room)
+        } else {
+            join_fitting(self.messages, font, room)
+        };
+        if !text.is_empty() {
+            let y = a.top_left.y + (a.size.height as i32 - font.character_size.height as i32) / 2;
+            label(
+                target,
+                &text,
+                Point::new(x, y),
+                font,
+                color,
+                Alignment::Left,
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// As many whole messages as fit `room` pixels, joined with " · ", then
+/// " +N" for the ones left out; the first message is cut if even it does
+/// not fit.
+pub fn join_fitting(messages: &[String], font: &MonoFont<'_>, room: u32) -> String {
+    const SEP: &str = " \u{b7} ";
+    let more = |left: usize| {
+        if left > 0 {
+            format!(" +{left}")
+        } else {
+            String::new()
+        }
+    };
+    for shown in (1..=messages.len()).rev() {
+        let text = messages[..shown].join(SEP) + &more(messages.len() - shown);
+        if text_width(&text, font) <= room {
+            return text;
+        }
+    }
+    let Some(first) = messages.first() else {
+        return String::new();
+    };
+    let tail = more(messages.len() - 1);
+    fit_text(first, font, room.saturating_sub(text_width(&tail, font))) + &tail
+}
+
+/// A block arrow pointing left (`-1`) or right (`+1`), filling `area`.
+pub fn block_arrow<D>(
+    target: &mut D,
+    area: Rectangle,
+    direction: i32,
+    color: Rgb888,
+) -> Result<(), D::Error>
+where
+    D: DrawTarget<Color = Rgb888>,
+{
+    let w = f64::from(area.size.width);
+    let h = f64::from(area.size.height);
+    let x0 = f64::from(area.top_left.x);
+    let y0 = f64::from(area.top_left.y);
+    let s = if direction < 0 { -1.0 } else { 1.0 };
+    // Drawn pointing right in unit coordinates, mirrored for left.
+    let unit = [
+        (0.0, 0.32),
+        (0.52, 0.32),
+        (0.52, 0.0),
+        (1.0, 0.5),
+        (0.52, 1.0),
+        (0.52, 0.68),
+        (0.0, 0.68),
+    ];
+    let pts: Vec<Px> = unit
+        .iter()
+        .map(|&(u, v)| {
+            let u = if s < 0.0 { 1.0 - u } else { u };
+            Px::new(x0 + u * w, y0 + v * h)
+        })
+        .collect();
+    fill_polygon(target, &pts, color)
+}
