@@ -85,7 +85,9 @@ impl DumpSchedule {
             Some(DumpReason::Requested)
         } else if changed && self.on_warning_change {
             Some(DumpReason::WarningChange)
-        } else if self.every_n_frames > 0 && frame_index.is_multiple_of(u64::from(self.every_n_frames)) {
+        } else if self.every_n_frames > 0
+            && frame_index.is_multiple_of(u64::from(self.every_n_frames))
+        {
             Some(DumpReason::Periodic)
         } else {
             None
@@ -106,7 +108,7 @@ pub struct DumpStats {
 
 #[derive(Debug, thiserror::Error)]
 pub enum DumpError {
-    #[error("{path}: cannot create the dump directory: {source}")]
+    #[error("{path}: cannot create the dump directory")]
     CreateDir {
         path: PathBuf,
         source: std::io::Error,

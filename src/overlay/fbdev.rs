@@ -169,12 +169,12 @@ impl std::fmt::Display for FbMode {
 /// What went wrong with the device, naming it.
 #[derive(Debug, thiserror::Error)]
 pub enum FbError {
-    #[error("{device}: cannot open: {source}")]
+    #[error("{device}: cannot open")]
     Open {
         device: PathBuf,
         source: std::io::Error,
     },
-    #[error("{device}: {call} failed: {source}")]
+    #[error("{device}: {call} failed")]
     Ioctl {
         device: PathBuf,
         call: &'static str,
@@ -186,13 +186,13 @@ pub enum FbError {
         mode: FbMode,
         reason: String,
     },
-    #[error("{device}: mode {mode}: {source}")]
+    #[error("{device}: mode {mode}")]
     Buffer {
         device: PathBuf,
         mode: FbMode,
         source: FramebufferError,
     },
-    #[error("{device}: writing the frame: {source}")]
+    #[error("{device}: cannot write the frame")]
     Write {
         device: PathBuf,
         source: std::io::Error,

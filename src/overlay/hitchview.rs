@@ -147,7 +147,8 @@ impl HitchView<'_> {
         // them, and of the panel's sides and bottom.
         let legend_w = f64::from(widgets::text_width("EQ 00.0\u{b0} L", small));
         let corner = Px::new(x0 + legend_w + 4.0, y0 + h - small_h - 4.0);
-        let outer = (w / 2.0 - 2.0)
+        // The hitch-after marker reaches 6 px beyond the band.
+        let outer = (w / 2.0 - 9.0)
             .min(h - vehicle_h - 2.0)
             .min((corner - hitch).norm() - 3.0)
             .max(20.0);

@@ -135,12 +135,14 @@ impl TopViewCamera {
         (short * RIG_FILL / length).max(0.5)
     }
 
-    /// A camera centred on the rig and its prediction.
+    /// A camera centred on the rig and its prediction (and the parking
+    /// slot, when both fit).
     pub fn fit(scene: &Scene, panel: &Rectangle) -> Self {
-        let points = world_extent(scene);
+        let px_per_m = Self::scale_for(scene, panel);
+        let points = framed_points(scene, px_per_m, panel);
         Self {
             centre: bounding_centre(&points).unwrap_or_else(Point2::origin),
-            px_per_m: Self::scale_for(scene, panel),
+            px_per_m,
         }
     }
 
@@ -161,7 +163,9 @@ impl TopViewCamera {
             let s = self.to_screen(p, panel);
             s.x < x0 || s.x > x1 || s.y < y0 || s.y > y1
         });
-        if outside && let Some(centre) = bounding_centre(&points) {
+        if outside
+            && let Some(centre) = bounding_centre(&framed_points(scene, self.px_per_m, panel))
+        {
             self.centre = centre;
             return true;
         }
@@ -263,12 +267,41 @@ pub fn trailer_corners(scene: &Scene, pose: &RigPose) -> Option<[Point2<f64>; 4]
     Some([front + half, front - half, rear - half, rear + half])
 }
 
-fn bounding_centre(points: &[Point2<f64>]) -> Option<Point2<f64>> {
-    let first = points.first()?;
-    let (mut lo, mut hi) = (*first, *first);
+/// What the view is centred on: the rig and its prediction, plus the
+/// parking slot if all of it fits the panel at this scale (the rig must
+/// never be pushed out for the slot's sake).
+fn framed_points(scene: &Scene, px_per_m: f64, panel: &Rectangle) -> Vec<Point2<f64>> {
+    let mut points = world_extent(scene);
+    if scene.pose.is_some()
+        && let Some(slot) = &scene.parking_slot
+    {
+        let mut with_slot = points.clone();
+        with_slot.extend_from_slice(slot);
+        let (lo, hi) = bounds(&with_slot);
+        let fits = (hi.x - lo.x) * px_per_m
+            <= f64::from(panel.size.width) * (1.0 - 2.0 * EDGE_MARGIN)
+            && (hi.y - lo.y) * px_per_m <= f64::from(panel.size.height) * (1.0 - 2.0 * EDGE_MARGIN);
+        if fits {
+            points = with_slot;
+        }
+    }
+    points
+}
+
+fn bounds(points: &[Point2<f64>]) -> (Point2<f64>, Point2<f64>) {
+    let mut lo = Point2::new(f64::INFINITY, f64::INFINITY);
+    let mut hi = Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
     for p in points {
         lo = Point2::new(lo.x.min(p.x), lo.y.min(p.y));
         hi = Point2::new(hi.x.max(p.x), hi.y.max(p.y));
     }
+    (lo, hi)
+}
+
+fn bounding_centre(points: &[Point2<f64>]) -> Option<Point2<f64>> {
+    if points.is_empty() {
+        return None;
+    }
+    let (lo, hi) = bounds(points);
     Some(nalgebra::center(&lo, &hi))
 }

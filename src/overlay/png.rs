@@ -14,9 +14,9 @@ use std::path::{Path, PathBuf};
 /// A PNG could not be made or written.
 #[derive(Debug, thiserror::Error)]
 pub enum PngError {
-    #[error("encoding PNG: {0}")]
+    #[error("cannot encode the PNG")]
     Encode(#[from] ::png::EncodingError),
-    #[error("{path}: {source}")]
+    #[error("{path}: cannot write")]
     Io {
         path: PathBuf,
         source: std::io::Error,

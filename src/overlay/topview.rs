@@ -69,23 +69,24 @@ impl TopView<'_> {
         Ok(())
     }
 
-    fn slot_and_trail<D: DrawTarget<Color = Rgb888>>(
-        &self,
-        target: &mut D,
-    ) -> Result<(), D::Error> {
+    fn slot<D: DrawTarget<Color = Rgb888>>(&self, target: &mut D) -> Result<(), D::Error> {
         if let Some(slot) = &self.scene.parking_slot {
             for (i, &a) in slot.iter().enumerate() {
                 let b = slot[(i + 1) % slot.len()];
                 widgets::dashed(target, self.px(a), self.px(b), palette::SLOT, 2, 10.0, 6.0)?;
             }
         }
+        Ok(())
+    }
+
+    fn trail<D: DrawTarget<Color = Rgb888>>(&self, target: &mut D) -> Result<(), D::Error> {
         let trail = &self.scene.trail;
         let n = trail.len();
         for (i, pair) in trail.windows(2).enumerate() {
             // Oldest first: the newest segment is full colour.
             let age = 1.0 - (i + 1) as f64 / (n.max(2) - 1) as f64;
-            let color = palette::mix(palette::TRAIL, palette::PANEL, 0.85 * age);
-            widgets::segment(target, self.px(pair[0]), self.px(pair[1]), color, 2)?;
+            let color = palette::mix(palette::TRAIL, palette::PANEL, 0.7 * age);
+            widgets::segment(target, self.px(pair[0]), self.px(pair[1]), color, 3)?;
         }
         Ok(())
     }
@@ -127,7 +128,12 @@ impl TopView<'_> {
                 widgets::fill_polygon(target, &quad, palette::ENVELOPE_FILL)?;
             }
             for trace in corners {
-                widgets::path(target, &self.path_px(pose, trace), palette::ENVELOPE_EDGE, 1)?;
+                widgets::path(
+                    target,
+                    &self.path_px(pose, trace),
+                    palette::ENVELOPE_EDGE,
+                    1,
+                )?;
             }
         }
         Ok(())
@@ -307,11 +313,18 @@ impl Drawable for TopView<'_> {
         self.grid(target, bar_m)?;
 
         let pose = drawn_pose(self.scene);
-        if self.scene.pose.is_some() {
-            self.slot_and_trail(target)?;
+        // World items need a world pose.
+        let in_world = self.scene.pose.is_some();
+        if in_world {
+            self.slot(target)?;
+        }
+        if pose.trailer_yaw_rad.is_some() {
+            self.envelope(target, &pose)?;
+        }
+        if in_world {
+            self.trail(target)?;
         }
         if let Some(trailer_yaw) = pose.trailer_yaw_rad {
-            self.envelope(target, &pose)?;
             self.trailer(target, &pose, trailer_yaw, true)?;
             self.predicted_lines(target, &pose, trailer_yaw)?;
         }

@@ -1,0 +1,270 @@
+//! Whole overlay frames against golden PNGs in `tests/golden/`, which a
+//! person has looked at (the README of that folder says what each shows).
+//!
+//! The comparison is exact: the frame's pixels, decoded from the device
+//! bytes of its format, must equal the golden PNG's pixels byte for byte.
+//! `UPDATE_GOLDEN=1 cargo test --release --test overlay_golden` rewrites
+//! them; a failing comparison writes the actual frame to
+//! `target/tmp/golden/NAME.actual.png` for inspection.
+
+// Helpers outside #[test] functions are test code too: a panic is the report.
+#![allow(clippy::unwrap_used)]
+
+use embedded_graphics::Drawable;
+use nalgebra::Point2;
+use std::path::{Path, PathBuf};
+use trailer_advisor::advisory::warning_level;
+use trailer_advisor::config::Config;
+use trailer_advisor::model::{Inputs, RigState};
+use trailer_advisor::overlay::scene::{Direction, RigPose};
+use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation, Scene, png};
+use trailer_advisor::predict::PredictionInput;
+
+fn manifest() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn config(name: &str) -> Config {
+    Config::load(&manifest().join("firmware-config").join(name)).unwrap()
+}
+
+fn decode_png(path: &Path) -> (u32, u32, Vec<u8>) {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let decoder = ::png::Decoder::new(std::io::BufReader::new(file));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, ::png::ColorType::Rgb, "{}", path.display());
+    assert_eq!(info.bit_depth, ::png::BitDepth::Eight, "{}", path.display());
+    buf.truncate(info.buffer_size());
+    (info.width, info.height, buf)
+}
+
+fn frame(scene: &Scene, w: u32, h: u32, format: PixelFormat, rotation: Rotation) -> Framebuffer {
+    let mut fb = Framebuffer::new(w, h, format, rotation).unwrap();
+    let Ok(()) = Overlay::new(scene).draw(&mut fb);
+    fb
+}
+
+/// Compares the frame with `tests/golden/NAME.png`, or rewrites it.
+fn check_golden(name: &str, fb: &Framebuffer) {
+    let golden = manifest().join("tests/golden").join(format!("{name}.png"));
+    if std::env::var_os("UPDATE_GOLDEN").is_some_and(|v| v == "1") {
+        png::save(fb, &golden).unwrap();
+        return;
+    }
+    let actual = fb.to_rgb8();
+    let (w, h, expected) = decode_png(&golden);
+    let same_size = (w, h) == (fb.width(), fb.height());
+    if same_size && actual == expected {
+        return;
+    }
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("golden");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join(format!("{name}.actual.png"));
+    png::save(fb, &out).unwrap();
+    let differing = if same_size {
+        actual
+            .chunks_exact(3)
+            .zip(expected.chunks_exact(3))
+            .filter(|(a, b)| a != b)
+            .count()
+    } else {
+        usize::MAX
+    };
+    panic!(
+        "{name}: frame differs from {} ({differing} pixels, size {}x{} vs {w}x{h}); actual frame in {}",
+        golden.display(),
+        fb.width(),
+        fb.height(),
+        out.display()
+    );
+}
+
+fn hitch20() -> Scene {
+    Scene::from_state(&config("default.toml"), 20.0, 5.0, -1.0).unwrap()
+}
+
+#[test]
+fn straight() {
+    let scene = Scene::from_state(&config("default.toml"), 0.0, 0.0, -1.0).unwrap();
+    check_golden(
+        "straight",
+        &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
+    );
+}
+
+#[test]
+fn hitch_20_degrees() {
+    check_golden(
+        "hitch20",
+        &frame(&hitch20(), 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
+    );
+}
+
+#[test]
+fn near_jackknife() {
+    let scene = Scene::from_state(&config("default.toml"), 44.0, 10.0, -1.0).unwrap();
+    assert_eq!(
+        scene.warning,
+        trailer_advisor::advisory::WarningLevel::JackknifeImminent
+    );
+    check_golden(
+        "near_jackknife",
+        &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
+    );
+}
+
+#[test]
+fn sensor_lost() {
+    let mut scene = Scene::without_hitch(&config("default.toml"), 5.0, -0.5).unwrap();
+    scene.status.push("HITCH SENSOR LOST".into());
+    assert!(scene.prediction.is_none());
+    check_golden(
+        "sensor_lost",
+        &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
+    );
+}
+
+#[test]
+fn semi_tractor() {
+    let scene = Scene::from_state(&config("semi-tractor.toml"), 25.0, -10.0, -1.0).unwrap();
+    check_golden(
+        "semi_tractor",
+        &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
+    );
+}
+
+#[test]
+fn degraded_inputs() {
+    // A valid hitch angle but no wheel speed and bad steering CRCs: the
+    // prediction runs at the nominal preview speed, the speed reads "--".
+    let mut scene = Scene::from_state(&config("default.toml"), -12.0, -4.0, 0.0).unwrap();
+    scene.readouts.speed_mps = None;
+    scene.readouts.direction = None;
+    scene.status = vec!["NO WHEEL SPEED".into(), "CRC ERRORS: STEERING".into()];
+    check_golden(
+        "degraded",
+        &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
+    );
+}
+
+#[test]
+fn hitch_on_axle() {
+    let mut config = config("default.toml");
+    config.vehicle.hitch_offset_m = 0.0;
+    config.validate().unwrap();
+    let scene = Scene::from_state(&config, 15.0, 5.0, -1.0).unwrap();
+    check_golden(
+        "hitch_on_axle",
+        &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
+    );
+}
+
+/// A drive in the world frame: forward in a left curve, then reversing with
+/// a little left steering (the 1.5 m trailer diverges quickly in reverse),
+/// the trailer's trail behind it and a parking slot beyond it.
+fn parking_scene() -> Scene {
+    let config = config("car-short-trailer.toml");
+    let geometry = config.geometry();
+    let mut state = RigState::new(Point2::new(0.0, 0.0), 0.0, 0.0);
+    let mut trail = Vec::new();
+    // (seconds, speed m/s, road-wheel degrees), as the paper's user inputs.
+    let segments = [(6.0, 1.0, 10.0), (1.5, 1.0, 0.0), (2.0, -1.0, 3.0)];
+    for (seconds, speed_mps, steer_deg) in segments {
+        let inputs = Inputs {
+            speed_mps,
+            road_wheel_angle_rad: f64::to_radians(steer_deg),
+        };
+        for _ in 0..(seconds * 10.0) as usize {
+            trail.push(geometry.key_points(&state).trailer_axle);
+            state = geometry.integrate(state, inputs, 0.1, 0.01, |_, _| {});
+        }
+    }
+    trail.push(geometry.key_points(&state).trailer_axle);
+    let steer = 3f64.to_radians();
+    let hitch = state.hitch_angle_rad();
+    let mut scene =
+        Scene::from_state(&config, hitch.to_degrees(), steer.to_degrees(), -1.0).unwrap();
+    scene.pose = Some(RigPose {
+        rear_axle: state.rear_axle(),
+        vehicle_yaw_rad: state.vehicle_yaw_rad(),
+        trailer_yaw_rad: Some(state.trailer_yaw_rad()),
+    });
+    scene.trail = trail;
+    // A 2.6 m x 4 m slot from 2 m behind the trailer axle, turned
+    // 10 degrees from the trailer's heading.
+    let axle = geometry.key_points(&state).trailer_axle;
+    let e = trailer_advisor::model::heading_unit(state.trailer_yaw_rad() + 0.17);
+    let n = nalgebra::Vector2::new(-e.y, e.x);
+    let near = axle - e * 2.0;
+    let far = near - e * 4.0;
+    scene.parking_slot = Some([near + n * 1.3, near - n * 1.3, far - n * 1.3, far + n * 1.3]);
+    // Consistency with the advisory the daemon would compute.
+    let p = config.predictor().predict(&PredictionInput {
+        hitch_angle_rad: hitch,
+        road_wheel_angle_rad: steer,
+        speed_mps: -1.0,
+        requested_virtual_steer_rad: None,
+    });
+    assert_eq!(
+        scene.warning,
+        warning_level(&p, hitch, -1.0, &config.warning)
+    );
+    assert_eq!(scene.readouts.direction, Some(Direction::Reverse));
+    scene
+}
+
+#[test]
+fn parking_with_trail_and_slot() {
+    check_golden(
+        "parking",
+        &frame(
+            &parking_scene(),
+            800,
+            480,
+            PixelFormat::Rgb565,
+            Rotation::Deg0,
+        ),
+    );
+}
+
+#[test]
+fn each_pixel_format() {
+    for format in [
+        PixelFormat::Xrgb8888,
+        PixelFormat::Rgb888,
+        PixelFormat::Bgr565,
+    ] {
+        let fb = frame(&hitch20(), 800, 480, format, Rotation::Deg0);
+        assert_eq!(fb.bytes().len(), 800 * 480 * format.bytes_per_pixel());
+        check_golden(&format!("format_{format}"), &fb);
+    }
+}
+
+#[test]
+fn rotated_portrait_and_large_panels() {
+    check_golden(
+        "rotation_90",
+        &frame(&hitch20(), 800, 480, PixelFormat::Rgb565, Rotation::Deg90),
+    );
+    check_golden(
+        "size_1280x720",
+        &frame(&hitch20(), 1280, 720, PixelFormat::Xrgb8888, Rotation::Deg0),
+    );
+}
+
+#[test]
+fn xrgb8888_and_rgb888_hold_the_same_picture_and_565_is_its_quantisation() {
+    let scene = hitch20();
+    let full = frame(&scene, 800, 480, PixelFormat::Xrgb8888, Rotation::Deg0).to_rgb8();
+    let packed = frame(&scene, 800, 480, PixelFormat::Rgb888, Rotation::Deg0).to_rgb8();
+    assert_eq!(full, packed);
+    let low = frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0).to_rgb8();
+    for (a, b) in full.chunks_exact(3).zip(low.chunks_exact(3)) {
+        let q = PixelFormat::Rgb565
+            .quantize(embedded_graphics::pixelcolor::Rgb888::new(a[0], a[1], a[2]));
+        use embedded_graphics::prelude::RgbColor;
+        assert_eq!([q.r(), q.g(), q.b()], [b[0], b[1], b[2]]);
+    }
+}

@@ -1,0 +1,260 @@
+//! The overlay's small widgets on an embedded-graphics `MockDisplay`: the
+//! expected pictures are drawn by hand from each widget's definition (pixel
+//! centres inside the shape), not copied from the output.
+
+// Helpers outside #[test] functions are test code too: a panic is the report.
+#![allow(clippy::unwrap_used)]
+
+use embedded_graphics::mock_display::MockDisplay;
+use embedded_graphics::pixelcolor::Rgb888;
+use embedded_graphics::prelude::*;
+use embedded_graphics::primitives::Rectangle;
+use trailer_advisor::overlay::hitchview::{hint_lines, side_angle};
+use trailer_advisor::overlay::scene::SteeringHint;
+use trailer_advisor::overlay::widgets::{
+    self, Px, ScaleBar, StatusLine, StatusStyle, ZoneBand, fit_text, join_fitting,
+};
+
+#[test]
+fn scale_bar_is_a_bar_with_end_ticks() {
+    let mut display: MockDisplay<Rgb888> = MockDisplay::new();
+    ScaleBar {
+        origin: Point::new(1, 4),
+        length_px: 8,
+        thickness_px: 2,
+        tick_px: 2,
+        color: Rgb888::WHITE,
+        label: None,
+    }
+    .draw(&mut display)
+    .unwrap();
+    // Bar: x 1..=9 (length + 1 pixels), rows 3..=4; ticks 2 wide at both
+    // ends, 2 high above it.
+    display.assert_pattern(&[
+        "          ",
+        " WW     WW",
+        " WW     WW",
+        " WWWWWWWWW",
+        " WWWWWWWWW",
+    ]);
+}
+
+#[test]
+fn nice_scale_lengths() {
+    // 30 px/m and at most 100 px: 2 m (60 px), not 5 m (150 px).
+    assert_eq!(ScaleBar::nice_length_m(30.0, 100.0), 2.0);
+    assert_eq!(ScaleBar::nice_length_m(12.0, 130.0), 10.0);
+    assert_eq!(ScaleBar::nice_length_m(1000.0, 100.0), 0.5);
+}
+
+#[test]
+fn zone_band_fills_the_pixels_whose_centres_lie_in_the_annulus() {
+    // Centre (5, 0), radii 2 and 4, from -90 to 90 degrees: the half annulus
+    // below the centre. Pixel (i, j) has its centre at (i + 0.5, j + 0.5);
+    // its squared distance (dx^2 + dy^2) is always k + 0.5, never exactly
+    // 4 or 16, so no pixel sits on the boundary:
+    //   row 0 (dy^2 0.25): dx^2 20.25 12.25 6.25 2.25 0.25 ... -> i = 1, 2, 7, 8
+    //   row 1 (2.25): i = 1..=3 and 6..=8
+    //   row 2 (6.25): i = 2..=7
+    //   row 3 (12.25): i = 3..=6
+    let mut display: MockDisplay<Rgb888> = MockDisplay::new();
+    ZoneBand {
+        centre: Px::new(5.0, 0.0),
+        inner_radius: 2.0,
+        outer_radius: 4.0,
+        from_deg: -90.0,
+        to_deg: 90.0,
+        color: Rgb888::GREEN,
+    }
+    .draw(&mut display)
+    .unwrap();
+    display.assert_pattern(&[" GG    GG", " GGG  GGG", "  GGGGGG ", "   GGGG  "]);
+}
+
+#[test]
+fn zone_bands_side_by_side_neither_overlap_nor_leave_gaps() {
+    // Green 0..30 degrees and red 30..60 on one display that forbids
+    // overdraw; together they must cover what one 0..60 band covers.
+    let centre = Px::new(30.0, 2.0);
+    let band = |from, to, color| ZoneBand {
+        centre,
+        inner_radius: 12.0,
+        outer_radius: 25.0,
+        from_deg: from,
+        to_deg: to,
+        color,
+    };
+    let mut split: MockDisplay<Rgb888> = MockDisplay::new();
+    band(0.0, 30.0, Rgb888::GREEN).draw(&mut split).unwrap();
+    band(30.0, 60.0, Rgb888::RED).draw(&mut split).unwrap();
+    let mut whole: MockDisplay<Rgb888> = MockDisplay::new();
+    band(0.0, 60.0, Rgb888::GREEN).draw(&mut whole).unwrap();
+    let area = Rectangle::new(Point::zero(), Size::new(64, 64));
+    for p in area.points() {
+        assert_eq!(
+            split.get_pixel(p).is_some(),
+            whole.get_pixel(p).is_some(),
+            "pixel {p:?}"
+        );
+    }
+    // Positive angles go to screen left: the red band (30..60) is left of
+    // the green one.
+    assert_eq!(
+        split.get_pixel(Point::new(30 - 17, 2 + 10)),
+        Some(Rgb888::RED)
+    );
+    assert_eq!(
+        split.get_pixel(Point::new(30 - 5, 2 + 18)),
+        Some(Rgb888::GREEN)
+    );
+}
+
+#[test]
+fn filled_polygons_share_edges_exactly() {
+    // Two triangles splitting a 6x4 rectangle along its diagonal.
+    let mut display: MockDisplay<Rgb888> = MockDisplay::new();
+    let (a, b, c, d) = (
+        Px::new(0.0, 0.0),
+        Px::new(6.0, 0.0),
+        Px::new(6.0, 4.0),
+        Px::new(0.0, 4.0),
+    );
+    widgets::fill_polygon(&mut display, &[a, b, c], Rgb888::RED).unwrap();
+    widgets::fill_polygon(&mut display, &[a, c, d], Rgb888::BLUE).unwrap();
+    // Row j at y = j + 0.5 meets the diagonal at x = 1.5 (j + 0.5):
+    // 0.75, 2.25, 3.75, 5.25; red from ceil(x - 0.5) = 1, 2, 4, 5, blue
+    // before it.
+    display.assert_pattern(&["BRRRRR", "BBRRRR", "BBBBRR", "BBBBBR"]);
+}
+
+#[test]
+fn status_line_block_has_the_warning_colour() {
+    let mut display: MockDisplay<Rgb888> = MockDisplay::new();
+    // The block is painted over the line's background.
+    display.set_allow_overdraw(true);
+    StatusLine {
+        area: Rectangle::new(Point::new(0, 1), Size::new(8, 3)),
+        block_width: 3,
+        level: "",
+        messages: &[],
+        quiet_text: "",
+        font: &profont::PROFONT_7_POINT,
+        small_font: None,
+        style: StatusStyle {
+            background: Rgb888::BLACK,
+            block: Rgb888::YELLOW,
+            block_text: Rgb888::BLACK,
+            message: Rgb888::RED,
+            quiet: Rgb888::WHITE,
+        },
+    }
+    .draw(&mut display)
+    .unwrap();
+    display.assert_pattern(&["        ", "YYYKKKKK", "YYYKKKKK", "YYYKKKKK"]);
+}
+
+#[test]
+fn status_line_text_stays_inside_its_area() {
+    let messages = vec![
+        "HITCH SENSOR LOST".to_owned(),
+        "NO WHEEL SPEED".to_owned(),
+        "CRC ERRORS: STEERING".to_owned(),
+    ];
+    let area = Rectangle::new(Point::new(0, 0), Size::new(64, 14));
+    let mut display: MockDisplay<Rgb888> = MockDisplay::new();
+    display.set_allow_overdraw(true);
+    StatusLine {
+        area,
+        block_width: 20,
+        level: "NO ADVICE",
+        messages: &messages,
+        quiet_text: "",
+        font: &profont::PROFONT_7_POINT,
+        small_font: None,
+        style: StatusStyle::for_level(trailer_advisor::advisory::WarningLevel::Unavailable),
+    }
+    .draw(&mut display)
+    .unwrap();
+    let affected = display.affected_area();
+    assert_eq!(affected.intersection(&area), affected);
+}
+
+#[test]
+fn messages_that_do_not_fit_are_counted_not_cut() {
+    let font = &profont::PROFONT_7_POINT; // 5 px per character
+    let m = |s: &str| s.to_owned();
+    let messages = [m("HITCH SENSOR LOST"), m("NO WHEEL SPEED"), m("CRC")];
+    // All three: 17 + 3 + 14 + 3 + 3 = 40 characters.
+    assert_eq!(
+        join_fitting(&messages, font, 200),
+        "HITCH SENSOR LOST \u{b7} NO WHEEL SPEED \u{b7} CRC"
+    );
+    // 150 px = 30 characters: the first two do not fit with " +1" (37),
+    // the first with " +2" does (20).
+    assert_eq!(join_fitting(&messages, font, 150), "HITCH SENSOR LOST +2");
+    // 50 px = 10 characters: the first message is cut to 7 (5 + ".."),
+    // the count kept.
+    assert_eq!(join_fitting(&messages, font, 50), "HITCH.. +2");
+    assert_eq!(fit_text("NO WHEEL SPEED", font, 50), "NO WHEEL..");
+    assert_eq!(fit_text("SHORT", font, 50), "SHORT");
+}
+
+#[test]
+fn angles_read_with_their_side() {
+    assert_eq!(side_angle(12.34, 1), "12.3\u{b0} L");
+    assert_eq!(side_angle(-4.0, 0), "4\u{b0} R");
+    assert_eq!(side_angle(0.04, 1), "0.0\u{b0}");
+    assert_eq!(side_angle(-0.4, 0), "0\u{b0}");
+}
+
+#[test]
+fn steering_hint_says_which_way_and_how_far() {
+    let hint = SteeringHint {
+        current_wheel_deg: 30.0,
+        straight_back_wheel_deg: Some(-94.0),
+        straight_back_at_lock: false,
+        hold_wheel_deg: Some(40.0),
+        hold_at_lock: false,
+        pull_forward: false,
+    };
+    // From 30 L to 94 R is 124 degrees to the right, shown to 10 degrees.
+    let (first, second, arrow, _) = hint_lines(&hint);
+    assert_eq!(first, "TURN RIGHT 120\u{b0}");
+    assert_eq!(second, "STRAIGHT 94\u{b0} R  HOLD 40\u{b0} L");
+    assert_eq!(arrow, -1);
+
+    let there = SteeringHint {
+        current_wheel_deg: -90.0,
+        ..hint
+    };
+    assert_eq!(hint_lines(&there).0, "BACKING STRAIGHT");
+    let lock = SteeringHint {
+        straight_back_wheel_deg: Some(480.0),
+        straight_back_at_lock: true,
+        ..hint
+    };
+    let (first, second, arrow, _) = hint_lines(&lock);
+    assert_eq!(first, "FULL LEFT LOCK");
+    assert!(second.starts_with("STRAIGHT PAST LOCK"), "{second}");
+    assert_eq!(arrow, 1);
+    let on_axle = SteeringHint {
+        straight_back_wheel_deg: None,
+        ..hint
+    };
+    assert_eq!(hint_lines(&on_axle).0, "HOLD 40\u{b0} L");
+    let beyond = SteeringHint {
+        pull_forward: true,
+        ..hint
+    };
+    assert_eq!(hint_lines(&beyond).0, "PULL FORWARD");
+}
+
+#[test]
+fn segments_far_off_screen_are_clipped_not_rasterised() {
+    let area = Rectangle::new(Point::zero(), Size::new(10, 10));
+    let clipped = widgets::clip_segment(Px::new(-1e9, 5.0), Px::new(1e9, 5.0), &area, 0.0);
+    let (a, b) = clipped.unwrap();
+    assert!(a.x.abs() < 1e-6 && (b.x - 10.0).abs() < 1e-6, "{a} {b}");
+    assert!(widgets::clip_segment(Px::new(-5.0, -5.0), Px::new(-1.0, -9.0), &area, 0.0).is_none());
+    assert!(widgets::clip_segment(Px::new(f64::NAN, 0.0), Px::new(1.0, 1.0), &area, 0.0).is_none());
+}
