@@ -1,1 +1,92 @@
-fn main() {}
+//! Overlay costs (issue 4's targets): a full frame at 800x480 RGB565
+//! (<= 1 ms) and 1280x720 XRGB8888 (<= 2 ms), the clear against a plain
+//! memset of the same buffer (<= 1.5x), and the PNG encode of an 800x480
+//! frame (<= 2 ms).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use embedded_graphics::Drawable;
+use embedded_graphics::prelude::DrawTarget;
+use std::hint::black_box;
+use std::path::Path;
+use trailer_advisor::config::Config;
+use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation, Scene, palette, png};
+
+fn scene(name: &str, hitch_deg: f64, steer_deg: f64) -> Option<Scene> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("firmware-config/{name}.toml"));
+    let config = Config::load(&path).inspect_err(|e| eprintln!("{e}")).ok()?;
+    Scene::from_state(&config, hitch_deg, steer_deg, -1.0)
+        .inspect_err(|e| eprintln!("{e}"))
+        .ok()
+}
+
+fn buffer(w: u32, h: u32, format: PixelFormat) -> Option<Framebuffer> {
+    Framebuffer::new(w, h, format, Rotation::Deg0)
+        .inspect_err(|e| eprintln!("{e}"))
+        .ok()
+}
+
+fn bench(c: &mut Criterion) {
+    let (Some(car), Some(semi)) = (
+        scene("default", 20.0, 5.0),
+        scene("semi-tractor", 25.0, -10.0),
+    ) else {
+        return;
+    };
+    let frames = [
+        ("frame/800x480_rgb565", 800, 480, PixelFormat::Rgb565, &car),
+        (
+            "frame/800x480_rgb565_semi",
+            800,
+            480,
+            PixelFormat::Rgb565,
+            &semi,
+        ),
+        (
+            "frame/1280x720_xrgb8888",
+            1280,
+            720,
+            PixelFormat::Xrgb8888,
+            &car,
+        ),
+    ];
+    for (name, w, h, format, scene) in frames {
+        let Some(mut fb) = buffer(w, h, format) else {
+            return;
+        };
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                let Ok(()) = Overlay::new(black_box(scene)).draw(&mut fb);
+            })
+        });
+    }
+
+    for (label, w, h, format) in [
+        ("800x480_rgb565", 800, 480, PixelFormat::Rgb565),
+        ("1280x720_xrgb8888", 1280, 720, PixelFormat::Xrgb8888),
+    ] {
+        let Some(mut fb) = buffer(w, h, format) else {
+            return;
+        };
+        c.bench_function(&format!("clear/{label}"), |b| {
+            b.iter(|| {
+                let Ok(()) = fb.clear(black_box(palette::BACKGROUND));
+            })
+        });
+        let mut plain = vec![0u8; fb.bytes().len()];
+        c.bench_function(&format!("memset/{label}"), |b| {
+            b.iter(|| plain.fill(black_box(0x5A)))
+        });
+        black_box(&plain);
+    }
+
+    let Some(mut fb) = buffer(800, 480, PixelFormat::Rgb565) else {
+        return;
+    };
+    let Ok(()) = Overlay::new(&car).draw(&mut fb);
+    c.bench_function("png/800x480_rgb565", |b| {
+        b.iter(|| png::encode(black_box(&fb)))
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

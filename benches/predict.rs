@@ -9,7 +9,8 @@ use trailer_advisor::predict::PredictionInput;
 
 fn bench(c: &mut Criterion) {
     for name in ["default", "semi-tractor"] {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("firmware-config/{name}.toml"));
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("firmware-config/{name}.toml"));
         let Ok(config) = Config::load(&path) else {
             eprintln!("cannot load {}", path.display());
             return;
@@ -21,7 +22,9 @@ fn bench(c: &mut Criterion) {
             speed_mps: -1.0,
             requested_virtual_steer_rad: Some(2f64.to_radians()),
         };
-        c.bench_function(&format!("predict/{name}"), |b| b.iter(|| predictor.predict(black_box(&input))));
+        c.bench_function(&format!("predict/{name}"), |b| {
+            b.iter(|| predictor.predict(black_box(&input)))
+        });
     }
 }
 

@@ -188,14 +188,15 @@ impl Framebuffer {
     /// Packed 8-bit RGB rows in physical orientation (what the panel shows),
     /// for PNG encoding.
     pub fn to_rgb8(&self) -> Vec<u8> {
-        let bpp = self.format.bytes_per_pixel();
-        let row = self.width as usize * bpp;
-        let mut out = Vec::with_capacity(self.width as usize * self.height as usize * 3);
-        for line in self.bytes.chunks_exact(self.stride) {
-            for px in line[..row].chunks_exact(bpp) {
-                let c = self.format.decode(px);
-                out.extend_from_slice(&[c.r(), c.g(), c.b()]);
-            }
+        let row = self.width as usize * self.format.bytes_per_pixel();
+        let rgb_row = self.width as usize * 3;
+        let mut out = vec![0u8; rgb_row * self.height as usize];
+        for (line, rgb) in self
+            .bytes
+            .chunks_exact(self.stride)
+            .zip(out.chunks_exact_mut(rgb_row))
+        {
+            self.format.row_to_rgb8(&line[..row], rgb);
         }
         out
     }
@@ -228,11 +229,26 @@ impl Framebuffer {
 
     /// Fills a physical rectangle with one colour, row by row.
     fn fill_physical(&mut self, x: u32, y: u32, w: u32, h: u32, color: Rgb888) {
-        let bpp = self.format.bytes_per_pixel();
-        let encoded = self.format.encode(color);
-        let pixel = &encoded[..bpp];
-        let len = w as usize * bpp;
-        let first = y as usize * self.stride + x as usize * bpp;
+        match self.format.bytes_per_pixel() {
+            2 => self.fill_physical_n::<2>(x, y, w, h, color),
+            3 => self.fill_physical_n::<3>(x, y, w, h, color),
+            _ => self.fill_physical_n::<4>(x, y, w, h, color),
+        }
+    }
+
+    /// With the pixel size a constant, every pixel copy below is a fixed-size
+    /// store instead of a `memcpy` call (which dominated short polygon spans).
+    fn fill_physical_n<const N: usize>(&mut self, x: u32, y: u32, w: u32, h: u32, color: Rgb888) {
+        let pixel = self.encode_n::<N>(color);
+        let len = w as usize * N;
+        let first = y as usize * self.stride + x as usize * N;
+        if h == 1 || len < 256 {
+            for row in 0..h as usize {
+                let start = first + row * self.stride;
+                fill_pattern(&mut self.bytes[start..start + len], pixel);
+            }
+            return;
+        }
         fill_pattern(&mut self.bytes[first..first + len], pixel);
         for row in 1..h as usize {
             let start = first + row * self.stride;
@@ -240,35 +256,86 @@ impl Framebuffer {
         }
     }
 
-    fn put(&mut self, x: u32, y: u32, pixel: &[u8]) {
+    fn encode_n<const N: usize>(&self, color: Rgb888) -> [u8; N] {
+        let encoded = self.format.encode(color);
+        let mut pixel = [0u8; N];
+        pixel.copy_from_slice(&encoded[..N]);
+        pixel
+    }
+
+    fn put<const N: usize>(&mut self, x: u32, y: u32, pixel: [u8; N]) {
         let (px, py) = self.to_physical(x, y);
-        let at = py as usize * self.stride + px as usize * pixel.len();
-        if let Some(dst) = self.bytes.get_mut(at..at + pixel.len()) {
-            dst.copy_from_slice(pixel);
+        let at = py as usize * self.stride + px as usize * N;
+        if let Some(dst) = self.bytes.get_mut(at..at + N) {
+            dst.copy_from_slice(&pixel);
+        }
+    }
+
+    fn draw_pixels<const N: usize, I>(&mut self, pixels: I)
+    where
+        I: IntoIterator<Item = Pixel<Rgb888>>,
+    {
+        let size = self.logical_size();
+        for Pixel(p, color) in pixels {
+            if p.x >= 0 && p.y >= 0 && (p.x as u32) < size.width && (p.y as u32) < size.height {
+                let pixel = self.encode_n::<N>(color);
+                self.put(p.x as u32, p.y as u32, pixel);
+            }
+        }
+    }
+
+    fn fill_colors<const N: usize, I>(&mut self, area: &Rectangle, colors: I)
+    where
+        I: IntoIterator<Item = Rgb888>,
+    {
+        let Some((cx, cy, cw, ch)) = self.clip(area) else {
+            return;
+        };
+        // The colours run over the whole (unclipped) area, row by row.
+        let (ax, ay) = (area.top_left.x, area.top_left.y);
+        let (x_end, y_end) = ((cx + cw) as i32, (cy + ch) as i32);
+        let mut colors = colors.into_iter();
+        for y in ay..ay + area.size.height as i32 {
+            for x in ax..ax + area.size.width as i32 {
+                let Some(color) = colors.next() else {
+                    return;
+                };
+                if y >= cy as i32 && y < y_end && x >= cx as i32 && x < x_end {
+                    let pixel = self.encode_n::<N>(color);
+                    self.put(x as u32, y as u32, pixel);
+                }
+            }
         }
     }
 }
 
-/// Fills `dst` with copies of `pixel` (whose length divides `dst`'s): a plain
-/// `memset` when all its bytes are equal, else one pixel written and the
-/// filled prefix doubled with `memcpy` until the row is full.
-fn fill_pattern(dst: &mut [u8], pixel: &[u8]) {
-    if let Some((&first, rest)) = pixel.split_first()
-        && rest.iter().all(|&b| b == first)
-    {
-        dst.fill(first);
+/// Bytes in a fill block: whole pixels of every size, copied with a
+/// constant-size copy the compiler turns into a few vector stores.
+const BLOCK_PIXELS: usize = 32;
+
+/// Fills `dst` (a whole number of pixels) with copies of `pixel`: a plain
+/// `memset` when all its bytes are equal, else fixed-size stores, in blocks
+/// for long rows.
+fn fill_pattern<const N: usize>(dst: &mut [u8], pixel: [u8; N]) {
+    if pixel.iter().all(|&b| b == pixel[0]) {
+        dst.fill(pixel[0]);
         return;
     }
-    let n = pixel.len();
-    if dst.len() < n {
+    if dst.len() < BLOCK_PIXELS * N * 2 {
+        for chunk in dst.chunks_exact_mut(N) {
+            chunk.copy_from_slice(&pixel);
+        }
         return;
     }
-    dst[..n].copy_from_slice(pixel);
-    let mut filled = n;
-    while filled < dst.len() {
-        let chunk = filled.min(dst.len() - filled);
-        dst.copy_within(..chunk, filled);
-        filled += chunk;
+    let mut block = [[0u8; N]; BLOCK_PIXELS];
+    block.fill(pixel);
+    let block = block.as_flattened();
+    let mut chunks = dst.chunks_exact_mut(block.len());
+    for chunk in &mut chunks {
+        chunk.copy_from_slice(block);
+    }
+    for chunk in chunks.into_remainder().chunks_exact_mut(N) {
+        chunk.copy_from_slice(&pixel);
     }
 }
 
@@ -286,13 +353,10 @@ impl DrawTarget for Framebuffer {
     where
         I: IntoIterator<Item = Pixel<Self::Color>>,
     {
-        let size = self.logical_size();
-        let bpp = self.format.bytes_per_pixel();
-        for Pixel(p, color) in pixels {
-            if p.x >= 0 && p.y >= 0 && (p.x as u32) < size.width && (p.y as u32) < size.height {
-                let encoded = self.format.encode(color);
-                self.put(p.x as u32, p.y as u32, &encoded[..bpp]);
-            }
+        match self.format.bytes_per_pixel() {
+            2 => self.draw_pixels::<2, _>(pixels),
+            3 => self.draw_pixels::<3, _>(pixels),
+            _ => self.draw_pixels::<4, _>(pixels),
         }
         Ok(())
     }
@@ -301,24 +365,10 @@ impl DrawTarget for Framebuffer {
     where
         I: IntoIterator<Item = Self::Color>,
     {
-        let Some((cx, cy, cw, ch)) = self.clip(area) else {
-            return Ok(());
-        };
-        let bpp = self.format.bytes_per_pixel();
-        // The colours run over the whole (unclipped) area, row by row.
-        let (ax, ay) = (area.top_left.x, area.top_left.y);
-        let (x_end, y_end) = ((cx + cw) as i32, (cy + ch) as i32);
-        let mut colors = colors.into_iter();
-        for y in ay..ay + area.size.height as i32 {
-            for x in ax..ax + area.size.width as i32 {
-                let Some(color) = colors.next() else {
-                    return Ok(());
-                };
-                if y >= cy as i32 && y < y_end && x >= cx as i32 && x < x_end {
-                    let encoded = self.format.encode(color);
-                    self.put(x as u32, y as u32, &encoded[..bpp]);
-                }
-            }
+        match self.format.bytes_per_pixel() {
+            2 => self.fill_colors::<2, _>(area, colors),
+            3 => self.fill_colors::<3, _>(area, colors),
+            _ => self.fill_colors::<4, _>(area, colors),
         }
         Ok(())
     }
@@ -345,9 +395,9 @@ mod tests {
 
     #[test]
     fn fill_pattern_repeats_a_pixel_across_any_length() {
-        for len in [3usize, 6, 9, 30, 3 * 257] {
+        for len in [3usize, 6, 9, 30, 3 * 64, 3 * 257] {
             let mut row = vec![0u8; len];
-            fill_pattern(&mut row, &[1, 2, 3]);
+            fill_pattern(&mut row, [1, 2, 3]);
             assert!(row.chunks_exact(3).all(|c| c == [1, 2, 3]), "len {len}");
         }
     }

@@ -126,6 +126,31 @@ impl PixelFormat {
         }
     }
 
+    /// Converts one row of stored pixels to packed 8-bit RGB (`rgb` is three
+    /// bytes per pixel of `stored`). One loop per format, so the PNG path
+    /// does not branch per pixel.
+    pub fn row_to_rgb8(self, stored: &[u8], rgb: &mut [u8]) {
+        fn each<const N: usize>(stored: &[u8], rgb: &mut [u8], f: impl Fn(&[u8]) -> [u8; 3]) {
+            for (px, out) in stored.chunks_exact(N).zip(rgb.chunks_exact_mut(3)) {
+                let [r, g, b] = f(px);
+                out[0] = r;
+                out[1] = g;
+                out[2] = b;
+            }
+        }
+        match self {
+            Self::Rgb565 => each::<2>(stored, rgb, |p| unpack565(p[0], p[1])),
+            Self::Bgr565 => each::<2>(stored, rgb, |p| {
+                let [b, g, r] = unpack565(p[0], p[1]);
+                [r, g, b]
+            }),
+            Self::Xrgb8888 => each::<4>(stored, rgb, |p| [p[2], p[1], p[0]]),
+            Self::Xbgr8888 => each::<4>(stored, rgb, |p| [p[0], p[1], p[2]]),
+            Self::Rgb888 => each::<3>(stored, rgb, |p| [p[2], p[1], p[0]]),
+            Self::Bgr888 => each::<3>(stored, rgb, |p| [p[0], p[1], p[2]]),
+        }
+    }
+
     /// The colour after a round trip through this format: what a reviewer of
     /// the device would see.
     pub fn quantize(self, color: Rgb888) -> Rgb888 {

@@ -36,6 +36,8 @@ pub fn encode_rgb8(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, PngEr
         let mut encoder = ::png::Encoder::new(&mut out, width, height);
         encoder.set_color(::png::ColorType::Rgb);
         encoder.set_depth(::png::BitDepth::Eight);
+        // fdeflate's fast mode with adaptive filtering: a fixed Up or Sub
+        // filter saves a third of the time but doubles the size here.
         encoder.set_compression(::png::Compression::Fast);
         let mut writer = encoder.write_header()?;
         writer.write_image_data(rgb)?;
