@@ -120,11 +120,11 @@ pub struct TopViewCamera {
 }
 
 /// Fraction of the panel's shorter side the rig plus its predicted path
-/// may span.
-const RIG_FILL: f64 = 0.84;
+/// span: the rest is room to move before the view has to follow.
+pub const RIG_FILL: f64 = 0.76;
 /// The rig is recentred when a point comes this close (fraction of the
 /// panel's size) to an edge.
-const EDGE_MARGIN: f64 = 0.06;
+pub const EDGE_MARGIN: f64 = 0.03;
 
 impl TopViewCamera {
     /// The scale for a rig: its straight length plus the predicted path fit
