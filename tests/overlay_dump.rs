@@ -214,3 +214,40 @@ fn a_busy_dumper_drops_frames_instead_of_blocking_the_renderer() {
     assert_eq!(stats.written.load(Ordering::Relaxed), queued);
     assert!(dropped > 0, "all 50 were queued: the queue is not bounded");
 }
+
+#[test]
+fn renderer_dumps_on_warning_change_and_on_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let config =
+        Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware-config/default.toml"))
+            .unwrap();
+    let display = trailer_advisor::overlay::DisplayConfig {
+        dump_dir: Some(dir.path().to_owned()),
+        ..config.display.clone()
+    };
+    let mut renderer = trailer_advisor::overlay::Renderer::offscreen(&display).unwrap();
+    let calm = Scene::from_state(&config, 5.0, 0.0, -1.0).unwrap();
+    let close = Scene::from_state(&config, 44.0, 10.0, -1.0).unwrap();
+    assert_eq!(calm.warning, WarningLevel::None);
+    assert_eq!(close.warning, WarningLevel::JackknifeImminent);
+    for scene in [&calm, &calm, &close, &close] {
+        renderer.render(scene).unwrap();
+        let index = renderer.frame_index();
+        wait_for("the dumper", || {
+            let s = renderer.dump_stats().unwrap();
+            s.written.load(Ordering::Relaxed) + s.dropped_busy.load(Ordering::Relaxed)
+                >= u64::from(index > 2)
+        });
+    }
+    renderer.dump_trigger().unwrap().request();
+    renderer.render(&close).unwrap();
+    let stats = renderer.finish(false).unwrap();
+    assert_eq!(stats.written.load(Ordering::Relaxed), 2);
+    assert_eq!(
+        names(dir.path()),
+        [
+            "overlay-00000000-frame00000002-warning.png",
+            "overlay-00000001-frame00000004-requested.png"
+        ]
+    );
+}

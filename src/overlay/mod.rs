@@ -7,7 +7,8 @@
 //! *Where* the pixels go is any `DrawTarget<Color = Rgb888>`: the in-memory
 //! [`Framebuffer`] that holds the device's bytes, which [`fbdev::FbSink`]
 //! writes to `/dev/fb0` and [`png`] encodes for dumps, or a `MockDisplay` in
-//! the tests.
+//! the tests. [`Renderer`] holds the loop's state (frame, camera, sink,
+//! [`dump::Dumper`]) for `run` and `replay`.
 //!
 //! ```
 //! use embedded_graphics::prelude::*;
@@ -31,6 +32,7 @@ pub mod layout;
 pub mod palette;
 pub mod pixel;
 pub mod png;
+pub mod renderer;
 pub mod scene;
 pub mod topview;
 pub mod widgets;
@@ -39,6 +41,7 @@ pub use display::DisplayConfig;
 pub use framebuffer::{Framebuffer, FramebufferError, Rotation};
 pub use layout::{Layout, TopViewCamera};
 pub use pixel::PixelFormat;
+pub use renderer::Renderer;
 pub use scene::{Direction, JackknifeZones, Readouts, RigOutline, RigPose, Scene, SteeringHint};
 
 use embedded_graphics::pixelcolor::Rgb888;

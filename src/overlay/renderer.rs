@@ -1,0 +1,113 @@
+//! The render loop's state, for `run` and `replay`: one frame buffer reused
+//! every frame, the top view's camera kept across frames (so the view
+//! follows the rig instead of jumping), the frame counter, and the optional
+//! fbdev sink and PNG dumper. The caller owns the clock: it calls
+//! [`Renderer::render`] at `display.fps` with the latest [`Scene`].
+
+use super::display::DisplayConfig;
+use super::dump::{DumpError, DumpStats, DumpTrigger, Dumper};
+use super::fbdev::{FbError, FbSink};
+use super::framebuffer::{Framebuffer, FramebufferError};
+use super::layout::{Layout, TopViewCamera};
+use super::{Overlay, Scene};
+use embedded_graphics::Drawable;
+use embedded_graphics::prelude::OriginDimensions;
+use std::sync::Arc;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    #[error(transparent)]
+    Fb(#[from] FbError),
+    #[error(transparent)]
+    Dump(#[from] DumpError),
+    #[error(transparent)]
+    Buffer(#[from] FramebufferError),
+}
+
+#[derive(Debug)]
+pub struct Renderer {
+    frame: Framebuffer,
+    camera: Option<TopViewCamera>,
+    frame_index: u64,
+    sink: Option<FbSink>,
+    dumper: Option<Dumper>,
+}
+
+impl Renderer {
+    /// Draws to `display.device` (mode set as [`FbSink::open`] says) and
+    /// dumps as `[display]` says.
+    pub fn for_device(config: &DisplayConfig) -> Result<Self, RenderError> {
+        let sink = FbSink::open(config)?;
+        let frame = sink.framebuffer()?;
+        Ok(Self {
+            frame,
+            camera: None,
+            frame_index: 0,
+            sink: Some(sink),
+            dumper: Dumper::spawn(config)?,
+        })
+    }
+
+    /// Draws in memory only (replay, or a head unit without a display):
+    /// the configured size, format and rotation, dumps as configured.
+    pub fn offscreen(config: &DisplayConfig) -> Result<Self, RenderError> {
+        Ok(Self {
+            frame: Framebuffer::new(
+                config.width,
+                config.height,
+                config.pixel_format,
+                config.rotation(),
+            )?,
+            camera: None,
+            frame_index: 0,
+            sink: None,
+            dumper: Dumper::spawn(config)?,
+        })
+    }
+
+    /// For SIGUSR1: the next frame is dumped. `None` without a dump dir.
+    pub fn dump_trigger(&self) -> Option<DumpTrigger> {
+        self.dumper.as_ref().map(Dumper::trigger)
+    }
+
+    pub fn dump_stats(&self) -> Option<&DumpStats> {
+        self.dumper.as_ref().map(Dumper::stats)
+    }
+
+    pub fn frame_index(&self) -> u64 {
+        self.frame_index
+    }
+
+    /// Draws one frame, presents it on the device if there is one, and
+    /// offers it to the dumper. Returns the frame (e.g. for `replay`'s
+    /// animation).
+    pub fn render(&mut self, scene: &Scene) -> Result<&Framebuffer, RenderError> {
+        let panel = Layout::for_size(self.frame.size()).top_view;
+        let camera = match &mut self.camera {
+            Some(camera) => {
+                camera.follow(scene, &panel);
+                *camera
+            }
+            None => *self.camera.insert(TopViewCamera::fit(scene, &panel)),
+        };
+        let Ok(()) = Overlay::with_camera(scene, camera).draw(&mut self.frame);
+        if let Some(sink) = &self.sink {
+            sink.present(&self.frame)?;
+        }
+        if let Some(dumper) = &mut self.dumper {
+            dumper.offer(self.frame_index, scene.warning, &self.frame);
+        }
+        self.frame_index += 1;
+        Ok(&self.frame)
+    }
+
+    /// Writes the queued dumps and stops the dumper; with `restore_mode`,
+    /// puts the device back in the mode it had (for a console). Without it
+    /// the last frame stays on screen.
+    pub fn finish(mut self, restore_mode: bool) -> Option<Arc<DumpStats>> {
+        if restore_mode && let Some(sink) = &mut self.sink {
+            sink.restore_mode();
+        }
+        self.dumper.take().map(Dumper::finish)
+    }
+}
