@@ -279,8 +279,9 @@ impl FbSink {
     /// configured mode.
     pub fn open(config: &DisplayConfig) -> Result<Self, FbError> {
         let device = config.device.clone();
+        // Write-only: frames go out, nothing is ever read back; the ioctls
+        // work on any open descriptor.
         let file = OpenOptions::new()
-            .read(true)
             .write(true)
             .open(&device)
             .map_err(|source| FbError::Open {
