@@ -29,9 +29,10 @@ pub struct TopView<'a> {
     pub fonts: Fonts,
 }
 
-/// Distance between the trailer body outlines of the swept envelope: close
-/// enough that consecutive boxes overlap for any real trailer.
-const ENVELOPE_STEP_M: f64 = 0.4;
+/// Largest corner movement between the trailer boxes that fill the swept
+/// envelope, pixels: small against any trailer's drawn width, and the corner
+/// traces drawn over the fill hide the scallops between boxes.
+const ENVELOPE_STEP_PX: f64 = 8.0;
 
 impl TopView<'_> {
     fn px(&self, world: Point2<f64>) -> Px {
@@ -103,38 +104,39 @@ impl TopView<'_> {
         let Some(p) = &self.scene.prediction else {
             return Ok(());
         };
-        let corners = &p.paths.trailer_corners;
         // Swept envelope: trailer boxes along the path, filled, then the
-        // corner traces as its edges.
-        let samples = corners[0].len();
-        if samples > 1 {
-            let path_len: f64 = p
-                .paths
-                .trailer_axle
-                .windows(2)
-                .map(|w| (w[1] - w[0]).norm())
-                .sum();
-            let per_step = (path_len / (samples - 1) as f64).max(1e-6);
-            let every = ((ENVELOPE_STEP_M / per_step).floor() as usize).max(1);
-            let mut indices: Vec<usize> = (0..samples).step_by(every).collect();
-            if indices.last() != Some(&(samples - 1)) {
-                indices.push(samples - 1);
-            }
-            for i in indices {
+        // corner traces as its edges. A box is drawn each time a corner has
+        // moved ENVELOPE_STEP_PX since the last one: consecutive boxes then
+        // overlap for any trailer, and the fill costs what the area costs,
+        // not what the number of path points costs (a 16 m box drawn every
+        // 5 cm was a third of the frame).
+        let traces = p
+            .paths
+            .trailer_corners
+            .each_ref()
+            .map(|c| self.path_px(pose, c));
+        let samples = traces.iter().map(Vec::len).min().unwrap_or(0);
+        let mut last: Option<usize> = None;
+        for i in 0..samples {
+            let due = match last {
+                None => true,
+                Some(l) => {
+                    i + 1 == samples
+                        || traces
+                            .iter()
+                            .any(|t| (t[i] - t[l]).norm() >= ENVELOPE_STEP_PX)
+                }
+            };
+            if due {
                 // Corner order front-left, front-right, rear-left, rear-right:
                 // round the box it is 0, 1, 3, 2.
-                let quad = [corners[0][i], corners[1][i], corners[3][i], corners[2][i]]
-                    .map(|q| self.rig_px(pose, q));
+                let quad = [traces[0][i], traces[1][i], traces[3][i], traces[2][i]];
                 widgets::fill_polygon(target, &quad, palette::ENVELOPE_FILL)?;
+                last = Some(i);
             }
-            for trace in corners {
-                widgets::path(
-                    target,
-                    &self.path_px(pose, trace),
-                    palette::ENVELOPE_EDGE,
-                    1,
-                )?;
-            }
+        }
+        for trace in &traces {
+            widgets::path(target, trace, palette::ENVELOPE_EDGE, 1)?;
         }
         Ok(())
     }

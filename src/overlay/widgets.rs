@@ -143,10 +143,28 @@ where
     Ok(())
 }
 
+/// `ceil` by integer conversion: `f64::ceil` is a libm call on baseline
+/// x86-64 (no SSE4.1), and this runs twice per polygon span. Exact for the
+/// magnitudes here (clamped far inside `i64`).
+fn ceil_fast(v: f64) -> f64 {
+    let t = v as i64 as f64;
+    if t < v { t + 1.0 } else { t }
+}
+
+/// A polygon edge oriented top to bottom, so an edge shared by two
+/// polygons gives bit-identical crossings in both.
+#[derive(Debug, Clone, Copy)]
+struct Edge {
+    y_top: f64,
+    y_bottom: f64,
+    x_top: f64,
+    dx_dy: f64,
+}
+
 /// Fills a simple polygon (convex or not) by scanlines: a pixel is filled
 /// when its centre is inside (even-odd rule), left edges inclusive, right
 /// edges exclusive, so polygons sharing an edge neither overlap nor leave a
-/// gap.
+/// gap. Only the edges crossing a row are looked at (active edge list).
 pub fn fill_polygon<D>(target: &mut D, points: &[Px], color: Rgb888) -> Result<(), D::Error>
 where
     D: DrawTarget<Color = Rgb888>,
@@ -155,32 +173,51 @@ where
         return Ok(());
     }
     let area = target.bounding_box();
-    let (ymin, ymax) = points
+    let mut edges: Vec<Edge> = points
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(p.y), hi.max(p.y))
-        });
+        .zip(points.iter().cycle().skip(1))
+        .filter(|(a, b)| a.y != b.y)
+        .map(|(a, b)| {
+            let (t, u) = if a.y < b.y { (a, b) } else { (b, a) };
+            Edge {
+                y_top: t.y,
+                y_bottom: u.y,
+                x_top: t.x,
+                dx_dy: (u.x - t.x) / (u.y - t.y),
+            }
+        })
+        .collect();
+    edges.sort_by(|a, b| a.y_top.total_cmp(&b.y_top));
+    let (Some(first), Some(ymax)) = (
+        edges.first(),
+        edges.iter().map(|e| e.y_bottom).max_by(f64::total_cmp),
+    ) else {
+        return Ok(());
+    };
     let top = f64::from(area.top_left.y);
     let bottom = top + f64::from(area.size.height);
     let left = f64::from(area.top_left.x);
     let right = left + f64::from(area.size.width);
-    let row_from = (ymin - 0.5).ceil().max(top) as i32;
+    let row_from = (first.y_top - 0.5).ceil().max(top) as i32;
     let row_to = ((ymax - 0.5).floor().min(bottom - 1.0)) as i32;
+    let mut next = 0;
+    let mut active: Vec<Edge> = Vec::with_capacity(8);
     let mut crossings: Vec<f64> = Vec::with_capacity(8);
     for row in row_from..=row_to {
+        // Half-open in y (top inclusive) so a vertex on the scanline counts
+        // once.
         let y = f64::from(row) + 0.5;
-        crossings.clear();
-        for (i, a) in points.iter().enumerate() {
-            let b = points[(i + 1) % points.len()];
-            // Half-open in y so a vertex on the scanline counts once.
-            if (a.y <= y && b.y > y) || (b.y <= y && a.y > y) {
-                crossings.push(a.x + (y - a.y) / (b.y - a.y) * (b.x - a.x));
-            }
+        while next < edges.len() && edges[next].y_top <= y {
+            active.push(edges[next]);
+            next += 1;
         }
+        active.retain(|e| e.y_bottom > y);
+        crossings.clear();
+        crossings.extend(active.iter().map(|e| e.x_top + (y - e.y_top) * e.dx_dy));
         crossings.sort_by(f64::total_cmp);
         for pair in crossings.chunks_exact(2) {
-            let x0 = (pair[0] - 0.5).ceil().max(left);
-            let x1 = (pair[1] - 0.5).ceil().min(right);
+            let x0 = ceil_fast(pair[0].max(left - 1.0) - 0.5).max(left);
+            let x1 = ceil_fast(pair[1].min(right + 1.0) - 0.5).min(right);
             if x1 > x0 {
                 target.fill_solid(
                     &Rectangle::new(Point::new(x0 as i32, row), Size::new((x1 - x0) as u32, 1)),
