@@ -172,6 +172,9 @@ pub struct Config {
     /// CAN input and output (`[can]`): absent for model-only use.
     #[serde(default)]
     pub can: Option<crate::can::CanConfig>,
+    /// The overlay's panel, pixel format, frame rate and PNG dumps.
+    #[serde(default)]
+    pub display: crate::overlay::DisplayConfig,
     /// Where the file came from, for error messages.
     #[serde(skip)]
     pub source: PathBuf,
@@ -374,6 +377,7 @@ impl Config {
         if let Some(can) = &self.can {
             can.validate(&self.source)?;
         }
+        self.display.validate(&self.source)?;
         Ok(())
     }
 

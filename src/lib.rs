@@ -11,6 +11,7 @@ pub mod candump;
 pub mod config;
 pub mod daemon;
 pub mod model;
+pub mod overlay;
 pub mod pipeline;
 pub mod plots;
 pub mod predict;

@@ -32,6 +32,9 @@ enum Command {
     /// Load a configuration and its DBC and print the resolved CAN decoding
     /// plan; on a problem, name the file, the line and the reason.
     Check(cmd::check::Args),
+    /// Draw one overlay frame from a given state: PNG, raw framebuffer bytes,
+    /// or straight onto a framebuffer device.
+    Render(cmd::render::Args),
 }
 
 fn main() -> ExitCode {
@@ -50,6 +53,7 @@ fn main() -> ExitCode {
         Command::Replay(args) => cmd::replay::run(&args),
         Command::Run(args) => cmd::run::run(&args),
         Command::Check(args) => cmd::check::run(&args),
+        Command::Render(args) => cmd::render::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 pub mod check;
 pub mod predict;
+pub mod render;
 pub mod replay;
 pub mod run;
 pub mod sim;
