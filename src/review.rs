@@ -401,7 +401,12 @@ table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:2px 8px;t
     }
     html.push_str("</table>\n<h2>Summary</h2>\n<pre id=\"summary\">");
     html.push_str(&html_escape(summary_json));
-    html.push_str("</pre>\n<p>Files: <a href=\"advisory.csv\">advisory.csv</a>, <a href=\"advisory.log\">advisory.log</a>, <a href=\"summary.json\">summary.json</a>.</p>\n</body></html>\n");
+    html.push_str("</pre>\n<p>Files: <a href=\"advisory.csv\">advisory.csv</a>, <a href=\"advisory.log\">advisory.log</a>, <a href=\"summary.json\">summary.json</a>.</p>\n");
+    // For reviewers and for the headless-browser test: how many images
+    // (plots and the animation) actually loaded.
+    html.push_str(
+        "<p id=\"image-check\"></p>\n<script>\nwindow.addEventListener('load', () => {\n  const imgs = Array.from(document.images);\n  const ok = imgs.filter(i => i.complete && i.naturalWidth > 0).length;\n  document.body.setAttribute('data-images', ok + '/' + imgs.length);\n  document.getElementById('image-check').textContent = ok + ' of ' + imgs.length + ' images loaded';\n});\n</script>\n</body></html>\n",
+    );
     html
 }
 

@@ -8,6 +8,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use trailer_advisor::advisory::WarningLevel;
 use trailer_advisor::config::Config;
+use trailer_advisor::overlay::live::SceneBuilder;
+use trailer_advisor::overlay::png;
+use trailer_advisor::overlay::renderer::Renderer;
 use trailer_advisor::pipeline::{CycleOutput, Pipeline};
 use trailer_advisor::replay::{ReplaySink, ReplayStats, replay};
 use trailer_advisor::review::{
@@ -37,6 +40,102 @@ pub struct Args {
     /// Logs replayed in parallel.
     #[arg(long, default_value_t = 1)]
     jobs: usize,
+    /// Write an overlay frame (PNG) every N cycles; 0: none.
+    #[arg(long, default_value_t = 50)]
+    frames_every: usize,
+    /// No overlay frames and no animation (fastest: plots and tables only).
+    #[arg(long)]
+    no_render: bool,
+}
+
+/// At most this many overlay PNGs per log; the summary says when the cap hit.
+const MAX_FRAMES: usize = 1000;
+/// The animation keeps at most this many (half-size) frames, thinning
+/// evenly when a long log would give more.
+const MAX_ANIMATION_FRAMES: usize = 300;
+/// One animation frame per this many cycles at first (2.5 per second at 50 Hz).
+const ANIMATION_EVERY: usize = 20;
+
+/// Overlay frames and the animation, drawn as cycles arrive.
+struct FrameWriter {
+    renderer: Renderer,
+    builder: SceneBuilder,
+    predictor: trailer_advisor::predict::Predictor,
+    dir: PathBuf,
+    every: usize,
+    written: usize,
+    capped: bool,
+    animation: Vec<Vec<u8>>,
+    animation_every: usize,
+    animation_size: (u32, u32),
+    index: usize,
+    error: Option<String>,
+}
+
+impl FrameWriter {
+    fn cycle(&mut self, advisory: &trailer_advisor::advisor::Advisory, status: &[String]) {
+        self.builder.observe(advisory);
+        let i = self.index;
+        self.index += 1;
+        let want_frame = self.every > 0 && i.is_multiple_of(self.every);
+        let want_animation = i.is_multiple_of(self.animation_every);
+        if !want_frame && !want_animation {
+            return;
+        }
+        // The replay predicts without paths; a drawn frame needs them.
+        let mut advisory = advisory.clone();
+        if let (Some(hitch), Some(delta)) =
+            (advisory.inputs.hitch_angle_rad, advisory.road_wheel_rad)
+        {
+            advisory.prediction = Some(self.predictor.predict(
+                &trailer_advisor::predict::PredictionInput {
+                    hitch_angle_rad: hitch,
+                    road_wheel_angle_rad: delta,
+                    speed_mps: advisory.speed_mps.unwrap_or(0.0),
+                    requested_virtual_steer_rad: None,
+                },
+            ));
+        }
+        let scene = self.builder.scene(&advisory, status);
+        let frame = match self.renderer.render(&scene) {
+            Ok(frame) => frame,
+            Err(e) => {
+                self.error.get_or_insert(e.to_string());
+                return;
+            }
+        };
+        let rgb = frame.to_rgb8();
+        let (w, h) = (frame.width(), frame.height());
+        if want_frame {
+            if self.written < MAX_FRAMES {
+                let path = self.dir.join(format!("frame-{i:06}.png"));
+                match png::encode_rgb8(w, h, &rgb)
+                    .and_then(|bytes| png::write_atomically(&path, &bytes))
+                {
+                    Ok(()) => self.written += 1,
+                    Err(e) => {
+                        self.error.get_or_insert(e.to_string());
+                    }
+                }
+            } else {
+                self.capped = true;
+            }
+        }
+        if want_animation {
+            let (aw, ah, small) = png::half_size(w, h, &rgb);
+            self.animation_size = (aw, ah);
+            self.animation.push(small);
+            if self.animation.len() > MAX_ANIMATION_FRAMES {
+                // Keep every other frame and sample half as often from now on.
+                let kept: Vec<Vec<u8>> = std::mem::take(&mut self.animation)
+                    .into_iter()
+                    .step_by(2)
+                    .collect();
+                self.animation = kept;
+                self.animation_every *= 2;
+            }
+        }
+    }
 }
 
 /// Logs larger than this are refused: they are read into memory whole.
@@ -135,6 +234,7 @@ struct ReviewSink {
     trailer_length_m: f64,
     t0_ns: Option<i64>,
     io_error: Option<std::io::Error>,
+    frames: Option<FrameWriter>,
 }
 
 impl ReplaySink for ReviewSink {
@@ -167,6 +267,9 @@ impl ReplaySink for ReviewSink {
             self.hitch_offset_m,
             self.trailer_length_m,
         ));
+        if let Some(frames) = &mut self.frames {
+            frames.cycle(a, &trailer_advisor::daemon::status_messages(out));
+        }
         let mut write = || -> std::io::Result<()> {
             self.csv.write_all(review::csv_row(&cycle).as_bytes())?;
             if let Some(frame) = &out.frame {
@@ -259,7 +362,31 @@ fn replay_one(
         trailer_length_m: config.trailer.length_m,
         t0_ns: None,
         io_error: None,
+        frames: None,
     };
+    if !args.no_render {
+        let frames_dir = dir.join("frames");
+        std::fs::create_dir_all(&frames_dir).map_err(io_error(&frames_dir))?;
+        let mut display = config.display.clone();
+        display.dump_dir = None;
+        let slot = scenario
+            .as_ref()
+            .and_then(|s| s.slot.as_ref().map(|slot| slot.corners()));
+        sink.frames = Some(FrameWriter {
+            renderer: Renderer::offscreen(&display)?,
+            builder: SceneBuilder::new(config)?.with_slot(slot),
+            predictor: config.predictor(),
+            dir: frames_dir,
+            every: args.frames_every,
+            written: 0,
+            capped: false,
+            animation: Vec::new(),
+            animation_every: ANIMATION_EVERY,
+            animation_size: (0, 0),
+            index: 0,
+            error: None,
+        });
+    }
     sink.csv
         .write_all(CSV_HEADER.as_bytes())
         .map_err(io_error(&dir.join("advisory.csv")))?;
@@ -298,15 +425,31 @@ fn replay_one(
             .map_or_else(Vec::new, |t| t.iter().map(|r| (r[3], r[4])).collect()),
     };
     let images = review::plots(&dir, &sink.rows, &extras)?;
+    let mut animation = None;
+    let mut frames_summary = serde_json::Value::Null;
+    if let Some(frames) = sink.frames.take() {
+        if let Some(e) = frames.error {
+            bail!("{}: cannot draw the overlay frames: {e}", dir.display());
+        }
+        let (w, h) = frames.animation_size;
+        let fps = (50 / frames.animation_every.max(1)).max(1) as u16;
+        let bytes = png::encode_apng(w, h, &frames.animation, fps)?;
+        let path = dir.join("animation.png");
+        std::fs::write(&path, bytes).map_err(io_error(&path))?;
+        animation = Some("animation.png");
+        frames_summary = serde_json::json!({
+            "every_cycles": frames.every,
+            "written": frames.written,
+            "capped_at": frames.capped.then_some(MAX_FRAMES),
+            "animation_frames": frames.animation.len(),
+            "animation_every_cycles": frames.animation_every,
+        });
+    }
     let truth_check = truth.as_ref().map(|t| compare_with_truth(t, &sink.rows));
-    let summary = summary_json(
-        log,
-        config,
-        &stats,
-        &sink,
-        truth_check,
-        started.elapsed().as_secs_f64(),
-    );
+    let mut summary = summary_json(log, config, &stats, &sink, truth_check);
+    if let Some(map) = summary.as_object_mut() {
+        map.insert("overlay_frames".into(), frames_summary);
+    }
     let summary_text = serde_json::to_string_pretty(&summary)?;
     let summary_path = dir.join("summary.json");
     std::fs::write(&summary_path, format!("{summary_text}\n")).map_err(io_error(&summary_path))?;
@@ -314,7 +457,7 @@ fn replay_one(
         &format!("trailer-advisor replay: {name}"),
         &summary_text,
         &images,
-        None,
+        animation,
         &sink.events.events,
     );
     let html_path = dir.join("report.html");
@@ -362,7 +505,6 @@ fn summary_json(
     stats: &ReplayStats,
     sink: &ReviewSink,
     truth: Option<serde_json::Value>,
-    _elapsed_s: f64,
 ) -> serde_json::Value {
     let duration_s = match (stats.first_timestamp_ns, stats.last_timestamp_ns) {
         (Some(a), Some(b)) => (b - a) as f64 * 1e-9,

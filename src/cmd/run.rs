@@ -3,6 +3,7 @@
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 use trailer_advisor::daemon::{self, RunOptions};
+use trailer_advisor::overlay::live::LiveDisplay;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -15,6 +16,9 @@ pub struct Args {
     /// DBC overriding the config's `can.dbc`.
     #[arg(long)]
     dbc: Option<PathBuf>,
+    /// Run without drawing (CAN output only).
+    #[arg(long)]
+    no_display: bool,
 }
 
 pub fn run(args: &Args) -> Result<()> {
@@ -27,6 +31,19 @@ pub fn run(args: &Args) -> Result<()> {
         iface: args.iface.clone(),
         dbc_override: args.dbc.clone(),
     };
-    runtime.block_on(daemon::run(options, None, std::future::pending()))?;
+    let display: Option<Box<dyn daemon::Display + Send>> = if args.no_display {
+        None
+    } else {
+        let config = trailer_advisor::config::Config::load(&args.config)?;
+        match LiveDisplay::new(&config) {
+            Ok(d) => Some(Box::new(d)),
+            Err(e) => {
+                // The advisory on CAN is worth having without a panel.
+                tracing::error!(device = %config.display.device.display(), error = %e, "display unavailable; running without it");
+                None
+            }
+        }
+    };
+    runtime.block_on(daemon::run(options, display, std::future::pending()))?;
     Ok(())
 }

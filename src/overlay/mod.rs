@@ -29,6 +29,7 @@ pub mod fbdev;
 pub mod framebuffer;
 pub mod hitchview;
 pub mod layout;
+pub mod live;
 pub mod palette;
 pub mod pixel;
 pub mod png;

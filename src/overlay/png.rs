@@ -73,3 +73,47 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), PngError> {
 pub fn save(frame: &Framebuffer, path: &Path) -> Result<(), PngError> {
     write_atomically(path, &encode(frame)?)
 }
+
+/// An animated PNG (APNG) of equally sized packed RGB8 frames shown
+/// `1 / fps` s each, looping forever. Browsers show it as an `<img>`.
+pub fn encode_apng(
+    width: u32,
+    height: u32,
+    frames: &[Vec<u8>],
+    fps: u16,
+) -> Result<Vec<u8>, PngError> {
+    let mut out = Vec::new();
+    {
+        let mut encoder = ::png::Encoder::new(&mut out, width, height);
+        encoder.set_color(::png::ColorType::Rgb);
+        encoder.set_depth(::png::BitDepth::Eight);
+        encoder.set_compression(::png::Compression::Fast);
+        let count = u32::try_from(frames.len().max(1)).unwrap_or(u32::MAX);
+        encoder.set_animated(count, 0)?;
+        encoder.set_frame_delay(1, fps.max(1))?;
+        let mut writer = encoder.write_header()?;
+        for frame in frames {
+            writer.write_image_data(frame)?;
+        }
+        writer.finish()?;
+    }
+    Ok(out)
+}
+
+/// Halves packed RGB8 by averaging 2x2 blocks (odd edges dropped).
+pub fn half_size(width: u32, height: u32, rgb: &[u8]) -> (u32, u32, Vec<u8>) {
+    let (w, h) = ((width / 2) as usize, (height / 2) as usize);
+    let stride = width as usize * 3;
+    let mut out = Vec::with_capacity(w * h * 3);
+    for y in 0..h {
+        for x in 0..w {
+            for c in 0..3 {
+                let at = |dx: usize, dy: usize| {
+                    u16::from(rgb[(2 * y + dy) * stride + (2 * x + dx) * 3 + c])
+                };
+                out.push(((at(0, 0) + at(1, 0) + at(0, 1) + at(1, 1) + 2) / 4) as u8);
+            }
+        }
+    }
+    (w as u32, h as u32, out)
+}
