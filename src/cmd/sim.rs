@@ -281,8 +281,35 @@ fn interactive(args: &Args) -> Result<()> {
     let stdin = std::io::stdin();
     let mut input = stdin.lock();
     let mut output = std::io::stdout();
+    let mut display = config.display.clone();
+    display.dump_dir = None;
+    let mut renderer = trailer_advisor::overlay::renderer::Renderer::offscreen(&display)?;
+    let geometry = config.geometry();
+    let mut trail = Vec::new();
+    let mut step_no = 0usize;
     let segments =
-        trailer_advisor::sim::interactive::run(&config, start, &mut input, &mut output, |_step| {
+        trailer_advisor::sim::interactive::run(&config, start, &mut input, &mut output, |step| {
+            use trailer_advisor::overlay::scene::{RigPose, Scene};
+            let to_io = |e: String| std::io::Error::other(e);
+            let mut scene = Scene::from_state(
+                &config,
+                step.state.hitch_angle_rad().to_degrees(),
+                step.inputs.road_wheel_angle_rad.to_degrees(),
+                step.inputs.speed_mps,
+            )
+            .map_err(|e| to_io(e.to_string()))?;
+            scene.pose = Some(RigPose {
+                rear_axle: step.state.rear_axle(),
+                vehicle_yaw_rad: step.state.vehicle_yaw_rad(),
+                trailer_yaw_rad: Some(step.state.trailer_yaw_rad()),
+            });
+            trail.push(geometry.key_points(&step.state).trailer_axle);
+            scene.trail = trail.clone();
+            let frame = renderer.render(&scene).map_err(|e| to_io(e.to_string()))?;
+            let path = out.join(format!("step-{step_no:03}.png"));
+            trailer_advisor::overlay::png::save(frame, &path).map_err(|e| to_io(e.to_string()))?;
+            println!("  overlay: {}", path.display());
+            step_no += 1;
             Ok(())
         })?;
     let mut toml = format!(
