@@ -193,6 +193,38 @@ impl Geometry {
         state
     }
 
+    /// The hitch angle after `duration_s` with the inputs held: RK4 on
+    /// `phi' = psi1' - psi2'` (eq. 5 [I] - [II]) alone, in `steps` steps.
+    /// With constant inputs `phi` is autonomous, so this is the full model's
+    /// hitch angle at a quarter of the cost (one `sin_cos` per evaluation);
+    /// the vehicle yaw is then `psi1' t` in closed form.
+    pub fn hitch_angle_after(
+        &self,
+        hitch_angle_rad: f64,
+        inputs: Inputs,
+        duration_s: f64,
+        steps: usize,
+    ) -> f64 {
+        let tan_delta = inputs.road_wheel_angle_rad.tan();
+        let v = inputs.speed_mps;
+        let psi1_dot = v / self.wheelbase_m * tan_delta;
+        let k = self.hitch_offset_m / self.wheelbase_m * tan_delta;
+        let f = |phi: f64| {
+            let (s, c) = phi.sin_cos();
+            psi1_dot - v / self.trailer_length_m * (s - k * c)
+        };
+        let h = duration_s / steps.max(1) as f64;
+        let mut phi = hitch_angle_rad;
+        for _ in 0..steps.max(1) {
+            let k1 = f(phi);
+            let k2 = f(phi + k1 * h / 2.0);
+            let k3 = f(phi + k2 * h / 2.0);
+            let k4 = f(phi + k3 * h);
+            phi += (k1 + 2.0 * k2 + 2.0 * k3 + k4) * h / 6.0;
+        }
+        phi
+    }
+
     /// Eq. 2: velocity of the hitch point.
     pub fn hitch_velocity(&self, state: &RigState, inputs: Inputs) -> Vector2<f64> {
         let d = self.state_derivative(state, inputs);

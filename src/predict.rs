@@ -198,13 +198,9 @@ impl Predictor {
 
         // The heading preview: duration_s at the preview speed.
         let heading_steps = step_count(h.duration_s * preview_speed.abs(), self.step_m()).max(1);
-        let after = g.integrate(
-            start,
-            inputs,
-            h.duration_s,
-            h.duration_s / heading_steps as f64,
-            |_, _| {},
-        );
+        let hitch_after = g.hitch_angle_after(phi, inputs, h.duration_s, heading_steps);
+        // psi2 = psi1 - phi, and psi1 turns at a constant rate.
+        let vehicle_yaw_change = g.vehicle_yaw_rate(inputs) * h.duration_s;
 
         let paths = self.paths(start, preview_speed, delta);
 
@@ -220,8 +216,8 @@ impl Predictor {
                     road_wheel_angle_rad: delta,
                 },
             ),
-            trailer_heading_change_rad: after.trailer_yaw_rad() - start.trailer_yaw_rad(),
-            hitch_after_rad: after.hitch_angle_rad(),
+            trailer_heading_change_rad: vehicle_yaw_change - (hitch_after - phi),
+            hitch_after_rad: hitch_after,
             equilibrium_hitch_rad: g.equilibrium_hitch_angle(delta),
             jackknife,
             distance_to_jackknife_m: g.distance_to_hitch_angle(

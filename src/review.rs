@@ -126,13 +126,42 @@ pred_heading_change_deg,hitch_after_deg,equilibrium_hitch_deg,jackknife_deg,jack
 distance_to_jackknife_m,warning_level,advice,advice_road_wheel_deg,advice_steering_wheel_deg,advice_clamped,\
 rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg\n";
 
-fn opt(value: Option<f64>, digits: usize) -> String {
-    // `+ 0.0` turns -0.0 into 0.0, so a still rig does not print "-0.000".
-    value.map_or_else(String::new, |v| format!("{:.digits$}", v + 0.0))
+/// Appends `value` with `digits` decimals (rounded half away from zero),
+/// or nothing for `None` / non-finite. Integer arithmetic: several times
+/// faster than `format!("{:.3}")`, which the replay calls 26 times a cycle.
+/// A -0.000 prints as 0.000.
+pub fn push_fixed(out: &mut String, value: Option<f64>, digits: u32) {
+    let Some(v) = value.filter(|v| v.is_finite()) else {
+        return;
+    };
+    let scale = 10i64.pow(digits);
+    let scaled = (v * scale as f64).round();
+    if scaled.abs() >= 9.0e15 {
+        // Beyond exact integers: rare, let the formatter do it.
+        let _ = write!(out, "{v:.prec$}", prec = digits as usize);
+        return;
+    }
+    let n = scaled as i64;
+    if n < 0 {
+        out.push('-');
+    }
+    let m = n.unsigned_abs();
+    let scale = scale.unsigned_abs();
+    let _ = write!(out, "{}", m / scale);
+    if digits > 0 {
+        out.push('.');
+        let frac = m % scale;
+        let mut div = scale / 10;
+        while div > 0 {
+            out.push(char::from(b'0' + ((frac / div) % 10) as u8));
+            div /= 10;
+        }
+    }
 }
 
-fn deg(value: Option<f64>) -> String {
-    opt(value.map(f64::to_degrees), 3)
+fn deg(out: &mut String, value: Option<f64>) {
+    push_fixed(out, value.map(f64::to_degrees), 3);
+    out.push(',');
 }
 
 pub fn direction_name(direction: Option<Direction>) -> &'static str {
@@ -161,39 +190,57 @@ pub fn csv_row(cycle: &ReviewCycle<'_>) -> String {
     let bit = |b: bool| if b { "1" } else { "0" };
     let advice = a.advice.as_ref();
     let mut row = String::with_capacity(256);
-    let _ = writeln!(
-        row,
-        "{:.3},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.3},{:.3}",
-        a.time_ns as f64 * 1e-9,
-        deg(i.steering_wheel_rad),
-        deg(a.road_wheel_rad),
-        opt(a.speed_mps, 3),
-        direction_name(i.direction),
-        deg(i.hitch_angle_rad),
-        bit(i.steering_wheel_rad.is_some()),
-        bit(i.speed_abs_mps.is_some()),
-        bit(i.direction.is_some()),
-        bit(i.hitch_angle_rad.is_some()),
-        cycle.invalid.replace(',', ";"),
-        deg(p.map(|p| p.trailer_heading_change_rad)),
-        deg(p.map(|p| p.hitch_after_rad)),
-        deg(p.and_then(|p| p.equilibrium_hitch_rad)),
-        deg(a.jackknife_angle_rad()),
-        deg(a.jackknife_margin_rad),
-        opt(p.and_then(|p| p.distance_to_jackknife_m), 3),
-        a.warning.code(),
-        advice.map_or("", |x| match x.kind {
-            crate::advisor::AdviceKind::StraightBack => "straight_back",
-            crate::advisor::AdviceKind::Hold => "hold",
-        }),
-        deg(advice.map(|x| x.road_wheel_rad)),
-        deg(advice.map(|x| x.steering_wheel_rad)),
-        advice.map_or("", |x| bit(x.clamped)),
-        a.pose.rear_axle().x,
-        a.pose.rear_axle().y,
-        a.pose.vehicle_yaw_rad().to_degrees(),
-        a.pose.trailer_yaw_rad().to_degrees(),
-    );
+    let r = &mut row;
+    push_fixed(r, Some(a.time_ns as f64 * 1e-9), 3);
+    r.push(',');
+    deg(r, i.steering_wheel_rad);
+    deg(r, a.road_wheel_rad);
+    push_fixed(r, a.speed_mps, 3);
+    r.push(',');
+    r.push_str(direction_name(i.direction));
+    r.push(',');
+    deg(r, i.hitch_angle_rad);
+    for valid in [
+        i.steering_wheel_rad.is_some(),
+        i.speed_abs_mps.is_some(),
+        i.direction.is_some(),
+        i.hitch_angle_rad.is_some(),
+    ] {
+        r.push_str(bit(valid));
+        r.push(',');
+    }
+    if cycle.invalid.contains(',') {
+        r.push_str(&cycle.invalid.replace(',', ";"));
+    } else {
+        r.push_str(cycle.invalid);
+    }
+    r.push(',');
+    deg(r, p.map(|p| p.trailer_heading_change_rad));
+    deg(r, p.map(|p| p.hitch_after_rad));
+    deg(r, p.and_then(|p| p.equilibrium_hitch_rad));
+    deg(r, a.jackknife_angle_rad());
+    deg(r, a.jackknife_margin_rad);
+    push_fixed(r, p.and_then(|p| p.distance_to_jackknife_m), 3);
+    r.push(',');
+    r.push(char::from(b'0' + a.warning.code()));
+    r.push(',');
+    r.push_str(advice.map_or("", |x| match x.kind {
+        crate::advisor::AdviceKind::StraightBack => "straight_back",
+        crate::advisor::AdviceKind::Hold => "hold",
+    }));
+    r.push(',');
+    deg(r, advice.map(|x| x.road_wheel_rad));
+    deg(r, advice.map(|x| x.steering_wheel_rad));
+    r.push_str(advice.map_or("", |x| bit(x.clamped)));
+    r.push(',');
+    push_fixed(r, Some(a.pose.rear_axle().x), 4);
+    r.push(',');
+    push_fixed(r, Some(a.pose.rear_axle().y), 4);
+    r.push(',');
+    push_fixed(r, Some(a.pose.vehicle_yaw_rad().to_degrees()), 3);
+    r.push(',');
+    push_fixed(r, Some(a.pose.trailer_yaw_rad().to_degrees()), 3);
+    r.push('\n');
     row
 }
 
@@ -460,5 +507,42 @@ impl Drop for StagedDir {
         if self.staging.exists() {
             let _ = std::fs::remove_dir_all(&self.staging);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::push_fixed;
+
+    #[test]
+    fn fixed_point_matches_the_formatter_away_from_ties() {
+        for (v, d) in [
+            (0.0, 3),
+            (-0.0, 3),
+            (1.23456, 3),
+            (-1.23456, 3),
+            (47.975424, 3),
+            (-0.0004, 3),
+            (12.4, 0),
+            (3.14159, 4),
+            (-1234.56789, 4),
+            (0.999_96, 4),
+        ] {
+            let mut s = String::new();
+            push_fixed(&mut s, Some(v), d);
+            let expected = format!("{:.prec$}", v + 0.0, prec = d as usize);
+            let expected = if expected.starts_with("-0.")
+                && expected.trim_start_matches(['-', '0', '.']).is_empty()
+            {
+                expected[1..].to_owned()
+            } else {
+                expected
+            };
+            assert_eq!(s, expected, "{v} {d}");
+        }
+        let mut s = String::new();
+        push_fixed(&mut s, Some(f64::NAN), 3);
+        push_fixed(&mut s, None, 3);
+        assert!(s.is_empty());
     }
 }

@@ -179,17 +179,26 @@ fn replay_is_deterministic() {
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     replay("faults", &a);
     replay("faults", &b);
-    let mut names: Vec<PathBuf> = std::fs::read_dir(&a)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
+    fn files(dir: &Path, base: &Path, out: &mut Vec<PathBuf>) {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                files(&path, base, out);
+            } else {
+                out.push(path.strip_prefix(base).unwrap().to_owned());
+            }
+        }
+    }
+    let mut names = Vec::new();
+    files(&a, &a, &mut names);
     names.sort();
-    assert!(names.len() >= 6, "{names:?}");
-    for path in names {
-        let name = path.file_name().unwrap();
+    // The tables, the log, the summary, three plots, the report, the animation
+    // and the overlay frames.
+    assert!(names.len() >= 10, "{names:?}");
+    for name in names {
         assert_eq!(
-            std::fs::read(&path).unwrap(),
-            std::fs::read(b.join(name)).unwrap(),
+            std::fs::read(a.join(&name)).unwrap(),
+            std::fs::read(b.join(&name)).unwrap(),
             "{name:?} differs"
         );
     }
