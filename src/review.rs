@@ -104,19 +104,21 @@ pub struct Event {
 /// Errors writing the review, naming the path.
 #[derive(Debug, thiserror::Error)]
 pub enum ReviewError {
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        // Not named `source`: the message already includes it, and anyhow's
+        // `{:#}` would print it twice.
+        cause: std::io::Error,
     },
     #[error(transparent)]
     Plot(#[from] PlotError),
 }
 
 pub fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> ReviewError + '_ {
-    move |source| ReviewError::Io {
+    move |cause| ReviewError::Io {
         path: path.to_owned(),
-        source,
+        cause,
     }
 }
 

@@ -337,3 +337,27 @@ fn no_arguments_replays_the_bundled_drive_into_review() {
     // machine is allowed twice that.
     assert!(elapsed < 10.0, "{elapsed} s");
 }
+
+#[test]
+fn an_unwritable_output_folder_is_an_error_that_names_it_and_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    // A path through a regular file cannot be created, even by root.
+    let file = dir.path().join("not-a-folder");
+    std::fs::write(&file, b"x").unwrap();
+    let out = file.join("review");
+    let result = bin()
+        .args(["replay", "drives/jackknife.log", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(result.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&result.stderr);
+    assert!(err.contains("not-a-folder"), "{err}");
+    assert_eq!(
+        err.matches("os error").count(),
+        1,
+        "cause printed once: {err}"
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(left.len(), 1, "only the file itself remains");
+}
