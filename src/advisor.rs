@@ -61,6 +61,17 @@ impl CycleInputs {
         bits
     }
 
+    /// The inputs with every non-finite number taken as missing.
+    pub fn finite(self) -> Self {
+        let finite = |x: Option<f64>| x.filter(|v| v.is_finite());
+        Self {
+            steering_wheel_rad: finite(self.steering_wheel_rad),
+            speed_abs_mps: finite(self.speed_abs_mps),
+            direction: self.direction,
+            hitch_angle_rad: finite(self.hitch_angle_rad),
+        }
+    }
+
     /// Signed speed, when both magnitude and direction are known. Stopped
     /// counts as zero whatever the wheels say.
     pub fn signed_speed_mps(&self) -> Option<f64> {
@@ -125,6 +136,9 @@ pub struct Advisor {
     /// Largest dead-reckoning step; longer gaps (a paused replay, a lost
     /// bus) are not integrated.
     max_step_ns: i64,
+    /// `prediction.max_speed_mps`: faster is outside the kinematic model
+    /// and counts as no speed.
+    max_speed_mps: f64,
 }
 
 impl Advisor {
@@ -136,6 +150,7 @@ impl Advisor {
             pose: RigState::at_origin(0.0),
             last_time_ns: None,
             max_step_ns: 500_000_000,
+            max_speed_mps: config.prediction.max_speed_mps,
         })
     }
 
@@ -144,6 +159,7 @@ impl Advisor {
         self.steering = config.steering_table()?;
         self.predictor = config.predictor();
         self.warning = config.warning.clone();
+        self.max_speed_mps = config.prediction.max_speed_mps;
         Ok(())
     }
 
@@ -151,8 +167,17 @@ impl Advisor {
         self.pose
     }
 
-    /// One cycle at `time_ns` with the inputs valid at that time.
+    /// One cycle at `time_ns` with the inputs valid at that time. Never
+    /// panics: a non-finite input, and a speed above
+    /// `prediction.max_speed_mps`, count as missing (the decoder already
+    /// range-checks its values; this keeps NaN and runaway integration out
+    /// of the prediction and the dead-reckoned pose whatever the source),
+    /// and the result is `WarningLevel::Unavailable` or finite.
     pub fn cycle(&mut self, time_ns: i64, inputs: CycleInputs) -> Advisory {
+        let mut inputs = inputs.finite();
+        inputs.speed_abs_mps = inputs
+            .speed_abs_mps
+            .filter(|v| v.abs() <= self.max_speed_mps);
         let lock = self.predictor.geometry.max_road_wheel_angle_rad;
         let road_wheel = inputs.steering_wheel_rad.map(|swa| {
             self.steering
@@ -226,7 +251,10 @@ impl Advisor {
         speed: Option<f64>,
         hitch: Option<f64>,
     ) {
-        let dt_ns = self.last_time_ns.map_or(0, |last| time_ns - last);
+        // Saturating: the caller's clock may jump anywhere.
+        let dt_ns = self
+            .last_time_ns
+            .map_or(0, |last| time_ns.saturating_sub(last));
         self.last_time_ns = Some(time_ns);
         if let (Some(delta), Some(v)) = (road_wheel, speed)
             && dt_ns > 0

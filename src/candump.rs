@@ -229,6 +229,7 @@ pub fn parse_line(line: &[u8]) -> Result<Option<LogRecord<'_>>, LineError> {
 
 fn timestamp(c: &mut Cursor<'_>) -> Result<i64, LineError> {
     c.expect(b'(', "'(' opening the timestamp")?;
+    let seconds_at = c.at;
     let (seconds, _) = c.decimal(10, "seconds (at most 10 digits)")?;
     c.expect(b'.', "'.' between seconds and fraction")?;
     let (fraction, digits) = c.decimal(9, "6 or 9 fraction digits")?;
@@ -241,8 +242,15 @@ fn timestamp(c: &mut Cursor<'_>) -> Result<i64, LineError> {
         }
     };
     c.expect(b')', "')' closing the timestamp")?;
-    // At most 10 digits of seconds: fits i64 nanoseconds.
-    Ok((seconds * 1_000_000_000 + fraction_ns) as i64)
+    // 10 digits of seconds fit u64 nanoseconds but not all of them i64
+    // (which ends in 2262): refuse those rather than wrap to negative.
+    match i64::try_from(seconds * 1_000_000_000 + fraction_ns) {
+        Ok(ns) => Ok(ns),
+        Err(_) => {
+            c.at = seconds_at;
+            c.fail("a timestamp of at most 9223372036.854775 s (year 2262)")
+        }
+    }
 }
 
 fn frame(c: &mut Cursor<'_>) -> Result<CanFrame, LineError> {

@@ -9,6 +9,10 @@
 use crate::model::{Geometry, Inputs, JackknifeLimit, RigState, heading_unit, step_count};
 use nalgebra::{Point2, Vector2};
 
+/// Most RK4 steps of the heading preview: `Config` validation keeps
+/// `horizon_s * max_speed_mps / step` at 100 000 at most.
+pub const MAX_HEADING_STEPS: usize = 100_000;
+
 /// How far ahead the prediction looks, and how finely.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Horizon {
@@ -196,8 +200,11 @@ impl Predictor {
         };
         let start = RigState::at_origin(phi);
 
-        // The heading preview: duration_s at the preview speed.
-        let heading_steps = step_count(h.duration_s * preview_speed.abs(), self.step_m()).max(1);
+        // The heading preview: duration_s at the preview speed. Capped:
+        // a speed far beyond the model's range (validation keeps real ones
+        // under MAX_HEADING_STEPS) must not loop for ever.
+        let heading_steps = step_count(h.duration_s * preview_speed.abs(), self.step_m())
+            .clamp(1, MAX_HEADING_STEPS);
         let after = g.integrate(
             start,
             inputs,

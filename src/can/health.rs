@@ -403,7 +403,8 @@ impl Decoder {
             state,
             &timed.frame.data,
             frame.is_fd(),
-            frame.len,
+            // A struct literal can claim more than the 64 bytes there are.
+            frame.len.min(64),
             now,
             self.plan.max_bad_counters,
         ) {
@@ -637,7 +638,8 @@ fn judge(
     if let Some(max_rate) = plan.max_rate_per_s
         && state.has_value
     {
-        let dt_s = (now - state.value_ns) as f64 * 1e-9;
+        // Saturating: the clock is the caller's and may jump anywhere.
+        let dt_s = now.saturating_sub(state.value_ns) as f64 * 1e-9;
         if dt_s > 0.0 {
             let rate = (value - state.value).abs() / dt_s;
             if rate > max_rate {
