@@ -10,9 +10,10 @@
 //! - ids of 3 hex digits are standard, of 8 extended, or an error frame when
 //!   bit 0x20000000 (`CAN_ERR_FLAG`) is set.
 //!
-//! Fractions of 6 (µs) or 9 (ns) digits are read; fields may be separated
-//! by several spaces (candump pads interface names); a trailing ` R` / ` T`
-//! (received / transmitted, `candump -x`) is kept. The optional `_<dlc>`
+//! Fractions of 6 (µs) or 9 (ns) digits are read, up to 9223372036 s (the
+//! end of i64 nanoseconds, in 2262); fields may be separated by several
+//! spaces (candump pads interface names), which hold no control bytes; a
+//! trailing ` R` / ` T` (received / transmitted, `candump -x`) is kept. The optional `_<dlc>`
 //! after 8 data bytes (a raw DLC of 9..15) is checked and dropped, as
 //! [`CanFrame`] holds the payload length only.
 //!
@@ -197,9 +198,16 @@ pub fn parse_line(line: &[u8]) -> Result<Option<LogRecord<'_>>, LineError> {
     if c.spaces() == 0 {
         return c.fail("a space after the timestamp");
     }
+    let interface_at = c.at;
     let interface = c.word();
     if interface.is_empty() {
         return c.fail("an interface name");
+    }
+    // Interface names are printable (a NUL or other control byte is a
+    // corrupt or binary file, not a name to carry into the replay).
+    if let Some(i) = interface.iter().position(u8::is_ascii_control) {
+        c.at = interface_at + i;
+        return c.fail("an interface name without control characters");
     }
     if c.spaces() == 0 {
         return c.fail("a space after the interface name");

@@ -254,7 +254,7 @@ fn encoded_frame(input: &mut Input<'_>, encoders: &mut [MessageEncoder]) -> CanF
         1 => encoder.seal(),
         _ => encoder.finish(),
     };
-    if input.u8() % 8 == 0 {
+    if input.u8().is_multiple_of(8) {
         // A corrupted byte: the CRC must catch it (or the byte is the CRC).
         let at = usize::from(input.u8()) % usize::from(frame.len.max(1));
         frame.data[at] ^= input.u8() | 1;

@@ -238,32 +238,32 @@ fn closed_forms(input: &mut Input<'_>, advisor: &Advisor, lock: f64) {
             "distance_to_hitch_angle({phi}, {delta}, {limit}, {max_distance}) = {s}"
         );
     }
-    if let Some(eq) = g.equilibrium_hitch_angle(delta) {
-        if delta.abs() <= lock {
-            let t = delta.tan();
-            let residual =
-                t * (g.trailer_length_m + g.hitch_offset_m * eq.cos()) - g.wheelbase_m * eq.sin();
-            let scale = g.trailer_length_m + g.hitch_offset_m.abs() + g.wheelbase_m;
-            assert!(
-                residual.abs() <= 1e-9 * scale,
-                "equilibrium_hitch_angle({delta}) = {eq}: residual {residual}"
-            );
-        }
+    if let Some(eq) = g.equilibrium_hitch_angle(delta)
+        && delta.abs() <= lock
+    {
+        let t = delta.tan();
+        let residual =
+            t * (g.trailer_length_m + g.hitch_offset_m * eq.cos()) - g.wheelbase_m * eq.sin();
+        let scale = g.trailer_length_m + g.hitch_offset_m.abs() + g.wheelbase_m;
+        assert!(
+            residual.abs() <= 1e-9 * scale,
+            "equilibrium_hitch_angle({delta}) = {eq}: residual {residual}"
+        );
     }
     let _ = g.hold_road_wheel_angle(phi);
     let _ = g.jackknife_limit();
     // Eq. 10 [IV] then eq. 12 gives the requested virtual steer angle back
     // (as a line angle, modulo pi), away from the poles of tan.
     let wanted = delta;
-    if phi.abs() <= std::f64::consts::PI && wanted.abs() <= 1.4 {
-        if let Some(road) = g.road_wheel_for_virtual_steer(phi, wanted) {
-            if road.abs() <= 1.4 {
-                let back = g.virtual_steer_angle(phi, road);
-                assert!(
-                    (back - wanted).sin().abs() <= 1e-6,
-                    "phi {phi}: virtual steer {wanted} -> road wheel {road} -> {back}"
-                );
-            }
-        }
+    if phi.abs() <= std::f64::consts::PI
+        && wanted.abs() <= 1.4
+        && let Some(road) = g.road_wheel_for_virtual_steer(phi, wanted)
+        && road.abs() <= 1.4
+    {
+        let back = g.virtual_steer_angle(phi, road);
+        assert!(
+            (back - wanted).sin().abs() <= 1e-6,
+            "phi {phi}: virtual steer {wanted} -> road wheel {road} -> {back}"
+        );
     }
 }

@@ -15,10 +15,11 @@ use std::path::{Path, PathBuf};
 /// A DBC problem: the file, the line when known, and what went wrong.
 #[derive(Debug, thiserror::Error)]
 pub enum DbcError {
-    #[error("{}: cannot read: {source}", path.display())]
+    // `error`, not `source`: the message already holds it (see ConfigError).
+    #[error("{}: cannot read: {error}", path.display())]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{}:{}: {message}", path.display(), line.map_or("?".to_owned(), |l| l.to_string()))]
     Parse {
@@ -49,9 +50,9 @@ pub fn key_of(id: MessageId) -> u32 {
 impl DbcFile {
     /// Reads and parses a file.
     pub fn load(path: &Path) -> Result<Self, DbcError> {
-        let bytes = std::fs::read(path).map_err(|source| DbcError::Read {
+        let bytes = std::fs::read(path).map_err(|error| DbcError::Read {
             path: path.to_owned(),
-            source,
+            error,
         })?;
         // DBC files are often Windows-1252; decode bytes that are not UTF-8
         // from it rather than refusing the file.
@@ -263,8 +264,12 @@ fn parse_error(path: &Path, error: &can_dbc::DbcError) -> DbcError {
 
 fn pest_expected<R: pest::RuleType>(e: &pest::error::Error<R>) -> String {
     match &e.variant {
+        // `file` is the grammar's whole-file rule: expecting it at a line
+        // means the line starts no statement at all (e.g. binary data).
         ErrorVariant::ParsingError { positives, .. }
-            if !positives.is_empty() && positives.len() <= 4 =>
+            if !positives.is_empty()
+                && positives.len() <= 4
+                && !positives.iter().all(|r| format!("{r:?}") == "file") =>
         {
             let names: Vec<String> = positives.iter().map(|r| format!("{r:?}")).collect();
             format!("one of {}", names.join(", "))

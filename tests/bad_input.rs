@@ -1,0 +1,852 @@
+//! The bad-input table of `fuzz/BAD_INPUT.md`, for the layers below the
+//! daemon: candump log lines, CAN frames, DBC files, configuration files and
+//! the numbers the advisor is given. One test per row group; each asserts
+//! the documented behaviour (the message names the file, the line or
+//! column, and the key; nothing panics) and prints the message it checked
+//! (`cargo test --test bad_input -- --nocapture` shows them).
+
+// Helpers outside #[test] functions unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used)]
+
+mod can_support;
+
+use can_support::*;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use trailer_advisor::advisor::{Advisor, CycleInputs, Direction};
+use trailer_advisor::advisory::WarningLevel;
+use trailer_advisor::can::health::{BadFrame, IgnoreReason};
+use trailer_advisor::can::{
+    CanFrame, DbcFile, DecodePlan, Decoder, IngestOutcome, InvalidReason, MessageEncoder, Role,
+    TimedFrame,
+};
+use trailer_advisor::candump::{LogError, ReadError, Reader, parse_line, records};
+use trailer_advisor::config::Config;
+
+// ---------------------------------------------------------------- log lines
+
+/// A line read: its frame's payload, or (line, column, expected).
+type Line = Result<Vec<u8>, (usize, usize, &'static str)>;
+
+/// Every line of a log.
+fn read_log(log: &[u8]) -> Vec<Line> {
+    let in_memory: Vec<_> = records(log)
+        .map(|r| match r {
+            Ok(r) => Ok(r.frame.payload().to_vec()),
+            Err(e) => Err((e.line, e.error.column, e.error.expected)),
+        })
+        .collect();
+    // The streaming reader (what `replay` reads files with) agrees.
+    let mut reader = Reader::new(log);
+    let mut streamed = Vec::new();
+    loop {
+        match reader.next_record() {
+            Ok(Some(r)) => streamed.push(Ok(r.frame.payload().to_vec())),
+            Ok(None) => break,
+            Err(ReadError::Line(e)) => {
+                streamed.push(Err((e.line, e.error.column, e.error.expected)))
+            }
+            Err(ReadError::Io(e)) => panic!("{e}"),
+        }
+    }
+    assert_eq!(in_memory, streamed);
+    in_memory
+}
+
+fn first_error(log: &[u8]) -> LogError {
+    records(log)
+        .find_map(Result::err)
+        .unwrap_or_else(|| panic!("no error in {:?}", String::from_utf8_lossy(log)))
+}
+
+#[test]
+fn log_garbage_and_binary_lines_are_refused_with_line_and_column() {
+    let log = b"(1.000000) can0 123#00\nhello world\n(1.010000) can0 123#01\n";
+    assert_eq!(
+        read_log(log),
+        vec![
+            Ok(vec![0x00]),
+            Err((2, 1, "'(' opening the timestamp")),
+            Ok(vec![0x01]),
+        ]
+    );
+    let e = first_error(log);
+    println!("garbage: {e}");
+    assert_eq!(
+        e.to_string(),
+        "line 2, column 1: expected '(' opening the timestamp: \"hello world\""
+    );
+
+    // Every byte value; the message stays printable.
+    let binary: Vec<u8> = (0..=255u8).rev().collect();
+    let e = first_error(&binary);
+    println!("binary: {e}");
+    assert_eq!((e.line, e.error.column), (1, 1));
+    assert!(e.to_string().chars().all(|c| !c.is_control()), "{e}");
+}
+
+#[test]
+fn log_huge_line_is_one_error_with_a_short_message() {
+    let mut log = vec![b'('; 4 << 20];
+    log.extend_from_slice(b"\n(1.000000) can0 123#AA\n");
+    let lines = read_log(&log);
+    assert_eq!(lines.len(), 2);
+    assert_eq!(lines[0], Err((1, 2, "seconds (at most 10 digits)")));
+    assert_eq!(lines[1], Ok(vec![0xAA]));
+    let e = first_error(&log);
+    println!("huge line: {}", e.to_string().len());
+    // The line is quoted cut to 120 bytes, not 4 MiB.
+    assert!(e.to_string().len() < 200, "{} bytes", e.to_string().len());
+}
+
+#[test]
+fn log_nul_bytes_are_refused_where_they_are() {
+    let e = first_error(b"(1.000000) can0 123#00\0");
+    println!("NUL after the data: {e}");
+    assert_eq!(
+        (e.error.column, e.error.expected),
+        (23, "hex data bytes, '.', or the end of the frame")
+    );
+    let e = first_error(b"(1.000000) ca\0n0 123#00");
+    println!("NUL in the interface name: {e}");
+    assert_eq!(
+        (e.error.column, e.error.expected),
+        (14, "an interface name without control characters")
+    );
+    let e = first_error(b"\0\0\0\0");
+    assert_eq!((e.line, e.error.column), (1, 1));
+}
+
+#[test]
+fn log_truncated_last_line() {
+    // Cut inside the id, inside a data byte, inside the timestamp: each an
+    // error naming the last line, after the intact lines.
+    for (tail, column, expected) in [
+        (
+            &b"(1.010000) can0 12"[..],
+            17,
+            "a CAN id of 3 (standard) or 8 (extended) hex digits, then '#'",
+        ),
+        (
+            b"(1.010000) can0 123#00112",
+            26,
+            "a second hex digit of the data byte",
+        ),
+        (b"(1.0100", 4, "6 or 9 fraction digits"),
+    ] {
+        let mut log = b"(1.000000) can0 123#0011\n".to_vec();
+        log.extend_from_slice(tail);
+        let lines = read_log(&log);
+        assert_eq!(
+            lines,
+            vec![Ok(vec![0x00, 0x11]), Err((2, column, expected))],
+            "{tail:?}"
+        );
+        println!("truncated: {}", first_error(&log));
+    }
+    // Cut between two data bytes the line is still grammatical: the decoder
+    // refuses the shorter frame (BadFrame::Short), it never decodes it.
+    let r = parse_line(b"(1.010000) can0 110#3C0A2C01F4")
+        .unwrap()
+        .unwrap();
+    let mut d = decoder("default.toml");
+    assert_eq!(
+        d.ingest(&r.timed()),
+        IngestOutcome::Rejected {
+            message: 0,
+            reason: InvalidReason::BadFrame(BadFrame::Short {
+                len: 5,
+                expected: 8
+            })
+        }
+    );
+}
+
+#[test]
+fn log_blank_crlf_and_empty_are_accepted_timestamps_past_2262_are_not() {
+    assert!(read_log(b"").is_empty());
+    assert_eq!(
+        read_log(b"\n  \r\n(1.000000)  can0\t123#01 \r\n\n"),
+        vec![Ok(vec![0x01])]
+    );
+    let e = first_error(b"(9999999999.000000) can0 123#00");
+    println!("timestamp: {e}");
+    assert_eq!(
+        (e.error.column, e.error.expected),
+        (2, "a timestamp of at most 9223372036.854775 s (year 2262)")
+    );
+    assert!(
+        parse_line(b"(9223372036.854775) can0 123#00")
+            .unwrap()
+            .is_some()
+    );
+}
+
+// --------------------------------------------------------------- CAN frames
+
+const SAS: u32 = 0x110;
+
+struct Bus {
+    decoder: Decoder,
+    sas: MessageEncoder,
+    wheels: MessageEncoder,
+    hitch: MessageEncoder,
+}
+
+impl Bus {
+    fn new() -> Self {
+        let dbc = DbcFile::load(&manifest("dbc/reference.dbc")).unwrap();
+        let encoder = |name: &str, counter: &str, crc: &str, data_id: u16, kind| {
+            MessageEncoder::new(&dbc, name, kind, Some(counter), Some(crc), data_id).unwrap()
+        };
+        use trailer_advisor::can::E2eKind::{Crc8H2f, Crc8SaeJ1850};
+        Self {
+            decoder: decoder("default.toml"),
+            sas: encoder(
+                "SAS_STEERING",
+                "SteeringCounter",
+                "SteeringCrc",
+                0x0101,
+                Crc8SaeJ1850,
+            ),
+            wheels: encoder(
+                "WHEEL_SPEEDS",
+                "WheelSpeedCounter",
+                "WheelSpeedCrc",
+                0x0102,
+                Crc8SaeJ1850,
+            ),
+            hitch: encoder("HITCH_ANGLE", "HitchCounter", "HitchCrc", 0x0103, Crc8H2f),
+        }
+    }
+
+    fn ingest(&mut self, t_ms: f64, frame: CanFrame) -> IngestOutcome {
+        self.decoder.ingest(&at(t_ms, frame))
+    }
+
+    /// A valid SAS_STEERING frame with this angle.
+    fn sas(&mut self, angle_deg: f64) -> CanFrame {
+        let s = self.sas.signal("SteeringWheelAngle").unwrap();
+        self.sas.set(s, angle_deg).unwrap();
+        self.sas.finish()
+    }
+
+    fn reason(&self, t_ms: f64, role: Role) -> Option<InvalidReason> {
+        self.decoder.snapshot(ms(t_ms)).get(role).unwrap().reason()
+    }
+}
+
+#[test]
+fn can_frames_of_every_bad_kind_are_refused_and_named() {
+    let mut bus = Bus::new();
+    let good = bus.sas(10.0);
+    assert!(matches!(
+        bus.ingest(0.0, good),
+        IngestOutcome::Decoded { .. }
+    ));
+
+    let mut rows: Vec<(&str, IngestOutcome, Option<InvalidReason>)> = Vec::new();
+    // Short.
+    let short = CanFrame::classical(SAS, false, &bus.sas(10.0).data[..3]).unwrap();
+    rows.push((
+        "short",
+        bus.ingest(10.0, short),
+        bus.reason(10.0, Role::SteeringWheelAngle),
+    ));
+    // CAN FD on a classical id.
+    let fd = CanFrame::fd(SAS, false, bus.sas(10.0).payload()).unwrap();
+    rows.push((
+        "fd",
+        bus.ingest(20.0, fd),
+        bus.reason(20.0, Role::SteeringWheelAngle),
+    ));
+    // CRC broken.
+    let mut crc = bus.sas(10.0);
+    crc.data[3] ^= 0x40;
+    rows.push((
+        "crc",
+        bus.ingest(30.0, crc),
+        bus.reason(30.0, Role::SteeringWheelAngle),
+    ));
+    // Counter jump: skip three frames.
+    for _ in 0..3 {
+        bus.sas(10.0);
+    }
+    let jump = bus.sas(10.0);
+    rows.push((
+        "jump",
+        bus.ingest(40.0, jump),
+        bus.reason(40.0, Role::SteeringWheelAngle),
+    ));
+    for (name, outcome, reason) in &rows {
+        println!(
+            "{name}: {outcome:?} -> {}",
+            reason.map_or("valid".into(), |r| r.to_string())
+        );
+    }
+    assert_eq!(
+        rows[0].1,
+        IngestOutcome::Rejected {
+            message: 0,
+            reason: InvalidReason::BadFrame(BadFrame::Short {
+                len: 3,
+                expected: 8
+            })
+        }
+    );
+    assert_eq!(
+        rows[0].2.unwrap().to_string(),
+        "short frame (3 bytes, expected 8)"
+    );
+    assert_eq!(
+        rows[1].2.unwrap().to_string(),
+        "CAN FD frame where classical CAN is expected"
+    );
+    assert!(
+        matches!(rows[2].2, Some(InvalidReason::CrcMismatch { .. })),
+        "{rows:?}"
+    );
+    assert!(
+        rows[2]
+            .2
+            .unwrap()
+            .to_string()
+            .starts_with("CRC mismatch (computed 0x")
+    );
+    assert!(
+        matches!(rows[3].2, Some(InvalidReason::CounterJump { .. })),
+        "{rows:?}"
+    );
+
+    // Remote, error, unknown id, the right id in the wrong format: ignored
+    // or counted, nothing else changes.
+    let before = bus.decoder.snapshot(ms(40.0));
+    assert_eq!(
+        bus.ingest(40.0, CanFrame::remote(SAS, false, 8).unwrap()),
+        IngestOutcome::Ignored(IgnoreReason::Remote)
+    );
+    assert_eq!(
+        bus.ingest(40.0, CanFrame::error(0x40, &[0; 8])),
+        IngestOutcome::ErrorFrame { class_bits: 0x40 }
+    );
+    assert_eq!(
+        bus.ingest(40.0, CanFrame::classical(0x7FF, false, &[0; 8]).unwrap()),
+        IngestOutcome::Ignored(IgnoreReason::UnknownId)
+    );
+    assert_eq!(
+        bus.ingest(40.0, CanFrame::classical(SAS, true, &[0; 8]).unwrap()),
+        IngestOutcome::Ignored(IgnoreReason::UnknownId)
+    );
+    assert_eq!(bus.decoder.snapshot(ms(40.0)), before);
+    assert_eq!(bus.decoder.bus_counters().error_classes[6], 1, "bus_off");
+
+    // A frame struct claiming more bytes than it holds (its fields are
+    // public): judged as its 64 bytes, no panic.
+    let mut liar = bus.sas(10.0);
+    liar.len = 200;
+    assert!(matches!(
+        bus.ingest(50.0, liar),
+        IngestOutcome::Rejected { .. } | IngestOutcome::Decoded { .. }
+    ));
+}
+
+#[test]
+fn can_signals_sna_out_of_range_implausible_and_timeout() {
+    let mut bus = Bus::new();
+    let angle = bus.sas.signal("SteeringWheelAngle").unwrap();
+    let mut t = 0.0;
+    let mut step = |bus: &mut Bus, raw: Option<i64>, deg: f64| {
+        t += 10.0;
+        match raw {
+            Some(raw) => bus.sas.set_raw(angle, raw),
+            None => bus.sas.set(angle, deg).unwrap(),
+        }
+        let f = bus.sas.finish();
+        bus.ingest(t, f);
+        (t, bus.reason(t, Role::SteeringWheelAngle))
+    };
+    let (_, r) = step(&mut bus, None, 0.0);
+    assert_eq!(r, None);
+    // The DBC's SNA value (-32768).
+    let (_, r) = step(&mut bus, Some(-32768), 0.0);
+    println!("sna: {}", r.unwrap());
+    assert_eq!(r, Some(InvalidReason::Sna { raw: -32768 }));
+    // Beyond the DBC's [-1000|1000] (the bits hold 3276.7).
+    let (_, r) = step(&mut bus, Some(20000), 0.0);
+    println!("out of range: {}", r.unwrap());
+    assert_eq!(r, Some(InvalidReason::OutOfRange { value: 2000.0 }));
+    // 0 to 900 deg in 10 ms: 90 000 deg/s, over the 2000 deg/s limit.
+    let (_, r) = step(&mut bus, None, 900.0);
+    println!("implausible: {}", r.unwrap());
+    assert!(
+        matches!(r, Some(InvalidReason::ImplausibleRate { .. })),
+        "{r:?}"
+    );
+    // Silence: 10 cycles of 10 ms, then Timeout.
+    let (t, _) = step(&mut bus, None, 0.0);
+    assert_eq!(bus.reason(t + 100.0, Role::SteeringWheelAngle), None);
+    let r = bus.reason(t + 100.1, Role::SteeringWheelAngle);
+    println!("timeout: {}", r.unwrap());
+    assert_eq!(r, Some(InvalidReason::Timeout));
+}
+
+#[test]
+fn can_gear_and_status_values_outside_their_lists() {
+    let mut bus = Bus::new();
+    let gear = bus.wheels.signal("GearPosition").unwrap();
+    bus.wheels.set_raw(gear, 7); // no gear 7 in [can.direction]
+    let f = bus.wheels.finish();
+    bus.ingest(0.0, f);
+    let r = bus.reason(0.0, Role::Direction);
+    println!("gear 7: {}", r.unwrap());
+    assert_eq!(r, Some(InvalidReason::OutOfRange { value: 7.0 }));
+    let status = bus.hitch.signal("HitchAngleStatus").unwrap();
+    bus.hitch.set_raw(status, 2); // Fault
+    let f = bus.hitch.finish();
+    bus.ingest(0.0, f);
+    let snapshot = bus.decoder.snapshot(0);
+    assert_eq!(
+        snapshot.get(Role::HitchStatus).unwrap().reason(),
+        Some(InvalidReason::StatusNotOk { raw: 2 })
+    );
+    // A hitch angle with its sensor at fault is not given to the advisor.
+    assert_eq!(snapshot.hitch_angle_deg(), None);
+}
+
+#[test]
+fn can_clock_going_backwards_or_to_the_ends_of_i64() {
+    let mut bus = Bus::new();
+    for t in [0, -5_000_000_000, i64::MAX, i64::MIN, 0, i64::MAX - 1] {
+        let f = bus.sas(5.0);
+        bus.decoder.ingest(&TimedFrame {
+            timestamp_ns: t,
+            frame: f,
+        });
+        for now in [t, i64::MIN, i64::MAX] {
+            let s = bus.decoder.snapshot(now);
+            if let Some(v) = s.steering_wheel_angle_deg() {
+                assert!(v.is_finite());
+            }
+        }
+        bus.decoder.tick(t);
+    }
+}
+
+// --------------------------------------------------------------- DBC files
+
+/// The reference config in a temp dir, its `can.dbc` pointing at `dbc`
+/// written beside it (`None`: not written).
+fn plan_with_dbc(dbc: Option<&[u8]>) -> (tempfile::TempDir, Result<DecodePlan, String>) {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(manifest("firmware-config/default.toml"))
+        .unwrap()
+        .replace("dbc = \"../dbc/reference.dbc\"", "dbc = \"bad.dbc\"");
+    let config_path = dir.path().join("bad.toml");
+    std::fs::write(&config_path, text).unwrap();
+    if let Some(bytes) = dbc {
+        std::fs::write(dir.path().join("bad.dbc"), bytes).unwrap();
+    }
+    let config = Config::load(&config_path).unwrap();
+    let plan = DecodePlan::load(&config, None).map_err(|e| e.to_string());
+    (dir, plan)
+}
+
+fn reference_dbc() -> String {
+    std::fs::read_to_string(manifest("dbc/reference.dbc")).unwrap()
+}
+
+#[test]
+fn dbc_missing_empty_binary() {
+    let (dir, plan) = plan_with_dbc(None);
+    let e = plan.unwrap_err();
+    println!("missing: {e}");
+    let path = dir.path().join("bad.dbc");
+    assert!(
+        e.starts_with(&format!("{}: cannot read: ", path.display())),
+        "{e}"
+    );
+
+    // Empty: parses as a DBC without messages; every role is then unknown.
+    let (dir, plan) = plan_with_dbc(Some(b""));
+    let e = plan.unwrap_err();
+    println!("empty: {}", e.lines().next().unwrap());
+    let config = dir.path().join("bad.toml").display().to_string();
+    assert!(e.lines().count() >= 4, "{e}");
+    for line in e.lines() {
+        assert!(line.starts_with(&config), "{line}");
+        assert!(
+            line.contains("is not in") && line.contains("bad.dbc"),
+            "{line}"
+        );
+    }
+
+    // Binary: every byte decodes as Windows-1252, and the first line starts
+    // no DBC statement.
+    let binary: Vec<u8> = (0..=255u8).cycle().take(4096).collect();
+    let (dir, plan) = plan_with_dbc(Some(&binary));
+    let e = plan.unwrap_err();
+    println!("binary: {e}");
+    assert_eq!(
+        e,
+        format!(
+            "{}:1: cannot parse DBC: column 1: expected a DBC statement (BO_, SG_, CM_, BA_, VAL_, ...)",
+            dir.path().join("bad.dbc").display()
+        )
+    );
+    // Windows-1252 bytes that are not UTF-8 but no DBC either: a parse error
+    // with the line.
+    let (_dir, plan) = plan_with_dbc(Some(b"VERSION \"\"\n\xe9\xe8\xe0 garbage\n"));
+    let e = plan.unwrap_err();
+    println!("cp1252 garbage: {e}");
+    assert!(e.contains("bad.dbc:2: cannot parse DBC"), "{e}");
+}
+
+#[test]
+fn dbc_truncated_and_unknown_message() {
+    let text = reference_dbc();
+    // Cut in the middle of the HITCH_ANGLE signal lines.
+    let cut = text.find(" SG_ HitchAngle : 23").unwrap() + 12;
+    let (_dir, plan) = plan_with_dbc(Some(&text.as_bytes()[..cut]));
+    let e = plan.unwrap_err();
+    println!("truncated: {e}");
+    let line = text[..cut].lines().count();
+    assert!(
+        e.contains(&format!("bad.dbc:{line}: cannot parse DBC")),
+        "{e}"
+    );
+
+    // Cut at a statement boundary: it parses, and the messages it lost are
+    // named, with the config line that asks for them.
+    let cut = text.find("BO_ 2566859330 HITCH_ANGLE").unwrap();
+    let (_dir, plan) = plan_with_dbc(Some(&text.as_bytes()[..cut]));
+    let e = plan.unwrap_err();
+    println!("truncated at a boundary: {}", e.lines().next().unwrap());
+    assert!(
+        e.contains("can.hitch_angle: message `HITCH_ANGLE` is not in"),
+        "{e}"
+    );
+    assert!(e.contains("bad.toml:"), "{e}");
+
+    // A config naming a message the DBC does not have.
+    let dir = tempfile::tempdir().unwrap();
+    let config_text = std::fs::read_to_string(manifest("firmware-config/default.toml"))
+        .unwrap()
+        .replace(
+            "dbc = \"../dbc/reference.dbc\"",
+            &format!(
+                "dbc = {:?}",
+                manifest("dbc/reference.dbc").display().to_string()
+            ),
+        )
+        .replace(
+            "message = \"HITCH_ANGLE\"\nsignal = \"HitchAngle\"",
+            "message = \"Hitch_Angle\"\nsignal = \"HitchAngle\"",
+        );
+    let config_path = dir.path().join("typo.toml");
+    std::fs::write(&config_path, &config_text).unwrap();
+    let config = Config::load(&config_path).unwrap();
+    let e = DecodePlan::load(&config, None).unwrap_err().to_string();
+    println!("unknown message: {e}");
+    let line = config_text
+        .lines()
+        .position(|l| l.contains("Hitch_Angle"))
+        .unwrap()
+        + 1;
+    assert!(
+        e.contains(&format!(
+            "{}:{line}: can.hitch_angle: message `Hitch_Angle` is not in",
+            config_path.display()
+        )) && e.contains("(did you mean `HITCH_ANGLE`?)"),
+        "{e}"
+    );
+}
+
+// ----------------------------------------------------------------- configs
+
+fn default_toml() -> String {
+    std::fs::read_to_string(manifest("firmware-config/default.toml")).unwrap()
+}
+
+fn refused(text: &str) -> String {
+    match Config::from_toml(text, Path::new("bad.toml")) {
+        Ok(_) => panic!("accepted:\n{text}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn config_missing_file_not_toml_and_empty() {
+    let missing = PathBuf::from("/nonexistent/trailer.toml");
+    let e = Config::load(&missing).unwrap_err().to_string();
+    println!("missing: {e}");
+    assert!(
+        e.starts_with("/nonexistent/trailer.toml: cannot read: "),
+        "{e}"
+    );
+    let e = refused("this is not TOML = = \n");
+    println!("not TOML: {e}");
+    assert!(
+        e.starts_with("bad.toml: TOML parse error at line 1, column"),
+        "{e}"
+    );
+    let e = refused("");
+    println!("empty: {e}");
+    assert!(
+        e.starts_with("bad.toml: ") && e.contains("missing field `vehicle`"),
+        "{e}"
+    );
+    let binary: Vec<u8> = (0..=255u8).collect();
+    let e = refused(&String::from_utf8_lossy(&binary));
+    assert!(e.starts_with("bad.toml: TOML parse error at line 1"), "{e}");
+}
+
+#[test]
+fn config_wrong_types_unknown_keys_non_finite_and_out_of_range() {
+    let t = default_toml();
+    let cases: Vec<(String, Vec<&str>)> = vec![
+        // Wrong types: the TOML line and the expected type.
+        (
+            t.replace("wheelbase_m = 2.80", "wheelbase_m = \"2.80\""),
+            vec![
+                "bad.toml: TOML parse error at line 7",
+                "invalid type: string \"2.80\", expected f64",
+            ],
+        ),
+        (
+            t.replace("max_bad_counters = 5", "max_bad_counters = 300"),
+            vec!["bad.toml: TOML parse error at line", "max_bad_counters"],
+        ),
+        (
+            t.replace("reverse = [1]", "reverse = 1"),
+            vec![
+                "bad.toml: TOML parse error at line",
+                "reverse",
+                "expected a sequence",
+            ],
+        ),
+        // Unknown keys, in the model sections and in [can].
+        (
+            t.replace("width_m = 1.86", "width_m = 1.86\nwidht_m = 1.9"),
+            vec![
+                "bad.toml: TOML parse error at line",
+                "unknown field `widht_m`",
+            ],
+        ),
+        (
+            t.replace("[can.hitch_angle]", "[can.hitch_angle]\nscael = 2.0"),
+            vec!["unknown field `scael`"],
+        ),
+        // NaN and infinity (TOML spells them nan, inf).
+        (
+            t.replace("length_m = 2.5 ", "length_m = nan "),
+            vec!["bad.toml: trailer.length_m = NaN: expected a number in 0.5..=20 m"],
+        ),
+        (
+            t.replace("horizon_s = 1.0 ", "horizon_s = inf "),
+            vec!["bad.toml: prediction.horizon_s = inf: expected a number in 0.01..=60 s"],
+        ),
+        (
+            t.replace("max = 90.0", "max = -inf"),
+            vec![
+                "bad.toml: can.hitch_angle.max = -inf: expected a number in -1000000000..=1000000000",
+            ],
+        ),
+        (
+            t.replace("timeout_cycles = 10 ", "timeout_cycles = nan "),
+            vec!["bad.toml: can.timeout_cycles = NaN: expected a number in 1..=1000 cycles"],
+        ),
+        // Out of range.
+        (
+            t.replace(
+                "mechanical_hitch_limit_deg = 75.0",
+                "mechanical_hitch_limit_deg = 120.0",
+            ),
+            vec![
+                "bad.toml: trailer.mechanical_hitch_limit_deg = 120: expected a number in 5..=90 deg",
+            ],
+        ),
+        (
+            t.replace("hitch_offset_m = 1.05", "hitch_offset_m = 2.6"),
+            vec![
+                "bad.toml: trailer.length_m = 2.5: expected more than |vehicle.hitch_offset_m| = 2.6",
+            ],
+        ),
+        (
+            t.replace("step_m = 0.05 ", "step_m = 0.001 ")
+                .replace("path_length_m = 4.0", "path_length_m = 100.0"),
+            vec![
+                "bad.toml: prediction.step_m = 0.001: expected a step giving at most 10000 path steps",
+            ],
+        ),
+        (
+            t.replace("max = 90.0", "max = -95.0"),
+            vec![
+                "bad.toml: can.hitch_angle.max = -95: expected more than can.hitch_angle.min = -90",
+            ],
+        ),
+    ];
+    for (text, wanted) in cases {
+        let e = refused(&text);
+        println!("{}", e.lines().next().unwrap());
+        for w in wanted {
+            assert!(e.contains(w), "{w:?} not in:\n{e}");
+        }
+    }
+}
+
+#[test]
+fn check_command_exits_2_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, bytes: &[u8]| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p.display().to_string()
+    };
+    let binary: Vec<u8> = (0..=255u8).cycle().take(1000).collect();
+    let good_dbc = manifest("dbc/reference.dbc").display().to_string();
+    let cases = [
+        (
+            vec![
+                "--config".to_owned(),
+                dir.path().join("none.toml").display().to_string(),
+            ],
+            "none.toml: cannot read",
+        ),
+        (
+            vec!["--config".to_owned(), write("binary.toml", &binary)],
+            "binary.toml: cannot read: stream did not contain valid UTF-8",
+        ),
+        (
+            vec![
+                "--config".to_owned(),
+                manifest("firmware-config/default.toml")
+                    .display()
+                    .to_string(),
+                "--dbc".to_owned(),
+                write("binary.dbc", &binary),
+            ],
+            "binary.dbc:1: cannot parse DBC: column 1: expected a DBC statement",
+        ),
+        (
+            vec![
+                "--config".to_owned(),
+                manifest("firmware-config/default.toml")
+                    .display()
+                    .to_string(),
+                "--dbc".to_owned(),
+                write("empty.dbc", b""),
+            ],
+            "message `SAS_STEERING` is not in",
+        ),
+        (
+            vec![
+                "--config".to_owned(),
+                manifest("firmware-config/default.toml")
+                    .display()
+                    .to_string(),
+                "--dbc".to_owned(),
+                good_dbc,
+            ],
+            "",
+        ),
+    ];
+    for (args, wanted) in cases {
+        let out = Command::new(env!("CARGO_BIN_EXE_trailer-advisor"))
+            .arg("check")
+            .args(&args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        println!(
+            "check {}: exit {:?}: {}",
+            args.join(" "),
+            out.status.code(),
+            stderr.lines().next().unwrap_or("")
+        );
+        if wanted.is_empty() {
+            assert_eq!(out.status.code(), Some(0), "{stderr}");
+        } else {
+            assert_eq!(out.status.code(), Some(2), "{stderr}");
+            assert!(
+                stderr.starts_with("error: ") && stderr.contains(wanted),
+                "{wanted:?} not in {stderr}"
+            );
+        }
+    }
+}
+
+// ------------------------------------------------------- advisor numbers
+
+#[test]
+fn advisor_non_finite_and_huge_inputs_count_as_missing() {
+    let config = config("default.toml");
+    let mut advisor = Advisor::new(&config).unwrap();
+    let good = CycleInputs {
+        steering_wheel_rad: Some(0.2),
+        speed_abs_mps: Some(1.0),
+        direction: Some(Direction::Reverse),
+        hitch_angle_rad: Some(0.1),
+    };
+    let mut t = 0;
+    let mut cycle = |advisor: &mut Advisor, inputs: CycleInputs| {
+        t += 20_000_000;
+        advisor.cycle(t, inputs)
+    };
+    assert_ne!(cycle(&mut advisor, good).warning, WarningLevel::Unavailable);
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        let a = cycle(
+            &mut advisor,
+            CycleInputs {
+                hitch_angle_rad: Some(bad),
+                ..good
+            },
+        );
+        assert_eq!(
+            (a.warning, a.inputs.hitch_angle_rad),
+            (WarningLevel::Unavailable, None)
+        );
+        let a = cycle(
+            &mut advisor,
+            CycleInputs {
+                steering_wheel_rad: Some(bad),
+                ..good
+            },
+        );
+        assert_eq!(
+            (a.warning, a.road_wheel_rad),
+            (WarningLevel::Unavailable, None)
+        );
+        // Speed missing: previewed at the nominal speed, as standing still.
+        let a = cycle(
+            &mut advisor,
+            CycleInputs {
+                speed_abs_mps: Some(bad),
+                ..good
+            },
+        );
+        assert_eq!(a.speed_mps, None);
+        assert_eq!(
+            a.prediction.unwrap().preview_speed_mps,
+            config.prediction.nominal_speed_mps
+        );
+    }
+    // Faster than prediction.max_speed_mps (10 m/s): not a speed the
+    // kinematic model holds at, so not used.
+    for fast in [10.5, 1e300, f64::MAX] {
+        let a = cycle(
+            &mut advisor,
+            CycleInputs {
+                speed_abs_mps: Some(fast),
+                ..good
+            },
+        );
+        assert_eq!(a.speed_mps, None, "{fast}");
+    }
+    let pose = advisor.pose().0;
+    assert!(pose.iter().all(|x| x.is_finite()), "{pose:?}");
+    // The clock may jump anywhere.
+    for time in [i64::MIN, i64::MAX, 0] {
+        let a = advisor.cycle(time, good);
+        assert_ne!(a.warning, WarningLevel::Unavailable);
+    }
+}
