@@ -2,9 +2,11 @@
 //! the decoding plan compiled when both load.
 //!
 //! The first byte picks what the rest is: both files (split at the first
-//! NUL byte), a DBC beside the shipped config, or a config beside the
-//! shipped DBC. The last two keep one side valid so that mutations reach
-//! plan compilation.
+//! NUL byte), a DBC beside the shipped config, a config beside the shipped
+//! DBC, or edits to the shipped DBC or config (`[offset u16][spec u8]
+//! [bytes]...`, each replacing a few bytes). All but the first keep one side
+//! valid so that mutations reach plan compilation; the edits do it with
+//! inputs of a few bytes, which keeps the committed corpus small.
 //!
 //! Properties:
 //! - [`DbcFile::parse`], [`Config::from_toml`] and [`DecodePlan::compile`]
@@ -32,22 +34,30 @@ const TOML_PATH: &str = "fuzz.toml";
 
 pub fn check(data: &[u8]) {
     let mut input = Input::new(data);
-    let mode = input.u8() % 3;
-    let rest = input.rest();
+    let mode = input.u8() % 5;
     let (dbc_text, toml_text): (Cow<'_, str>, Cow<'_, str>) = match mode {
         0 => {
+            let rest = input.rest();
             let split = rest.iter().position(|&b| b == 0).unwrap_or(rest.len());
             let (dbc, toml) = rest.split_at(split);
             let toml = toml.get(1..).unwrap_or_default();
             (String::from_utf8_lossy(dbc), String::from_utf8_lossy(toml))
         }
         1 => (
-            String::from_utf8_lossy(rest),
+            String::from_utf8_lossy(input.rest()),
+            Cow::Borrowed(super::DEFAULT_TOML),
+        ),
+        2 => (
+            Cow::Borrowed(super::REFERENCE_DBC),
+            String::from_utf8_lossy(input.rest()),
+        ),
+        3 => (
+            Cow::Owned(edited(super::REFERENCE_DBC, &mut input)),
             Cow::Borrowed(super::DEFAULT_TOML),
         ),
         _ => (
             Cow::Borrowed(super::REFERENCE_DBC),
-            String::from_utf8_lossy(rest),
+            Cow::Owned(edited(super::DEFAULT_TOML, &mut input)),
         ),
     };
     let dbc = dbc(&dbc_text);
@@ -55,6 +65,20 @@ pub fn check(data: &[u8]) {
     if let (Some(dbc), Some(config)) = (dbc, config) {
         plan(&dbc, &config, &toml_text);
     }
+}
+
+/// `text` with the input's edits applied: each replaces up to 7 bytes at
+/// an offset with up to 15 new ones.
+fn edited(text: &str, input: &mut Input<'_>) -> String {
+    let mut bytes = text.as_bytes().to_vec();
+    while !input.is_empty() {
+        let at = usize::from(input.u16()) % (bytes.len() + 1);
+        let spec = input.u8();
+        let cut = usize::from(spec & 7).min(bytes.len() - at);
+        let new = input.bytes(usize::from(spec >> 4));
+        bytes.splice(at..at + cut, new.iter().copied());
+    }
+    String::from_utf8_lossy(&bytes).into_owned()
 }
 
 fn dbc(text: &str) -> Option<DbcFile> {

@@ -73,14 +73,16 @@ impl SignalLayout {
         if length == 0 || length > 64 {
             return Err(LayoutError::BadLength(length));
         }
-        let message_bits = 8 * message_len as u64;
+        let message_bits = (message_len as u64).saturating_mul(8);
         // Positions in "linear" numbering: Intel counts LSB-first from bit 0
         // of byte 0; Motorola counts MSB-first from bit 7 of byte 0.
+        // Saturating: the start bit is whatever the DBC file says, up to
+        // u64::MAX, and is refused as too wide just below.
         let (first_linear, last_linear) = match byte_order {
-            ByteOrder::Intel => (start_bit, start_bit + length - 1),
+            ByteOrder::Intel => (start_bit, start_bit.saturating_add(length - 1)),
             ByteOrder::Motorola => {
                 let msb = (start_bit / 8) * 8 + (7 - start_bit % 8);
-                (msb, msb + length - 1)
+                (msb, msb.saturating_add(length - 1))
             }
         };
         if last_linear >= message_bits || start_bit >= message_bits.max(1) {
