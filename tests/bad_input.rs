@@ -375,13 +375,16 @@ fn can_signals_sna_out_of_range_implausible_and_timeout() {
     let (_, r) = step(&mut bus, Some(20000), 0.0);
     println!("out of range: {}", r.unwrap());
     assert_eq!(r, Some(InvalidReason::OutOfRange { value: 2000.0 }));
-    // 0 to 900 deg in 10 ms: 90 000 deg/s, over the 2000 deg/s limit.
+    // 0 (the last accepted value, 30 ms ago) to 900 deg: 30 000 deg/s, over
+    // the 2000 deg/s limit.
     let (_, r) = step(&mut bus, None, 900.0);
     println!("implausible: {}", r.unwrap());
-    assert!(
-        matches!(r, Some(InvalidReason::ImplausibleRate { .. })),
-        "{r:?}"
-    );
+    match r {
+        Some(InvalidReason::ImplausibleRate { rate_per_s }) => {
+            assert!((rate_per_s - 30_000.0).abs() < 1.0, "{rate_per_s}");
+        }
+        other => panic!("{other:?}"),
+    }
     // Silence: 10 cycles of 10 ms, then Timeout.
     let (t, _) = step(&mut bus, None, 0.0);
     assert_eq!(bus.reason(t + 100.0, Role::SteeringWheelAngle), None);
