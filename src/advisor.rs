@@ -61,6 +61,17 @@ impl CycleInputs {
         bits
     }
 
+    /// The inputs with every non-finite number taken as missing.
+    pub fn finite(self) -> Self {
+        let finite = |x: Option<f64>| x.filter(|v| v.is_finite());
+        Self {
+            steering_wheel_rad: finite(self.steering_wheel_rad),
+            speed_abs_mps: finite(self.speed_abs_mps),
+            direction: self.direction,
+            hitch_angle_rad: finite(self.hitch_angle_rad),
+        }
+    }
+
     /// Signed speed, when both magnitude and direction are known. Stopped
     /// counts as zero whatever the wheels say.
     pub fn signed_speed_mps(&self) -> Option<f64> {
@@ -137,6 +148,9 @@ pub struct Advisor {
     max_step_ns: i64,
     /// The configured path length, kept while paths are switched off.
     path_length_m: f64,
+    /// `prediction.max_speed_mps`: faster is outside the kinematic model
+    /// and counts as no speed.
+    max_speed_mps: f64,
 }
 
 impl Advisor {
@@ -149,6 +163,7 @@ impl Advisor {
             last_time_ns: None,
             max_step_ns: 500_000_000,
             path_length_m: config.prediction.path_length_m,
+            max_speed_mps: config.prediction.max_speed_mps,
         })
     }
 
@@ -174,6 +189,7 @@ impl Advisor {
         self.path_length_m = config.prediction.path_length_m;
         self.set_paths(paths_on);
         self.warning = config.warning.clone();
+        self.max_speed_mps = config.prediction.max_speed_mps;
         Ok(())
     }
 
@@ -181,8 +197,17 @@ impl Advisor {
         self.pose
     }
 
-    /// One cycle at `time_ns` with the inputs valid at that time.
+    /// One cycle at `time_ns` with the inputs valid at that time. Never
+    /// panics: a non-finite input, and a speed above
+    /// `prediction.max_speed_mps`, count as missing (the decoder already
+    /// range-checks its values; this keeps NaN and runaway integration out
+    /// of the prediction and the dead-reckoned pose whatever the source),
+    /// and the result is `WarningLevel::Unavailable` or finite.
     pub fn cycle(&mut self, time_ns: i64, inputs: CycleInputs) -> Advisory {
+        let mut inputs = inputs.finite();
+        inputs.speed_abs_mps = inputs
+            .speed_abs_mps
+            .filter(|v| v.abs() <= self.max_speed_mps);
         let lock = self.predictor.geometry.max_road_wheel_angle_rad;
         let road_wheel = inputs.steering_wheel_rad.map(|swa| {
             self.steering
@@ -263,7 +288,10 @@ impl Advisor {
         speed: Option<f64>,
         hitch: Option<f64>,
     ) {
-        let dt_ns = self.last_time_ns.map_or(0, |last| time_ns - last);
+        // Saturating: the caller's clock may jump anywhere.
+        let dt_ns = self
+            .last_time_ns
+            .map_or(0, |last| time_ns.saturating_sub(last));
         self.last_time_ns = Some(time_ns);
         if let (Some(delta), Some(v)) = (road_wheel, speed)
             && dt_ns > 0
