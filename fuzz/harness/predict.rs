@@ -156,12 +156,18 @@ fn check_advisory(inputs: &CycleInputs, a: &Advisory) {
         );
         return;
     }
-    let Some(p) = &a.prediction else {
-        panic!("{context}: warning {:?} without a prediction", a.warning);
-    };
-    check_prediction(p, &context);
+    // A warning needs the margin; the prediction also needs the steering
+    // (without it the margin alone warns).
     let margin = a.jackknife_margin_rad.unwrap_or(f64::NAN);
     assert!(margin.is_finite(), "{context}: margin {margin}");
+    if let Some(p) = &a.prediction {
+        check_prediction(p, &context);
+    } else {
+        assert!(
+            a.road_wheel_rad.is_none() && a.advice.is_none(),
+            "{context}: no prediction but steering or advice"
+        );
+    }
     for x in [a.road_wheel_rad, a.speed_mps].into_iter().flatten() {
         assert!(x.is_finite(), "{context}: {a:?}");
     }
