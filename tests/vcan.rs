@@ -1,0 +1,943 @@
+//! The real daemon on a real SocketCAN bus: `trailer-advisor run` (the
+//! release binary, `TA_BIN`), can-utils and the test's own sockets on vcan
+//! interfaces. Run by `scripts/vcan-test`, inside `scripts/vcan-vm` where the
+//! host kernel has no CAN (a Debian kernel under QEMU TCG), as root.
+//!
+//! Each test has its own interface (vcan0..vcan3 exist in the VM, the rest
+//! are created here) and the suite is meant to run with `--test-threads=1`:
+//! the timing bounds assume one test at a time on two (emulated) CPUs.
+//!
+//! Timing under TCG: the guest runs several times slower than native and
+//! shares two host cores with other work, so every latency bound below is
+//! the specified figure plus a stated slack ([`TCG_SLACK`]); each test prints
+//! what it measured (`--show-output`).
+#![cfg(feature = "vcan-tests")]
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod can_support;
+mod vcan_harness;
+
+use nix::sys::signal::Signal;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+use vcan_harness::{
+    AdvisoryLayout, AdvisoryReader, BusInputs, CYCLE, Candump, Daemon, INPUT_CYCLE, InputMessage,
+    InputSender, LoggedFrame, SteeringFault, Timed, advisories_of, bin, bit, compare_with_replay,
+    counter_gaps, default_config_path, first_input_ns, load_config, manifest, ms, parse_log,
+    percentile, playback, replay, scratch, vcan, write_log,
+};
+
+/// Added to every latency bound: scheduling and emulation delay under QEMU
+/// TCG (measured delays are printed; natively they are a few ms).
+const TCG_SLACK: Duration = Duration::from_millis(80);
+/// Live against replay: a live advisory is compared with the replay rows
+/// within ±2 advisory cycles of its time (the live cycle runs at its own
+/// phase, and candump, the player and the daemon jitter under TCG).
+const LIVE_WINDOW_S: f64 = 0.040;
+/// One step of the 0.01 deg signals, with a little room for rounding.
+const QUANTUM_DEG: f64 = 0.011;
+/// The advisory rate that must hold, as a share of 50 Hz.
+const MIN_RATE_SHARE: f64 = 0.8;
+
+fn run_ok(command: &mut Command, what: &str) -> Output {
+    let out = command
+        .stdin(Stdio::null())
+        .output()
+        .unwrap_or_else(|e| panic!("{what}: cannot start: {e}"));
+    assert!(
+        out.status.success(),
+        "{what}: {}\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// The first live advisory after a gap of more than two cycles: the daemon
+/// was not scheduled, and its biased `select!` runs the missed cycle before
+/// it reads the frames queued meanwhile, so that one advisory is computed
+/// from older inputs than a replay's cycle at the same time would be.
+fn after_stall(live: &[Timed], i: usize) -> bool {
+    i > 0 && live[i].t_s - live[i - 1].t_s > 2.0 * CYCLE.as_secs_f64()
+}
+
+/// Plays `drive_log` onto `iface` with `play` while the daemon listens and
+/// candump records everything (inputs and advisories, one kernel clock, time
+/// 0 at the first input frame); then checks the live advisories:
+/// - every one has a correct CRC, and the alive counter has no gap;
+/// - (bus) against `replay` of the input frames candump recorded, with their
+///   recorded times: the same frames at the same times;
+/// - (log) against `replay` of `drive_log` itself, for the advisories whose
+///   inputs (the 150 ms before) the player put on the bus on time (each
+///   frame within 10 ms of its logged time, none bunched closer than 5 ms to
+///   the previous one of its id): TCG stalls the player now and then, and a
+///   late or bunched frame changes timeouts and rate checks.
+///
+/// Both comparisons use [`compare_with_replay`] (±[`LIVE_WINDOW_S`],
+/// ±[`QUANTUM_DEG`]) and leave out the first advisory after a daemon stall
+/// ([`after_stall`]); how many were left out is printed.
+fn live_matches_replay(iface: &str, drive_log: &str, play: impl FnOnce() -> Output) {
+    let config_path = default_config_path();
+    let config = load_config(&config_path);
+    let layout = AdvisoryLayout::of(&config);
+    let log_path = manifest(drive_log);
+    let mut daemon = Daemon::start(iface, &config_path);
+    let mut dump = Candump::start(iface);
+    let out = play();
+    assert!(
+        out.status.success(),
+        "player: {}\n{}{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let frames = dump.stop();
+    daemon.assert_running("after the drive");
+
+    let t0 = first_input_ns(&layout, &frames);
+    let live = advisories_of(&layout, &frames, t0);
+    let bad_crc = live.iter().filter(|l| !l.advisory.crc_ok).count();
+    assert_eq!(bad_crc, 0, "advisories with a wrong CRC");
+    let live_advisories: Vec<_> = live.iter().map(|l| l.advisory).collect();
+    let gaps = counter_gaps(&live_advisories);
+    assert_eq!(gaps, 0, "AdvisoryCounter did not step by one {gaps} times");
+    let stalls: Vec<bool> = (0..live.len()).map(|i| after_stall(&live, i)).collect();
+
+    // (bus) The same frames at the same times.
+    let inputs: Vec<&LoggedFrame> = frames
+        .iter()
+        .filter(|f| layout.decode(&f.frame).is_none())
+        .collect();
+    let dir = scratch();
+    let bus_log = dir.path().join("bus.log");
+    write_log(&inputs, &bus_log);
+    let bus_replay = replay(&bus_log, &config_path, &layout, t0);
+    let judged: Vec<Timed> = live
+        .iter()
+        .zip(&stalls)
+        .filter(|(_, stalled)| !**stalled)
+        .map(|(l, _)| *l)
+        .collect();
+    let bus = compare_with_replay(&judged, &bus_replay, LIVE_WINDOW_S, QUANTUM_DEG);
+
+    // (log) The drive as logged, where the player kept time.
+    let drive = parse_log(
+        &std::fs::read_to_string(&log_path).unwrap(),
+        &log_path.display().to_string(),
+    );
+    let played = playback(
+        &inputs,
+        &drive,
+        Duration::from_millis(10),
+        Duration::from_millis(5),
+    );
+    assert!(
+        played.missing as f64 <= drive.len() as f64 * 0.005,
+        "{} of the {} frames of {drive_log} never reached the bus",
+        played.missing,
+        drive.len()
+    );
+    let log_replay = replay(&log_path, &config_path, &layout, drive[0].timestamp_ns);
+    let on_time = |t_s: f64| {
+        let (from, to) = (t0 + ((t_s - 0.150) * 1e9) as i64, t0 + (t_s * 1e9) as i64);
+        let window: Vec<bool> = played
+            .frames
+            .iter()
+            .filter(|(t, _)| (from..=to).contains(t))
+            .map(|(_, ok)| *ok)
+            .collect();
+        !window.is_empty() && window.iter().all(|ok| *ok)
+    };
+    let in_time: Vec<Timed> = judged.iter().filter(|l| on_time(l.t_s)).copied().collect();
+    let logged = compare_with_replay(&in_time, &log_replay, LIVE_WINDOW_S, QUANTUM_DEG);
+
+    let duration_s = log_replay.last().unwrap().t_s;
+    let span = live
+        .iter()
+        .filter(|l| l.t_s >= 0.0 && l.t_s <= duration_s)
+        .count();
+    println!(
+        "MEASURED {drive_log} ({duration_s:.1} s, {span} live advisories in it, {} after a \
+         daemon stall left out): vs the recorded bus {} compared, {} differ, exact twin \
+         median {:.0} ms / max {:.0} ms away; vs the log {} compared ({:.0}% of the drive \
+         played on time; player lag max {:.0} ms), {} differ, exact twin median {:.0} ms / \
+         max {:.0} ms away",
+        stalls.iter().filter(|s| **s).count(),
+        bus.compared,
+        bus.failures.len(),
+        percentile(&bus.exact_offsets_ms, 0.5),
+        percentile(&bus.exact_offsets_ms, 1.0),
+        logged.compared,
+        100.0 * logged.compared as f64 / bus.compared.max(1) as f64,
+        played.max_lag_ms,
+        logged.failures.len(),
+        percentile(&logged.exact_offsets_ms, 0.5),
+        percentile(&logged.exact_offsets_ms, 1.0),
+    );
+    for (what, c) in [("the recorded bus", &bus), (drive_log, &logged)] {
+        assert!(
+            c.failures.is_empty(),
+            "{} of {} live advisories disagree with the replay of {what}; the first ones:\n{}",
+            c.failures.len(),
+            c.compared,
+            c.failures
+                .iter()
+                .take(8)
+                .cloned()
+                .collect::<Vec<_>>()
+                .join("\n")
+        );
+    }
+    assert!(
+        bus.compared as f64 >= MIN_RATE_SHARE * bus_replay.len() as f64,
+        "only {} live advisories compared over a drive the replay has {} cycles for",
+        bus.compared,
+        bus_replay.len()
+    );
+    assert!(
+        logged.compared * 2 >= bus.compared,
+        "the player kept time for only {} of {} advisories: too jittery to compare with the log",
+        logged.compared,
+        bus.compared
+    );
+    // Not a vacuous match: the drive's warning levels all occur live too.
+    let levels = |rows: &[Timed]| {
+        let mut l: Vec<u8> = rows.iter().map(|r| r.advisory.warning).collect();
+        l.sort_unstable();
+        l.dedup();
+        l
+    };
+    let in_span: Vec<Timed> = live
+        .iter()
+        .filter(|l| l.t_s >= 0.0 && l.t_s <= duration_s)
+        .copied()
+        .collect();
+    assert_eq!(levels(&in_span), levels(&log_replay), "warning levels seen");
+}
+
+/// live = offline: `sim drives/jackknife.toml --to vcan0` (5.3 s, warning
+/// levels 3 → 0 → 1 → 2) drives `run`; the advisories candump records agree
+/// with `replay` of the recorded bus and of `drives/jackknife.log` within
+/// ±2 cycles (40 ms): the same WarningLevel and InputsValid bits as some
+/// replay row in the window, HitchAngle and PredTrailerHeadingChange within
+/// the window's range ±0.011 deg (see [`live_matches_replay`]).
+#[test]
+fn live_sim_drive_matches_replay() {
+    let iface = vcan("vcan0");
+    live_matches_replay(&iface, "drives/jackknife.log", || {
+        run_ok(
+            Command::new(bin())
+                .arg("sim")
+                .arg(manifest("drives/jackknife.toml"))
+                .arg("--to")
+                .arg(&iface),
+            "trailer-advisor sim --to",
+        )
+    });
+}
+
+/// canplayer: `canplayer -I drives/faults.log vcan1=can0` (14 s with a
+/// hitch dropout, steering CRC and counter errors, wheel-speed loss and a
+/// hitch fault status) drives `run` the same way; the same comparison and
+/// tolerances as [`live_sim_drive_matches_replay`].
+#[test]
+fn canplayer_log_matches_replay() {
+    let iface = vcan("vcan1");
+    live_matches_replay(&iface, "drives/faults.log", || {
+        run_ok(
+            Command::new("canplayer")
+                .arg("-I")
+                .arg(manifest("drives/faults.log"))
+                .arg(format!("{iface}=can0")),
+            "canplayer",
+        )
+    });
+}
+
+fn hitch_ok(a: &vcan_harness::Advisory, deg: f64) -> bool {
+    a.hitch_deg.is_some_and(|h| (h - deg).abs() < 0.006)
+}
+
+/// Everything valid: all mapped roles' bits, the hitch angle as sent.
+fn all_valid(a: &vcan_harness::Advisory, hitch_deg: f64) -> bool {
+    a.inputs_valid == bit::ALL_MAPPED && hitch_ok(a, hitch_deg) && a.warning != 3
+}
+
+struct Rig {
+    daemon: Daemon,
+    reader: AdvisoryReader,
+    sender: InputSender,
+    t0: Instant,
+}
+
+/// Daemon, advisory reader and input sender on `iface`, once the inputs
+/// show as valid in the advisory.
+fn rig(iface: &str, inputs: BusInputs) -> Rig {
+    let config_path = default_config_path();
+    let config = load_config(&config_path);
+    let daemon = Daemon::start(iface, &config_path);
+    let reader = AdvisoryReader::start(iface, &AdvisoryLayout::of(&config));
+    let t0 = Instant::now();
+    let sender = InputSender::start(iface, &config, inputs);
+    let rig = Rig {
+        daemon,
+        reader,
+        sender,
+        t0,
+    };
+    assert!(
+        rig.reader
+            .wait_for(t0, Duration::from_secs(10), |a| all_valid(
+                a,
+                inputs.hitch_deg
+            ))
+            .is_some(),
+        "no advisory with every input valid within 10 s of sending them:\n{}",
+        rig.reader.tail(10, t0)
+    );
+    rig
+}
+
+/// Hitch-sensor dropout: HITCH_ANGLE frames stop while steering and wheel
+/// speeds go on. Within the timeout (10 x 10 ms) plus one 20 ms cycle plus
+/// [`TCG_SLACK`] of the last hitch frame, WarningLevel is 3 (unavailable),
+/// the hitch bits of InputsValid are clear and HitchAngle is SNA, while the
+/// other bits stay set; never earlier than 90 ms. When the frames return,
+/// the advisory is whole again (level 0, hitch 10.00 deg as sent) within
+/// one cycle plus [`TCG_SLACK`] of the first one.
+#[test]
+fn hitch_dropout_and_recovery() {
+    let iface = vcan("vcan2");
+    let mut rig = rig(&iface, BusInputs::default());
+    std::thread::sleep(Duration::from_millis(500));
+    let steady = rig.reader.since(rig.t0 + Duration::from_millis(300));
+    assert!(steady.len() > 10, "few advisories: {}", steady.len());
+    let ok = steady
+        .iter()
+        .filter(|r| all_valid(&r.advisory, 10.0) && r.advisory.warning == 0)
+        .count();
+    assert!(
+        steady
+            .iter()
+            .rev()
+            .take(10)
+            .all(|r| all_valid(&r.advisory, 10.0) && r.advisory.warning == 0),
+        "steady inputs (hitch 10 deg, straight, parked) should give level 0 ({ok} of {} did):\n{}",
+        steady.len(),
+        rig.reader.tail(10, rig.t0)
+    );
+
+    let stop = rig.sender.set(|i| i.send_hitch = false);
+    std::thread::sleep(Duration::from_millis(50));
+    let last_hitch = rig
+        .sender
+        .last_before(InputMessage::Hitch, Instant::now())
+        .unwrap();
+    let lost = rig
+        .reader
+        .wait_for(last_hitch, Duration::from_secs(3), |a| {
+            a.warning == 3 && a.inputs_valid & bit::HITCH == 0 && a.hitch_deg.is_none()
+        })
+        .unwrap_or_else(|| {
+            panic!(
+                "no WarningLevel 3 within 3 s of the hitch frames stopping:\n{}",
+                rig.reader.tail(20, stop)
+            )
+        });
+    let detect = lost.at - last_hitch;
+    std::thread::sleep(Duration::from_millis(700));
+    let during = rig
+        .reader
+        .between(lost.at, Instant::now() - Duration::from_millis(5));
+    assert!(
+        during
+            .iter()
+            .all(|r| r.advisory.warning == 3
+                && r.advisory.inputs_valid == bit::ALL_MAPPED & !bit::HITCH),
+        "during the dropout: level 3 with every other input valid expected:\n{}",
+        rig.reader.tail(20, stop)
+    );
+    let early = rig
+        .reader
+        .between(last_hitch, last_hitch + Duration::from_millis(90));
+    assert!(
+        early
+            .iter()
+            .all(|r| r.advisory.inputs_valid & bit::HITCH == bit::HITCH),
+        "the hitch angle was declared lost before its 100 ms timeout:\n{}",
+        rig.reader.tail(40, stop)
+    );
+
+    let resume = rig.sender.set(|i| i.send_hitch = true);
+    let back = rig
+        .reader
+        .wait_for(resume, Duration::from_secs(3), |a| {
+            all_valid(a, 10.0) && a.warning == 0
+        })
+        .unwrap_or_else(|| {
+            panic!(
+                "not whole again within 3 s of the hitch frames returning:\n{}",
+                rig.reader.tail(20, resume)
+            )
+        });
+    let first_hitch = rig.sender.wait_sent(InputMessage::Hitch, resume, |_| true);
+    let recover = back.at.saturating_duration_since(first_hitch);
+    println!(
+        "MEASURED hitch dropout: WarningLevel 3 {:.1} ms after the last hitch frame \
+         (bound {:.0} ms); whole again {:.1} ms after the first returning frame (bound {:.0} ms)",
+        ms(detect),
+        ms(Duration::from_millis(120) + TCG_SLACK),
+        ms(recover),
+        ms(CYCLE + TCG_SLACK)
+    );
+    assert!(
+        detect <= Duration::from_millis(100) + CYCLE + TCG_SLACK,
+        "hitch loss shown {:.1} ms after the last frame",
+        ms(detect)
+    );
+    assert!(
+        detect >= Duration::from_millis(90),
+        "hitch loss shown after {:.1} ms, before the timeout",
+        ms(detect)
+    );
+    assert!(
+        recover <= CYCLE + TCG_SLACK,
+        "recovery {:.1} ms after the first returning frame",
+        ms(recover)
+    );
+    rig.daemon.assert_running("after the dropout");
+}
+
+/// Injected E2E errors on SAS_STEERING (everything else stays good):
+/// - 300 ms of CRC errors: the steering bits (0, 1) of InputsValid clear and
+///   WarningLevel 3 within one cycle + [`TCG_SLACK`] of the first bad frame,
+///   clear throughout, all other bits set; whole again within one cycle +
+///   slack of the first good frame (the counter resynchronises after the
+///   100 ms without an accepted frame).
+/// - 300 ms of counter jumps (+4 per frame, CRC right): the same detection
+///   bound and clear throughout; whole again within the 5 in-sequence frames
+///   `max_bad_counters` asks for + one cycle + slack.
+#[test]
+fn steering_crc_and_counter_errors() {
+    let iface = vcan("vcan4");
+    let mut rig = rig(&iface, BusInputs::default());
+    std::thread::sleep(Duration::from_millis(300));
+    let mut figures = Vec::new();
+    for (fault, recovery_bound) in [
+        (SteeringFault::BadCrc, CYCLE + TCG_SLACK),
+        (
+            SteeringFault::CounterJump,
+            5 * INPUT_CYCLE + CYCLE + TCG_SLACK,
+        ),
+    ] {
+        let on = rig.sender.set(|i| i.steering_fault = fault);
+        std::thread::sleep(Duration::from_millis(300));
+        let off = rig.sender.set(|i| i.steering_fault = SteeringFault::None);
+        let sent = rig.sender.sent();
+        let first_bad = sent
+            .iter()
+            .find(|s| s.message == InputMessage::Steering && s.faulty && s.at >= on)
+            .unwrap()
+            .at;
+        let last_bad = sent
+            .iter()
+            .rev()
+            .find(|s| s.message == InputMessage::Steering && s.faulty)
+            .unwrap()
+            .at;
+        let flagged = rig
+            .reader
+            .wait_for(first_bad, Duration::from_secs(1), |a| {
+                a.inputs_valid & bit::STEERING == 0 && a.warning == 3
+            })
+            .unwrap_or_else(|| {
+                panic!(
+                    "{fault:?}: steering never flagged:\n{}",
+                    rig.reader.tail(30, on)
+                )
+            });
+        let detect = flagged.at - first_bad;
+        assert!(
+            detect <= CYCLE + TCG_SLACK,
+            "{fault:?}: steering flagged {:.1} ms after the first bad frame",
+            ms(detect)
+        );
+        // Throughout the fault, once flagged: steering invalid, all else valid.
+        let during = rig.reader.between(flagged.at, last_bad);
+        let wrong: Vec<_> = during
+            .iter()
+            .filter(|r| {
+                r.advisory.inputs_valid != bit::ALL_MAPPED & !bit::STEERING
+                    || r.advisory.warning != 3
+            })
+            .collect();
+        assert!(
+            wrong.is_empty(),
+            "{fault:?}: {} of {} advisories during the fault show the steering valid \
+             (or another input invalid), first at {:+.3} s:\n{}",
+            wrong.len(),
+            during.len(),
+            wrong[0].at.saturating_duration_since(on).as_secs_f64(),
+            rig.reader.tail(30, on)
+        );
+        let first_good = rig
+            .sender
+            .wait_sent(InputMessage::Steering, off, |faulty| !faulty);
+        let back = rig
+            .reader
+            .wait_for(first_good, Duration::from_secs(2), |a| all_valid(a, 10.0))
+            .unwrap_or_else(|| {
+                panic!(
+                    "{fault:?}: steering not valid again within 2 s:\n{}",
+                    rig.reader.tail(30, off)
+                )
+            });
+        let recover = back.at.saturating_duration_since(first_good);
+        figures.push(format!(
+            "{fault:?}: flagged {:.1} ms after the first bad frame, valid {:.1} ms after the first good one (bound {:.0} ms)",
+            ms(detect),
+            ms(recover),
+            ms(recovery_bound)
+        ));
+        assert!(
+            recover <= recovery_bound,
+            "{fault:?}: steering valid again {:.1} ms after the first good frame",
+            ms(recover)
+        );
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    println!("MEASURED steering E2E: {}", figures.join("; "));
+    rig.daemon.assert_running("after the E2E errors");
+}
+
+/// Interface loss: `ip link set vcan3 down` for 1.5 s then `up`; and
+/// `ip link delete vcan3` for 2 s then re-created. The daemon keeps running
+/// throughout; advisories come back within 5 s (the back-off cap) + 0.5 s
+/// of the interface returning; after the re-creation, inputs are decoded
+/// again (the new socket has its filters).
+#[test]
+fn interface_down_up_and_recreated() {
+    let iface = vcan("vcan3");
+    let mut rig = rig(&iface, BusInputs::default());
+    let bound = Duration::from_millis(5500);
+    let mut figures = Vec::new();
+
+    vcan_harness::ip(&["link", "set", &iface, "down"]);
+    let down = Instant::now();
+    std::thread::sleep(Duration::from_millis(1500));
+    rig.daemon.assert_running("with the interface down");
+    vcan_harness::ip(&["link", "set", &iface, "up"]);
+    let up = Instant::now();
+    let resumed = rig
+        .reader
+        .wait_for(up, Duration::from_secs(10), |_| true)
+        .unwrap_or_else(|| panic!("no advisory within 10 s of `ip link set {iface} up`"));
+    let silent = rig
+        .reader
+        .between(down + Duration::from_millis(50), up)
+        .len();
+    figures.push(format!(
+        "down 1.5 s: advisories back {:.0} ms after `up` ({silent} seen while down)",
+        ms(resumed.at - up)
+    ));
+    assert!(
+        resumed.at - up <= bound,
+        "advisories resumed {:.0} ms after up",
+        ms(resumed.at - up)
+    );
+
+    vcan_harness::ip(&["link", "delete", &iface]);
+    std::thread::sleep(Duration::from_millis(2000));
+    rig.daemon.assert_running("with the interface deleted");
+    vcan_harness::ip(&["link", "add", "dev", &iface, "type", "vcan"]);
+    vcan_harness::ip(&["link", "set", &iface, "up"]);
+    let recreated = Instant::now();
+    let resumed = rig
+        .reader
+        .wait_for(recreated, Duration::from_secs(10), |_| true)
+        .unwrap_or_else(|| panic!("no advisory within 10 s of re-creating {iface}"));
+    let decoded = rig
+        .reader
+        .wait_for(recreated, Duration::from_secs(10), |a| all_valid(a, 10.0))
+        .unwrap_or_else(|| {
+            panic!(
+                "inputs not decoded within 10 s of re-creating {iface}:\n{}",
+                rig.reader.tail(20, recreated)
+            )
+        });
+    figures.push(format!(
+        "deleted 2 s: advisories back {:.0} ms after re-creation, inputs valid after {:.0} ms",
+        ms(resumed.at - recreated),
+        ms(decoded.at - recreated)
+    ));
+    assert!(
+        resumed.at - recreated <= bound,
+        "advisories resumed {:.0} ms after re-creation",
+        ms(resumed.at - recreated)
+    );
+    rig.daemon.assert_running("after the interface came back");
+    let log = rig.daemon.log();
+    let opens = log.matches("CAN socket open").count();
+    println!(
+        "MEASURED interface loss: {}; {opens} socket opens, {} `interface gone`, {} `CAN read \
+         failed` and {} `cannot open` log lines",
+        figures.join("; "),
+        log.matches("CAN interface gone").count(),
+        log.matches("CAN read failed").count(),
+        log.matches("cannot open CAN socket").count()
+    );
+    assert!(
+        opens >= 2 && log.contains("cannot open CAN socket"),
+        "the deletion should show as failed opens and a reopen:\n{log}"
+    );
+}
+
+/// Frames written to `iface` since the last call (the interface's TX
+/// counter: every socket's frames, advisories included).
+fn tx_packets(iface: &str) -> u64 {
+    std::fs::read_to_string(format!("/sys/class/net/{iface}/statistics/tx_packets"))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap()
+}
+
+/// A 4 s flood: `cangen -g 0 -m -I 555` (full rate, every frame kind, a
+/// foreign id the kernel filter drops) plus a thread writing random
+/// payloads on the three mapped ids (one each per millisecond at most, 100x
+/// their cycle; what it achieves under TCG is printed). During it, every
+/// whole second carries at least 80% of the 50 advisories (the share that
+/// held under TCG on two shared cores; natively it is 100%); the daemon's
+/// RSS stays under 30 MiB and grows less than 1 MiB from the first to the
+/// last second of the flood. After it, valid inputs (hitch 23.45 deg) show
+/// within 5 cycles + [`TCG_SLACK`] of the first frame: no backlog.
+#[test]
+fn flood_keeps_rate_memory_and_latency() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    let iface = vcan("vcan5");
+    let config_path = default_config_path();
+    let config = load_config(&config_path);
+    let mut daemon = Daemon::start(&iface, &config_path);
+    let reader = AdvisoryReader::start(&iface, &AdvisoryLayout::of(&config));
+    assert!(
+        reader
+            .wait_for(Instant::now(), Duration::from_secs(10), |_| true)
+            .is_some(),
+        "no advisory before the flood"
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let rss_before = daemon.rss_kib();
+
+    let tx_before = tx_packets(&iface);
+    let flood_start = Instant::now();
+    let mut cangen = Command::new("cangen")
+        .args([
+            &iface, "-g", "0", "-m", "-I", "555", "-L", "r", "-D", "r", "-i",
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("cannot start cangen");
+    let stop = Arc::new(AtomicBool::new(false));
+    let garbage_sent = Arc::new(AtomicU64::new(0));
+    let garbage = {
+        let (stop, count, iface) = (stop.clone(), garbage_sent.clone(), iface.clone());
+        std::thread::spawn(move || {
+            let mut socket = None;
+            let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+            let ids = [(0x110, false), (0x1A0, false), (0x18FF_2A42, true)];
+            while !stop.load(Ordering::Relaxed) {
+                for (id, extended) in ids {
+                    // xorshift64: garbage, not a pattern the CRC could match often.
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    let frame =
+                        trailer_advisor::can::CanFrame::classical(id, extended, &x.to_le_bytes())
+                            .unwrap();
+                    if vcan_harness::write(&mut socket, &iface, &frame) {
+                        count.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                // About 1000 of each id per second (100x their cycle): a
+                // babbling node, without taking a whole emulated CPU.
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        })
+    };
+    let mut rss = Vec::new();
+    let mut per_second = Vec::new();
+    for second in 0..4u32 {
+        let from = flood_start + Duration::from_secs(u64::from(second));
+        for quarter in 1..=4u32 {
+            let until = from + Duration::from_millis(u64::from(quarter) * 250);
+            std::thread::sleep(until.saturating_duration_since(Instant::now()));
+            rss.push(daemon.rss_kib());
+        }
+        per_second.push(reader.between(from, from + Duration::from_secs(1)).len());
+    }
+    stop.store(true, Ordering::Relaxed);
+    let _ = nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(cangen.id() as i32),
+        Signal::SIGTERM,
+    );
+    let _ = cangen.wait();
+    garbage.join().unwrap();
+    let flood_s = flood_start.elapsed().as_secs_f64();
+    let bus_rate = (tx_packets(&iface) - tx_before) as f64 / flood_s;
+    let garbage_rate = garbage_sent.load(Ordering::Relaxed) as f64 / flood_s;
+    daemon.assert_running("after the flood");
+
+    // No backlog: fresh, valid inputs show within a few cycles.
+    let inputs = BusInputs {
+        hitch_deg: 23.45,
+        ..BusInputs::default()
+    };
+    let after = Instant::now();
+    let sender = InputSender::start(&iface, &config, inputs);
+    let seen = reader
+        .wait_for(after, Duration::from_secs(5), |a| all_valid(a, 23.45))
+        .unwrap_or_else(|| {
+            panic!(
+                "valid inputs not reflected within 5 s after the flood:\n{}",
+                reader.tail(20, after)
+            )
+        });
+    let first = sender.wait_sent(InputMessage::Hitch, after, |_| true);
+    let latency = seen.at.saturating_duration_since(first);
+    let rss_after = daemon.rss_kib();
+    let rss_max = rss.iter().copied().max().unwrap();
+    println!(
+        "MEASURED flood {flood_s:.1} s: {bus_rate:.0} frames/s on the bus ({garbage_rate:.0}/s garbage \
+         on mapped ids); advisories per second {per_second:?} (need >= {:.0}); RSS {rss_before} KiB \
+         before, max {rss_max} KiB during ({} -> {} KiB first to last second), {rss_after} KiB after; \
+         valid inputs shown {:.1} ms after the first frame",
+        MIN_RATE_SHARE * 50.0,
+        rss[3],
+        rss[rss.len() - 1],
+        ms(latency)
+    );
+    for (second, n) in per_second.iter().enumerate() {
+        assert!(
+            *n as f64 >= MIN_RATE_SHARE * 50.0,
+            "flood second {second}: {n} advisories"
+        );
+    }
+    assert!(rss_max < 30 * 1024, "RSS {rss_max} KiB during the flood");
+    assert!(
+        rss[rss.len() - 1] < rss[3] + 1024,
+        "RSS grew from {} to {} KiB during the flood",
+        rss[3],
+        rss[rss.len() - 1]
+    );
+    assert!(
+        latency <= 5 * CYCLE + TCG_SLACK,
+        "valid inputs shown {:.1} ms after the flood",
+        ms(latency)
+    );
+}
+
+/// SIGTERM (and SIGINT) stop the daemon cleanly: exit status 0 within 1 s
+/// of the signal (measured from `kill`; no TCG slack needed), with its
+/// "stopped" line logged.
+#[test]
+fn sigterm_and_sigint_exit_cleanly() {
+    let iface = vcan("vcan6");
+    let config = default_config_path();
+    let layout = AdvisoryLayout::of(&load_config(&config));
+    let mut figures = Vec::new();
+    for signal in [Signal::SIGTERM, Signal::SIGINT] {
+        let mut daemon = Daemon::start(&iface, &config);
+        let reader = AdvisoryReader::start(&iface, &layout);
+        assert!(
+            reader
+                .wait_for(Instant::now(), Duration::from_secs(10), |_| true)
+                .is_some(),
+            "no advisory before {signal}"
+        );
+        std::thread::sleep(Duration::from_millis(300));
+        let sent = Instant::now();
+        daemon.signal(signal);
+        let status = vcan_harness::wait_exit(&mut daemon.child, Duration::from_secs(5));
+        let took = sent.elapsed();
+        figures.push(format!(
+            "{signal}: exit {status:?} after {:.1} ms",
+            ms(took)
+        ));
+        let status = status.unwrap_or_else(|| panic!("still running 5 s after {signal}"));
+        assert!(status.success(), "{signal}: exit status {status}");
+        assert!(
+            took <= Duration::from_secs(1),
+            "{signal}: exit took {:.0} ms",
+            ms(took)
+        );
+        let log = daemon.log();
+        assert!(log.contains("stopping") && log.contains("stopped"), "{log}");
+    }
+    println!("MEASURED {}", figures.join("; "));
+}
+
+/// The default config, copied to `dir` with an absolute DBC path and
+/// `edit` applied to its text.
+fn config_copy(dir: &Path, edit: impl Fn(&str) -> String) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(default_config_path()).unwrap();
+    let dbc = manifest("dbc/reference.dbc");
+    let text = text.replace(
+        "dbc = \"../dbc/reference.dbc\"",
+        &format!("dbc = {:?}", dbc.display().to_string()),
+    );
+    assert!(text.contains(&dbc.display().to_string()), "no can.dbc line");
+    let path = dir.join("vehicle.toml");
+    std::fs::write(&path, edit(&text)).unwrap();
+    path
+}
+
+/// SIGHUP: with a broken config (wheelbase 0.1 m, out of range) the daemon
+/// logs the refusal, keeps running with the old config (level 0 for hitch
+/// 20 deg, straight, parked) and the advisories go on at >= 80% of 50 Hz;
+/// with a valid new config (caution margin 30 deg instead of 15) it logs
+/// the reload and the same inputs give level 1 within 1 s.
+#[test]
+fn sighup_refuses_a_broken_config_and_applies_a_good_one() {
+    let iface = vcan("vcan7");
+    let dir = scratch();
+    let config_path = config_copy(dir.path(), str::to_owned);
+    let config = load_config(&config_path);
+    let mut daemon = Daemon::start(&iface, &config_path);
+    let reader = AdvisoryReader::start(&iface, &AdvisoryLayout::of(&config));
+    let inputs = BusInputs {
+        hitch_deg: 20.0,
+        ..BusInputs::default()
+    };
+    let t0 = Instant::now();
+    let _sender = InputSender::start(&iface, &config, inputs);
+    assert!(
+        reader
+            .wait_for(t0, Duration::from_secs(10), |a| all_valid(a, 20.0)
+                && a.warning == 0)
+            .is_some(),
+        "hitch 20 deg should give level 0 with the default margins:\n{}",
+        reader.tail(10, t0)
+    );
+
+    config_copy(dir.path(), |t| {
+        let broken = t.replace("wheelbase_m = 2.80", "wheelbase_m = 0.1");
+        assert_ne!(broken, t, "no wheelbase line to break");
+        broken
+    });
+    let hup = Instant::now();
+    daemon.signal(Signal::SIGHUP);
+    let deadline = hup + Duration::from_secs(3);
+    while !daemon.log().contains("new configuration refused") {
+        assert!(Instant::now() < deadline, "no refusal logged within 3 s");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let refused_after = hup.elapsed();
+    std::thread::sleep(Duration::from_millis(1100));
+    daemon.assert_running("after SIGHUP with a broken config");
+    let after = reader.between(
+        hup + Duration::from_millis(50),
+        hup + Duration::from_millis(1050),
+    );
+    assert!(
+        after.len() as f64 >= MIN_RATE_SHARE * 50.0,
+        "{} advisories in the second after SIGHUP",
+        after.len()
+    );
+    assert!(
+        after
+            .iter()
+            .all(|r| all_valid(&r.advisory, 20.0) && r.advisory.warning == 0),
+        "the old config should go on unchanged:\n{}",
+        reader.tail(20, hup)
+    );
+    let log = daemon.log();
+    let refusal = log
+        .lines()
+        .find(|l| l.contains("new configuration refused"))
+        .unwrap();
+    assert!(
+        refusal.contains("wheelbase_m"),
+        "the refusal should name the key: {refusal}"
+    );
+
+    config_copy(dir.path(), |t| {
+        t.replace("caution_margin_deg = 15.0", "caution_margin_deg = 30.0")
+    });
+    let hup = Instant::now();
+    daemon.signal(Signal::SIGHUP);
+    let caution = reader
+        .wait_for(hup, Duration::from_secs(1), |a| {
+            all_valid(a, 20.0) && a.warning == 1
+        })
+        .unwrap_or_else(|| {
+            panic!(
+                "the reloaded caution margin did not take within 1 s:\n{}",
+                reader.tail(20, hup)
+            )
+        });
+    std::thread::sleep(Duration::from_millis(1000));
+    daemon.assert_running("after SIGHUP with a good config");
+    assert!(daemon.log().contains("configuration reloaded"));
+    let reloaded = reader.between(hup, hup + Duration::from_millis(1000));
+    let unavailable = reloaded.iter().filter(|r| r.advisory.warning == 3).count();
+    println!(
+        "MEASURED SIGHUP: refusal logged after {:.0} ms, {} advisories in the next second; \
+         good config in force after {:.0} ms, {} advisories in the next second ({unavailable} \
+         of them level 3 while the new decoder waited for inputs)",
+        ms(refused_after),
+        after.len(),
+        ms(caution.at - hup),
+        reloaded.len()
+    );
+    assert!(reloaded.len() as f64 >= MIN_RATE_SHARE * 50.0);
+}
+
+/// Unprivileged: `as-user vcanuser trailer-advisor run` (uid 1000, groups
+/// 1000 and video only, no capabilities) reads the bus and publishes the
+/// advisory like root does (a CAN_RAW socket needs no privilege): inputs
+/// decoded (hitch 10.00 deg), >= 80% of 50 advisories per second.
+#[test]
+fn runs_unprivileged() {
+    let iface = vcan("vcan8");
+    let user = std::env::var("VCAN_VM_USER").unwrap_or_else(|_| "vcanuser".to_owned());
+    let config_path = default_config_path();
+    let config = load_config(&config_path);
+    let mut daemon = Daemon::start_as(Some(&user), &iface, &config_path);
+    let reader = AdvisoryReader::start(&iface, &AdvisoryLayout::of(&config));
+    let t0 = Instant::now();
+    let _sender = InputSender::start(&iface, &config, BusInputs::default());
+    let whole = reader
+        .wait_for(t0, Duration::from_secs(10), |a| all_valid(a, 10.0))
+        .unwrap_or_else(|| {
+            panic!(
+                "the unprivileged daemon did not decode the inputs within 10 s:\n{}",
+                reader.tail(10, t0)
+            )
+        });
+    std::thread::sleep(Duration::from_millis(1100));
+    daemon.assert_running("as an unprivileged user");
+    let uid = daemon.status_field("Uid");
+    let groups = daemon.status_field("Groups");
+    let caps = daemon.status_field("CapEff");
+    let second = reader.between(whole.at, whole.at + Duration::from_secs(1));
+    println!(
+        "MEASURED unprivileged: Uid {uid}, Groups {groups}, CapEff {caps}; {} advisories in 1 s",
+        second.len()
+    );
+    assert!(
+        uid.split_whitespace().all(|u| u != "0"),
+        "runs as root: Uid {uid}"
+    );
+    assert!(
+        groups.split_whitespace().all(|g| g != "0"),
+        "in group root: {groups}"
+    );
+    assert_eq!(caps, "0000000000000000", "has capabilities");
+    assert!(second.len() as f64 >= MIN_RATE_SHARE * 50.0);
+    assert!(second.iter().all(|r| all_valid(&r.advisory, 10.0)));
+}
