@@ -14,7 +14,7 @@ use crate::config::Config;
 use crate::pipeline::{CycleOutput, Pipeline};
 use socketcan::{CanFilter, SocketOptions};
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 use tokio::signal::unix::{SignalKind, signal};
 use tokio::time::MissedTickBehavior;
 use tracing::{info, warn};
@@ -48,6 +48,11 @@ pub enum DaemonError {
     #[error("cannot install signal handlers: {0}")]
     Signals(std::io::Error),
 }
+
+/// errno of a send on a socket whose interface was deleted (`ENXIO` from
+/// CAN_RAW, `ENODEV` from the device lookup).
+const ENXIO: i32 = 6;
+const ENODEV: i32 = 19;
 
 /// Counts for the periodic summary.
 #[derive(Debug, Clone, Default)]
@@ -235,6 +240,14 @@ pub async fn run(
                                 if stats.send_errors.is_power_of_two() {
                                     warn!(error = %e, count = stats.send_errors, "cannot send TRAILER_ADVISORY");
                                 }
+                                // The interface was deleted: the socket stays bound to its
+                                // old index and its read side never wakes with the error
+                                // (tokio waits for readability only), so reopen by name.
+                                if matches!(e.raw_os_error(), Some(ENODEV | ENXIO)) {
+                                    warn!(iface = %options.iface, error = %e, "CAN interface gone; reopening");
+                                    socket = None;
+                                    retry_at = tokio::time::Instant::now() + backoff;
+                                }
                             }
                         },
                         Err(e) => warn!(error = %e, "TRAILER_ADVISORY does not fit a SocketCAN frame"),
@@ -289,15 +302,26 @@ pub async fn run(
             }
             read = async {
                 match socket.as_ref() {
-                    Some(s) => s.read_frame().await,
+                    Some(s) => s.read_frame_with_timestamp().await,
                     None => std::future::pending().await,
                 }
             } => {
                 match read {
-                    Ok(frame) => {
+                    Ok((frame, received)) => {
                         let frame = CanFrame::from(&frame);
                         stats.frames += 1;
-                        let timed = TimedFrame { timestamp_ns: now_ns(), frame };
+                        // The kernel's receive time (wall clock) moved onto the cycle's
+                        // monotonic clock: a frame that waited in the socket queue keeps
+                        // the time it arrived, so the rate and timeout checks see the
+                        // bus's spacing, as a replay of a candump log does.
+                        let age = SystemTime::now()
+                            .duration_since(received)
+                            .unwrap_or_default()
+                            .min(Duration::from_secs(1));
+                        let timed = TimedFrame {
+                            timestamp_ns: now_ns() - age.as_nanos() as i64,
+                            frame,
+                        };
                         match pipeline.ingest(&timed) {
                             IngestOutcome::Ignored(_) => stats.ignored += 1,
                             IngestOutcome::Rejected { .. } => stats.rejected += 1,
