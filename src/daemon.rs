@@ -97,6 +97,34 @@ fn open_socket(iface: &str, pipeline: &Pipeline) -> std::io::Result<socketcan::t
     Ok(socket)
 }
 
+/// The kernel's receive time of a frame (`SO_TIMESTAMPNS`, wall clock) on
+/// the monotonic clock `now_ns` reads. The two clocks are read back to back,
+/// and again when the thread was preempted in between, so the time is off by
+/// microseconds rather than by a scheduling delay; ages beyond 1 s (a wall
+/// clock step) are cut to 1 s.
+fn monotonic_receive_ns(received: SystemTime, now_ns: &impl Fn() -> i64) -> i64 {
+    let mut best: Option<(i64, i64)> = None;
+    for _ in 0..3 {
+        let before = now_ns();
+        let wall = SystemTime::now();
+        let after = now_ns();
+        let age = wall
+            .duration_since(received)
+            .unwrap_or_default()
+            .min(Duration::from_secs(1))
+            .as_nanos() as i64;
+        let spread = after - before;
+        let time = before + spread / 2 - age;
+        if best.is_none_or(|(s, _)| spread < s) {
+            best = Some((spread, time));
+        }
+        if spread < 100_000 {
+            break;
+        }
+    }
+    best.map_or_else(now_ns, |(_, time)| time)
+}
+
 /// Status-line texts for what is missing or invalid.
 pub fn status_messages(output: &CycleOutput) -> Vec<String> {
     use crate::can::{InvalidReason, Role};
@@ -310,16 +338,11 @@ pub async fn run(
                     Ok((frame, received)) => {
                         let frame = CanFrame::from(&frame);
                         stats.frames += 1;
-                        // The kernel's receive time (wall clock) moved onto the cycle's
-                        // monotonic clock: a frame that waited in the socket queue keeps
-                        // the time it arrived, so the rate and timeout checks see the
-                        // bus's spacing, as a replay of a candump log does.
-                        let age = SystemTime::now()
-                            .duration_since(received)
-                            .unwrap_or_default()
-                            .min(Duration::from_secs(1));
+                        // A frame that waited in the socket queue keeps the time it
+                        // arrived, so the rate and timeout checks see the bus's
+                        // spacing, as a replay of a candump log does.
                         let timed = TimedFrame {
-                            timestamp_ns: now_ns() - age.as_nanos() as i64,
+                            timestamp_ns: monotonic_receive_ns(received, &now_ns),
                             frame,
                         };
                         match pipeline.ingest(&timed) {

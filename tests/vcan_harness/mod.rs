@@ -544,22 +544,45 @@ pub struct Playback {
     pub matched: usize,
     /// Log frames not seen on the bus.
     pub missing: usize,
-    /// Per bus input frame: its bus time (ns) and whether it came on time:
-    /// matched in order, within `max_lag` of its logged time (both relative
-    /// to the first frame), and not bunched (at least `min_gap` after the
-    /// previous frame of its id).
-    pub frames: Vec<(i64, bool)>,
+    /// Per bus input frame, in bus order.
+    pub frames: Vec<PlayedFrame>,
     /// Largest |bus time - logged time| over the matched frames (ms).
     pub max_lag_ms: f64,
 }
 
+/// One input frame as the player put it on the bus.
+#[derive(Debug, Clone, Copy)]
+pub struct PlayedFrame {
+    pub bus_ns: i64,
+    /// Matched in order to the next log frame.
+    pub matched: bool,
+    /// Bus time minus logged time, both from their first frame (ms).
+    pub lag_ms: f64,
+    /// Less than 3 ms after the previous frame of its id (the log has 10):
+    /// the player caught up after a stall.
+    pub bunched: bool,
+}
+
+impl Playback {
+    /// Whether the advisory at bus time `t_ns` saw the log's inputs with the
+    /// log's timing: no frame bunched or unmatched in the 40 ms before it (a
+    /// bunched frame can trip a rate check until the next frame of its id
+    /// and the next cycle), and every frame in the 150 ms before it (the
+    /// timeout and a cycle) within 20 ms of its logged time.
+    pub fn on_time(&self, t_ns: i64) -> bool {
+        let recent = |ms: i64| {
+            self.frames
+                .iter()
+                .filter(move |f| f.bus_ns <= t_ns && f.bus_ns > t_ns - ms * 1_000_000)
+        };
+        recent(150).next().is_some()
+            && recent(40).all(|f| f.matched && !f.bunched)
+            && recent(150).all(|f| f.matched && f.lag_ms.abs() <= 20.0)
+    }
+}
+
 /// Matches the input frames on the bus with the log's, in order.
-pub fn playback(
-    bus: &[&LoggedFrame],
-    log: &[LoggedFrame],
-    max_lag: Duration,
-    min_gap: Duration,
-) -> Playback {
+pub fn playback(bus: &[&LoggedFrame], log: &[LoggedFrame]) -> Playback {
     let mut p = Playback::default();
     let (Some(b0), Some(l0)) = (bus.first(), log.first()) else {
         return p;
@@ -572,21 +595,24 @@ pub fn playback(
             .take(12)
             .position(|l| l.frame.id == b.frame.id && l.frame.payload() == b.frame.payload());
         let previous = last_of_id.insert(b.frame.key(), b.timestamp_ns);
-        let bunched = previous.is_some_and(|t| b.timestamp_ns - t < min_gap.as_nanos() as i64);
-        let on_time = match found {
-            Some(skip) => {
-                let l = &log[next + skip];
-                p.missing += skip;
-                p.matched += 1;
-                next += skip + 1;
-                let lag =
-                    ((b.timestamp_ns - b0.timestamp_ns) - (l.timestamp_ns - l0.timestamp_ns)).abs();
-                p.max_lag_ms = p.max_lag_ms.max(lag as f64 * 1e-6);
-                skip == 0 && lag <= max_lag.as_nanos() as i64 && !bunched
-            }
-            None => false,
+        let mut played = PlayedFrame {
+            bus_ns: b.timestamp_ns,
+            matched: false,
+            lag_ms: f64::NAN,
+            bunched: previous.is_some_and(|t| b.timestamp_ns - t < 3_000_000),
         };
-        p.frames.push((b.timestamp_ns, on_time));
+        if let Some(skip) = found {
+            let l = &log[next + skip];
+            p.missing += skip;
+            p.matched += 1;
+            next += skip + 1;
+            played.matched = skip == 0;
+            played.lag_ms = ((b.timestamp_ns - b0.timestamp_ns)
+                - (l.timestamp_ns - l0.timestamp_ns)) as f64
+                * 1e-6;
+            p.max_lag_ms = p.max_lag_ms.max(played.lag_ms.abs());
+        }
+        p.frames.push(played);
     }
     p.missing += log.len() - next.min(log.len());
     p
@@ -844,11 +870,12 @@ impl AdvisoryReader {
         all[all.len().saturating_sub(n)..]
             .iter()
             .map(|r| {
-                format!(
-                    "  {:+8.3} s  {}",
-                    r.at.saturating_duration_since(since).as_secs_f64(),
-                    r.advisory
-                )
+                let t = if r.at >= since {
+                    (r.at - since).as_secs_f64()
+                } else {
+                    -(since - r.at).as_secs_f64()
+                };
+                format!("  {t:+8.3} s  {}", r.advisory)
             })
             .collect::<Vec<_>>()
             .join("\n")
