@@ -255,8 +255,22 @@ impl Daemon {
     }
 }
 
+/// Copies `file` into `$TA_VCAN_KEEP` (when set) as `name`, to look at
+/// after the run (e.g. a folder under the project, shared with the host).
+fn keep(file: &Path, name: &str) {
+    if let Some(dir) = std::env::var_os("TA_VCAN_KEEP") {
+        let dir = PathBuf::from(dir);
+        let _ = std::fs::create_dir_all(&dir);
+        let _ = std::fs::copy(file, dir.join(name));
+    }
+}
+
 impl Drop for Daemon {
     fn drop(&mut self) {
+        keep(
+            &self.stderr_path,
+            &format!("{}-{}.daemon.log", self.iface, self.pid()),
+        );
         if std::thread::panicking() {
             eprintln!(
                 "---- daemon on {} (pid {}), last 60 lines of stderr ----\n{}\n----",
@@ -350,6 +364,7 @@ impl Candump {
 
 impl Drop for Candump {
     fn drop(&mut self) {
+        keep(&self.path, &format!("{}.candump.log", self.child.id()));
         if std::thread::panicking() {
             eprintln!(
                 "---- candump {} (last 30 lines) ----\n{}\n----",
@@ -537,6 +552,61 @@ pub fn write_log(frames: &[&LoggedFrame], path: &Path) {
     std::fs::write(path, text).unwrap();
 }
 
+/// Whether an advisory at bus time `t_ns` would change its timeout (or
+/// never-received) verdict depending on whether the daemon had read the
+/// last `lag` of frames: some message's newest frame older than
+/// `t_ns - lag` is more than `timeout` old at `t_ns`, or there is none, and
+/// a newer one arrived since. The daemon runs a due
+/// cycle before it reads frames queued meanwhile (its `select!` is biased
+/// to the cycle), so after a scheduling delay it can judge such a message
+/// timed out where a replay, which ingests every frame before the cycle's
+/// time, does not.
+pub fn read_lag_ambiguous(
+    inputs: &[&LoggedFrame],
+    t_ns: i64,
+    lag: Duration,
+    timeout: Duration,
+) -> bool {
+    let (lag, timeout) = (lag.as_nanos() as i64, timeout.as_nanos() as i64);
+    let mut keys: Vec<u32> = inputs.iter().map(|f| f.frame.key()).collect();
+    keys.sort_unstable();
+    keys.dedup();
+    keys.into_iter().any(|key| {
+        let of_key = inputs.iter().filter(|f| f.frame.key() == key);
+        let older = of_key
+            .clone()
+            .filter(|f| f.timestamp_ns <= t_ns - lag)
+            .map(|f| f.timestamp_ns)
+            .max();
+        let newer = of_key
+            .clone()
+            .any(|f| f.timestamp_ns > t_ns - lag && f.timestamp_ns <= t_ns);
+        newer && older.is_none_or(|o| t_ns - o > timeout)
+    })
+}
+
+/// Whether some input frame in the `within` before bus time `t_ns` came
+/// less than `gap` after the previous frame of its id: a burst, where the
+/// rate-of-change verdict turns on microseconds (candump logs them, the
+/// daemon maps the kernel's wall-clock stamps to its monotonic clock) and a
+/// cycle can fall between the frames of one burst.
+pub fn burst_before(inputs: &[&LoggedFrame], t_ns: i64, within: Duration, gap: Duration) -> bool {
+    let (within, gap) = (within.as_nanos() as i64, gap.as_nanos() as i64);
+    let mut last: std::collections::HashMap<u32, i64> = Default::default();
+    for f in inputs {
+        if f.timestamp_ns > t_ns {
+            break;
+        }
+        if let Some(previous) = last.insert(f.frame.key(), f.timestamp_ns)
+            && f.timestamp_ns > t_ns - within
+            && f.timestamp_ns - previous < gap
+        {
+            return true;
+        }
+    }
+    false
+}
+
 /// How faithfully a player put a log on the bus.
 #[derive(Debug, Default)]
 pub struct Playback {
@@ -548,18 +618,24 @@ pub struct Playback {
     pub frames: Vec<PlayedFrame>,
     /// Largest |bus time - logged time| over the matched frames (ms).
     pub max_lag_ms: f64,
+    /// Bus clock minus log clock (ns): the median over the matched frames.
+    pub offset_ns: i64,
 }
 
 /// One input frame as the player put it on the bus.
 #[derive(Debug, Clone, Copy)]
 pub struct PlayedFrame {
     pub bus_ns: i64,
+    /// Its logged time on the bus clock ([`Playback::offset_ns`]); the bus
+    /// time when unmatched.
+    pub log_ns: i64,
     /// Matched in order to the next log frame.
     pub matched: bool,
-    /// Bus time minus logged time, both from their first frame (ms).
+    /// Bus time minus logged time on the bus clock (ms).
     pub lag_ms: f64,
-    /// Less than 3 ms after the previous frame of its id (the log has 10):
-    /// the player caught up after a stall.
+    /// More than 5 ms closer to the previous frame of its id than in the
+    /// log: the player catching up after a stall (a shorter gap raises the
+    /// rate of change the decoder computes).
     pub bunched: bool,
 }
 
@@ -568,12 +644,15 @@ impl Playback {
     /// log's timing: no frame bunched or unmatched in the 40 ms before it (a
     /// bunched frame can trip a rate check until the next frame of its id
     /// and the next cycle), and every frame in the 150 ms before it (the
-    /// timeout and a cycle) within 20 ms of its logged time.
+    /// timeout and a cycle) within 20 ms of its logged time. "In" counts
+    /// both the bus time and the logged time, so a frame still missing at
+    /// `t_ns` because the player was late counts too.
     pub fn on_time(&self, t_ns: i64) -> bool {
         let recent = |ms: i64| {
-            self.frames
-                .iter()
-                .filter(move |f| f.bus_ns <= t_ns && f.bus_ns > t_ns - ms * 1_000_000)
+            let from = t_ns - ms * 1_000_000;
+            self.frames.iter().filter(move |f| {
+                (f.bus_ns <= t_ns && f.bus_ns > from) || (f.log_ns <= t_ns && f.log_ns > from)
+            })
         };
         recent(150).next().is_some()
             && recent(40).all(|f| f.matched && !f.bunched)
@@ -581,25 +660,42 @@ impl Playback {
     }
 }
 
-/// Matches the input frames on the bus with the log's, in order.
+/// Matches the input frames on the bus with the log's, in order. Bus and
+/// log times are aligned by the median of (bus time - logged time) over the
+/// matched frames, so a player that stalled right after its first frame
+/// does not shift the whole drive.
 pub fn playback(bus: &[&LoggedFrame], log: &[LoggedFrame]) -> Playback {
     let mut p = Playback::default();
-    let (Some(b0), Some(l0)) = (bus.first(), log.first()) else {
+    if bus.is_empty() || log.is_empty() {
         return p;
-    };
+    }
     let mut next = 0usize;
-    let mut last_of_id: std::collections::HashMap<u32, i64> = Default::default();
+    // Per id: the previous frame's bus and logged times.
+    let mut last_of_id: std::collections::HashMap<u32, (i64, i64)> = Default::default();
     for b in bus {
         let found = log[next.min(log.len())..]
             .iter()
             .take(12)
             .position(|l| l.frame.id == b.frame.id && l.frame.payload() == b.frame.payload());
-        let previous = last_of_id.insert(b.frame.key(), b.timestamp_ns);
+        let logged_ns = found.map(|skip| log[next + skip].timestamp_ns);
+        let previous = last_of_id.insert(
+            b.frame.key(),
+            (b.timestamp_ns, logged_ns.unwrap_or(i64::MIN)),
+        );
         let mut played = PlayedFrame {
             bus_ns: b.timestamp_ns,
+            log_ns: b.timestamp_ns,
             matched: false,
             lag_ms: f64::NAN,
-            bunched: previous.is_some_and(|t| b.timestamp_ns - t < 3_000_000),
+            // Closer to the previous frame of its id than the log has it, by
+            // more than 5 ms (or under 5 ms when it is not in the log).
+            bunched: previous.is_some_and(|(bus_ns, log_ns)| {
+                let bus_gap = b.timestamp_ns - bus_ns;
+                match logged_ns {
+                    Some(l) if log_ns != i64::MIN => bus_gap < (l - log_ns) - 5_000_000,
+                    _ => bus_gap < 5_000_000,
+                }
+            }),
         };
         if let Some(skip) = found {
             let l = &log[next + skip];
@@ -607,14 +703,25 @@ pub fn playback(bus: &[&LoggedFrame], log: &[LoggedFrame]) -> Playback {
             p.matched += 1;
             next += skip + 1;
             played.matched = skip == 0;
-            played.lag_ms = ((b.timestamp_ns - b0.timestamp_ns)
-                - (l.timestamp_ns - l0.timestamp_ns)) as f64
-                * 1e-6;
-            p.max_lag_ms = p.max_lag_ms.max(played.lag_ms.abs());
+            // Raw for now: the log's own time; aligned below.
+            played.log_ns = l.timestamp_ns;
         }
         p.frames.push(played);
     }
     p.missing += log.len() - next.min(log.len());
+    let mut offsets: Vec<i64> = p
+        .frames
+        .iter()
+        .filter(|f| f.matched)
+        .map(|f| f.bus_ns - f.log_ns)
+        .collect();
+    offsets.sort_unstable();
+    p.offset_ns = offsets.get(offsets.len() / 2).copied().unwrap_or(0);
+    for f in p.frames.iter_mut().filter(|f| f.matched) {
+        f.log_ns += p.offset_ns;
+        f.lag_ms = (f.bus_ns - f.log_ns) as f64 * 1e-6;
+        p.max_lag_ms = p.max_lag_ms.max(f.lag_ms.abs());
+    }
     p
 }
 
@@ -638,7 +745,8 @@ pub fn counter_gaps(rows: &[Advisory]) -> usize {
 pub struct Comparison {
     pub compared: usize,
     pub skipped: usize,
-    pub failures: Vec<String>,
+    /// Live time (s) and description of each disagreement.
+    pub failures: Vec<(f64, String)>,
     /// Per compared advisory, |dt| to the nearest replay row with the same
     /// warning, validity bits and hitch angle (raw steps), when there is one.
     pub exact_offsets_ms: Vec<f64>,
@@ -732,10 +840,22 @@ pub fn compare_with_replay(
                 why.join(", "),
                 window_s * 1e3
             );
+            // Rows in time order, a run of identical ones shown once.
+            let mut previous: Option<Advisory> = None;
             for r in &window {
-                let _ = write!(text, "\n    t={:.3} [{}]", r.t_s, r.advisory);
+                let same = previous.is_some_and(|p| {
+                    Advisory { counter: 0, ..p }
+                        == Advisory {
+                            counter: 0,
+                            ..r.advisory
+                        }
+                });
+                if !same {
+                    let _ = write!(text, "\n    t={:.3} [{}]", r.t_s, r.advisory);
+                }
+                previous = Some(r.advisory);
             }
-            c.failures.push(text);
+            c.failures.push((l.t_s, text));
         }
     }
     c
