@@ -14,7 +14,7 @@ use crate::config::Config;
 use crate::pipeline::{CycleOutput, Pipeline};
 use socketcan::{CanFilter, SocketOptions};
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 use tokio::signal::unix::{SignalKind, signal};
 use tokio::time::MissedTickBehavior;
 use tracing::{info, warn};
@@ -48,6 +48,11 @@ pub enum DaemonError {
     #[error("cannot install signal handlers: {0}")]
     Signals(std::io::Error),
 }
+
+/// errno of a send on a socket whose interface was deleted (`ENXIO` from
+/// CAN_RAW, `ENODEV` from the device lookup).
+const ENXIO: i32 = 6;
+const ENODEV: i32 = 19;
 
 /// Counts for the periodic summary.
 #[derive(Debug, Clone, Default)]
@@ -90,6 +95,34 @@ fn open_socket(iface: &str, pipeline: &Pipeline) -> std::io::Result<socketcan::t
     socket.set_error_filter_accept_all()?;
     socket.set_recv_timestamp(true)?;
     Ok(socket)
+}
+
+/// The kernel's receive time of a frame (`SO_TIMESTAMPNS`, wall clock) on
+/// the monotonic clock `now_ns` reads. The two clocks are read back to back,
+/// and again when the thread was preempted in between, so the time is off by
+/// microseconds rather than by a scheduling delay; ages beyond 1 s (a wall
+/// clock step) are cut to 1 s.
+fn monotonic_receive_ns(received: SystemTime, now_ns: &impl Fn() -> i64) -> i64 {
+    let mut best: Option<(i64, i64)> = None;
+    for _ in 0..3 {
+        let before = now_ns();
+        let wall = SystemTime::now();
+        let after = now_ns();
+        let age = wall
+            .duration_since(received)
+            .unwrap_or_default()
+            .min(Duration::from_secs(1))
+            .as_nanos() as i64;
+        let spread = after - before;
+        let time = before + spread / 2 - age;
+        if best.is_none_or(|(s, _)| spread < s) {
+            best = Some((spread, time));
+        }
+        if spread < 100_000 {
+            break;
+        }
+    }
+    best.map_or_else(now_ns, |(_, time)| time)
 }
 
 /// Status-line texts for what is missing or invalid.
@@ -235,6 +268,14 @@ pub async fn run(
                                 if stats.send_errors.is_power_of_two() {
                                     warn!(error = %e, count = stats.send_errors, "cannot send TRAILER_ADVISORY");
                                 }
+                                // The interface was deleted: the socket stays bound to its
+                                // old index and its read side never wakes with the error
+                                // (tokio waits for readability only), so reopen by name.
+                                if matches!(e.raw_os_error(), Some(ENODEV | ENXIO)) {
+                                    warn!(iface = %options.iface, error = %e, "CAN interface gone; reopening");
+                                    socket = None;
+                                    retry_at = tokio::time::Instant::now() + backoff;
+                                }
                             }
                         },
                         Err(e) => warn!(error = %e, "TRAILER_ADVISORY does not fit a SocketCAN frame"),
@@ -289,15 +330,21 @@ pub async fn run(
             }
             read = async {
                 match socket.as_ref() {
-                    Some(s) => s.read_frame().await,
+                    Some(s) => s.read_frame_with_timestamp().await,
                     None => std::future::pending().await,
                 }
             } => {
                 match read {
-                    Ok(frame) => {
+                    Ok((frame, received)) => {
                         let frame = CanFrame::from(&frame);
                         stats.frames += 1;
-                        let timed = TimedFrame { timestamp_ns: now_ns(), frame };
+                        // A frame that waited in the socket queue keeps the time it
+                        // arrived, so the rate and timeout checks see the bus's
+                        // spacing, as a replay of a candump log does.
+                        let timed = TimedFrame {
+                            timestamp_ns: monotonic_receive_ns(received, &now_ns),
+                            frame,
+                        };
                         match pipeline.ingest(&timed) {
                             IngestOutcome::Ignored(_) => stats.ignored += 1,
                             IngestOutcome::Rejected { .. } => stats.rejected += 1,
