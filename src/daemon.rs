@@ -225,8 +225,10 @@ pub async fn run(
                 ready_sent = true;
             }
         }
+        // Not `biased`: with a slow display (or a flood of frames) one
+        // always-ready branch polled first would starve the others; tokio's
+        // random order gives every ready branch its turn.
         tokio::select! {
-            biased;
             () = &mut shutdown => break,
             _ = sigterm.recv() => { info!("SIGTERM: stopping"); break; }
             _ = sigint.recv() => { info!("SIGINT: stopping"); break; }

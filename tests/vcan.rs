@@ -602,7 +602,6 @@ fn steering_crc_and_counter_errors() {
 /// frame in about eleven reads valid (seen as a level-0 advisory in the
 /// middle of the fault).
 #[test]
-#[ignore = "known: health.rs accepts a jumped counter after 100 ms without an accepted frame"]
 fn lasting_counter_fault_stays_invalid() {
     let iface = vcan("vcan9");
     let mut rig = rig(&iface, BusInputs::default());

@@ -188,6 +188,8 @@ impl Daemon {
             .arg(config)
             .arg("--iface")
             .arg(iface)
+            // These tests judge the CAN side; the overlay is tested apart.
+            .arg("--no-display")
             .env("RUST_LOG", "info")
             .env("NO_COLOR", "1")
             .stdin(Stdio::null())
