@@ -39,18 +39,18 @@ pub fn warning_level(
     speed_mps: f64,
     thresholds: &WarningConfig,
 ) -> WarningLevel {
-    let margin_deg = jackknife_margin_rad(prediction, hitch_angle_rad).to_degrees();
     let reversing_or_still = speed_mps <= 0.0 || prediction.preview_speed_mps < 0.0;
     let close = reversing_or_still
         && prediction
             .distance_to_jackknife_m
             .is_some_and(|d| d < thresholds.imminent_distance_m);
-    if margin_deg <= thresholds.imminent_margin_deg || close {
+    if close {
         WarningLevel::JackknifeImminent
-    } else if margin_deg <= thresholds.caution_margin_deg {
-        WarningLevel::Caution
     } else {
-        WarningLevel::None
+        margin_warning(
+            jackknife_margin_rad(prediction, hitch_angle_rad),
+            thresholds,
+        )
     }
 }
 
