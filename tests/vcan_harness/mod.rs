@@ -1288,6 +1288,33 @@ impl InputSender {
         }
     }
 
+    /// Whether each of `messages` was written at least every `max_gap` over
+    /// the `window` before `at`: the sender itself did not stall (under TCG
+    /// the test's own thread can miss its 10 ms cycle long enough for a real
+    /// timeout on the bus).
+    pub fn kept_up(
+        &self,
+        messages: &[InputMessage],
+        at: Instant,
+        window: Duration,
+        max_gap: Duration,
+    ) -> bool {
+        let sent = self.sent.lock().unwrap();
+        let from = at.checked_sub(window).unwrap_or(at);
+        messages.iter().all(|m| {
+            let mut previous: Option<Instant> = None;
+            for s in sent.iter().filter(|s| s.message == *m && s.at <= at) {
+                if s.at >= from && previous.is_some_and(|p| s.at - p > max_gap) {
+                    return false;
+                }
+                previous = Some(s.at);
+            }
+            // Started before the window, and not silent at its end.
+            sent.iter().any(|s| s.message == *m && s.at <= from)
+                && previous.is_some_and(|p| at.saturating_duration_since(p) <= max_gap)
+        })
+    }
+
     pub fn stop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(h) = self.handle.take() {
