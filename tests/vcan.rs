@@ -978,7 +978,7 @@ fn sighup_refuses_a_broken_config_and_applies_a_good_one() {
         ..BusInputs::default()
     };
     let t0 = Instant::now();
-    let _sender = InputSender::start(&iface, &config, inputs);
+    let sender = InputSender::start(&iface, &config, inputs);
     assert!(
         reader
             .wait_for(t0, Duration::from_secs(10), |a| all_valid(a, 20.0)
