@@ -760,8 +760,8 @@ pub struct Comparison {
 ///   is SNA, and otherwise lie within the range the rows' values span, plus
 ///   `quantum` (rounding to the 0.01 deg step) on each side.
 ///
-/// Live advisories outside the replay's time span (before the first input
-/// or after the last) are skipped, not compared.
+/// Live advisories outside the replay's time span, or before the first
+/// input frame (time 0), are skipped, not compared.
 pub fn compare_with_replay(
     live: &[Timed],
     replay: &[Timed],
@@ -773,7 +773,8 @@ pub fn compare_with_replay(
         panic!("the replay has no advisory rows");
     };
     for l in live {
-        if l.t_s < first.t_s || l.t_s > last.t_s {
+        // Before the first input frame there is nothing to compare.
+        if l.t_s < first.t_s.max(0.0) || l.t_s > last.t_s {
             c.skipped += 1;
             continue;
         }
