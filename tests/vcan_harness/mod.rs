@@ -21,7 +21,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 use trailer_advisor::can::{CanFrame, DbcFile, MessageEncoder, SignalId};
 use trailer_advisor::candump;
 use trailer_advisor::config::Config;
@@ -880,8 +880,8 @@ pub struct Received {
 }
 
 /// A thread reading `TRAILER_ADVISORY` from an interface (kernel filter on
-/// its id) with a blocking socketcan `CanFdSocket`, stamping each frame with
-/// the test's clock. It reopens the socket when the interface goes down or
+/// its id) with a blocking socketcan `CanFdSocket`, dating each frame by its
+/// kernel receive time on the test's clock. It reopens the socket when the interface goes down or
 /// away, so it sees the advisories resume.
 #[derive(Debug)]
 pub struct AdvisoryReader {
@@ -896,6 +896,7 @@ fn open_filtered(iface: &str, id: u32) -> std::io::Result<CanFdSocket> {
     let socket = CanFdSocket::open(iface)?;
     socket.set_filters(&[CanFilter::new(id, 0x7FF | EFF_FLAG)])?;
     socket.set_read_timeout(Duration::from_millis(50))?;
+    socket.set_recv_timestamp(true)?;
     Ok(socket)
 }
 
@@ -920,9 +921,15 @@ impl AdvisoryReader {
                         }
                         continue;
                     };
-                    match s.read_frame() {
-                        Ok(frame) => {
-                            let at = Instant::now();
+                    match s.read_frame_with_timestamp() {
+                        Ok((frame, kernel_time)) => {
+                            // The kernel's receive time, so a reader thread
+                            // starved for a while still dates frames right.
+                            let age = SystemTime::now()
+                                .duration_since(kernel_time)
+                                .unwrap_or_default();
+                            let now = Instant::now();
+                            let at = now.checked_sub(age).unwrap_or(now);
                             if let Some(advisory) = layout.decode(&CanFrame::from(&frame)) {
                                 received.lock().unwrap().push(Received { at, advisory });
                             }
