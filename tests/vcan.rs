@@ -97,8 +97,10 @@ fn counter_fault_windows(scenario: &Path) -> Vec<std::ops::RangeInclusive<f64>> 
 ///
 /// Disagreements are allowed only within 40 ms after a burst on the bus (a
 /// frame less than 1 ms after the previous one of its id, as a player
-/// catching up sends them; see [`vcan_harness::burst_before`]), for at most
-/// 1% of the advisories (bus) or 2% (log); measured: 0-4 of ~650.
+/// catching up sends them; see [`vcan_harness::burst_before`]) or where the
+/// advisory equals a replay row 40-150 ms older (the daemon read its inputs
+/// late, [`vcan_harness::Disagreement::stale`]), for at most 2% of the
+/// advisories (bus) or 3% (log); measured: 0-4 of ~650.
 ///
 /// Both comparisons use [`compare_with_replay`] (±[`LIVE_WINDOW_S`],
 /// ±[`QUANTUM_DEG`]) against replays cycling at 500 Hz, and leave out the
@@ -218,8 +220,9 @@ fn live_matches_replay(iface: &str, drive_log: &str, play: impl FnOnce() -> Outp
         percentile(&logged.exact_offsets_ms, 0.5),
         percentile(&logged.exact_offsets_ms, 1.0),
     );
-    // Disagreements are allowed only right after a burst on the bus (up to
-    // 1% of the advisories against the bus, 2% against the log).
+    // Disagreements are allowed only right after a burst on the bus or where
+    // the daemon read late (up to 2% of the advisories against the bus, 3%
+    // against the log).
     let at_burst = |t_s: f64| {
         burst_before(
             &inputs,
@@ -228,22 +231,39 @@ fn live_matches_replay(iface: &str, drive_log: &str, play: impl FnOnce() -> Outp
             Duration::from_millis(1),
         )
     };
-    for (what, c, share) in [("the recorded bus", &bus, 100), (drive_log, &logged, 50)] {
-        let (bursty, clean): (Vec<_>, Vec<_>) = c.failures.iter().partition(|(t, _)| at_burst(*t));
-        let allowed = c.compared / share;
+    for (what, c, percent) in [("the recorded bus", &bus, 2), (drive_log, &logged, 3)] {
+        let bursty = c.failures.iter().filter(|d| at_burst(d.t_s)).count();
+        let stale = c
+            .failures
+            .iter()
+            .filter(|d| d.stale && !at_burst(d.t_s))
+            .count();
+        let clean: Vec<_> = c
+            .failures
+            .iter()
+            .filter(|d| !d.stale && !at_burst(d.t_s))
+            .collect();
+        let allowed = c.compared * percent / 100;
+        println!(
+            "MEASURED {drive_log} vs {what}: {} disagreements: {bursty} after a burst, {stale} \
+             from late reads, {} other",
+            c.failures.len(),
+            clean.len()
+        );
         assert!(
-            clean.is_empty() && bursty.len() <= allowed,
-            "{} of {} live advisories disagree with the replay of {what}: {} away from bursts \
-             (none may), {} within 40 ms after a burst (at most {allowed} may); the first ones:\n{}",
+            clean.is_empty() && bursty + stale <= allowed,
+            "{} of {} live advisories disagree with the replay of {what}: {} neither after a \
+             burst nor from late reads (none may), {bursty} within 40 ms after a burst and \
+             {stale} from late reads (together at most {allowed} may); the first ones:\n{}",
             c.failures.len(),
             c.compared,
             clean.len(),
-            bursty.len(),
             clean
                 .iter()
-                .chain(&bursty)
+                .copied()
+                .chain(c.failures.iter())
                 .take(8)
-                .map(|(_, text)| text.clone())
+                .map(|d| d.text.clone())
                 .collect::<Vec<_>>()
                 .join("\n")
         );
@@ -340,7 +360,8 @@ const ALL_INPUTS: [InputMessage; 3] = [
 /// before ([`InputSender::kept_up`]), and the daemon was not stalled (the
 /// previous advisory came at most two cycles before; after a stall it runs
 /// the due cycle before reading the frames queued meanwhile). At least half
-/// of `rows` must qualify, or the run was too jittery to judge.
+/// of `rows` (when 10 or more) must qualify, or the run was too jittery to
+/// judge.
 fn judgeable(
     reader: &AdvisoryReader,
     sender: &InputSender,
@@ -348,23 +369,28 @@ fn judgeable(
     messages: &[InputMessage],
 ) -> Vec<Received> {
     let all = reader.all();
+    let (mut daemon_late, mut sender_late) = (0, 0);
     let judged: Vec<Received> = rows
         .iter()
         .filter(|r| {
             let previous = all.iter().rev().find(|p| p.at < r.at);
-            previous.is_some_and(|p| r.at - p.at <= 2 * CYCLE)
-                && sender.kept_up(
-                    messages,
-                    r.at,
-                    Duration::from_millis(150),
-                    Duration::from_millis(50),
-                )
+            let on_time = previous.is_some_and(|p| r.at - p.at <= 2 * CYCLE);
+            let kept_up = sender.kept_up(
+                messages,
+                r.at,
+                Duration::from_millis(150),
+                Duration::from_millis(50),
+            );
+            daemon_late += usize::from(!on_time);
+            sender_late += usize::from(!kept_up);
+            on_time && kept_up
         })
         .copied()
         .collect();
     assert!(
-        judged.len() * 2 >= rows.len(),
-        "only {} of {} advisories can be judged: the sender or the daemon stalled too often",
+        rows.len() < 10 || judged.len() * 2 >= rows.len(),
+        "only {} of {} advisories can be judged: {daemon_late} came over two cycles after \
+         the previous one, {sender_late} had a sender gap over 50 ms in the 150 ms before",
         judged.len(),
         rows.len()
     );

@@ -740,13 +740,26 @@ pub fn counter_gaps(rows: &[Advisory]) -> usize {
         .count()
 }
 
+/// A live advisory that no replay row in its window matches.
+#[derive(Debug, Clone)]
+pub struct Disagreement {
+    /// Live time (s).
+    pub t_s: f64,
+    /// It equals a replay row from 40 to 150 ms before its window: computed
+    /// from inputs read late (the daemon's biased `select!` runs due cycles
+    /// before it reads queued frames, so when cycles take a whole period
+    /// under TCG its reads starve while the advisories keep their pace).
+    pub stale: bool,
+    pub text: String,
+}
+
 /// What [`compare_with_replay`] found.
 #[derive(Debug, Default)]
 pub struct Comparison {
     pub compared: usize,
     pub skipped: usize,
-    /// Live time (s) and description of each disagreement.
-    pub failures: Vec<(f64, String)>,
+    /// Every disagreement.
+    pub failures: Vec<Disagreement>,
     /// Per compared advisory, |dt| to the nearest replay row with the same
     /// warning, validity bits and hitch angle (raw steps), when there is one.
     pub exact_offsets_ms: Vec<f64>,
@@ -856,7 +869,25 @@ pub fn compare_with_replay(
                 }
                 previous = Some(r.advisory);
             }
-            c.failures.push((l.t_s, text));
+            let same = |r: &Advisory| {
+                let close = |x: Option<f64>, y: Option<f64>| match (x, y) {
+                    (Some(x), Some(y)) => (x - y).abs() <= quantum,
+                    (None, None) => true,
+                    _ => false,
+                };
+                r.warning == a.warning
+                    && r.inputs_valid == a.inputs_valid
+                    && close(r.hitch_deg, a.hitch_deg)
+                    && close(r.heading_change_deg, a.heading_change_deg)
+            };
+            let stale = replay
+                .iter()
+                .any(|r| r.t_s >= l.t_s - 0.150 && r.t_s < l.t_s - window_s && same(&r.advisory));
+            c.failures.push(Disagreement {
+                t_s: l.t_s,
+                stale,
+                text,
+            });
         }
     }
     c
