@@ -368,6 +368,16 @@ fn judgeable(
     rows: &[Received],
     messages: &[InputMessage],
 ) -> Vec<Received> {
+    try_judgeable(reader, sender, rows, messages).unwrap_or_else(|why| panic!("{why}"))
+}
+
+/// [`judgeable`], with the reason when too few qualify.
+fn try_judgeable(
+    reader: &AdvisoryReader,
+    sender: &InputSender,
+    rows: &[Received],
+    messages: &[InputMessage],
+) -> Result<Vec<Received>, String> {
     let all = reader.all();
     let (mut daemon_late, mut sender_late) = (0, 0);
     let judged: Vec<Received> = rows
@@ -387,14 +397,27 @@ fn judgeable(
         })
         .copied()
         .collect();
-    assert!(
-        rows.len() < 10 || judged.len() * 2 >= rows.len(),
-        "only {} of {} advisories can be judged: {daemon_late} came over two cycles after \
-         the previous one, {sender_late} had a sender gap over 50 ms in the 150 ms before",
-        judged.len(),
-        rows.len()
-    );
-    judged
+    let span = match (rows.first(), rows.last()) {
+        (Some(a), Some(b)) => messages
+            .iter()
+            .map(|m| {
+                let (gap, n) = sender.gaps(*m, a.at - Duration::from_millis(150), b.at);
+                format!("{m:?}: {n} frames, longest gap {:.0} ms", ms(gap))
+            })
+            .collect::<Vec<_>>()
+            .join(", "),
+        _ => String::new(),
+    };
+    if rows.len() >= 10 && judged.len() * 2 < rows.len() {
+        return Err(format!(
+            "only {} of {} advisories can be judged: {daemon_late} came over two cycles after \
+             the previous one, {sender_late} had a sender gap over 50 ms in the 150 ms before \
+             ({span})",
+            judged.len(),
+            rows.len()
+        ));
+    }
+    Ok(judged)
 }
 
 fn hitch_ok(a: &vcan_harness::Advisory, deg: f64) -> bool {
@@ -561,13 +584,44 @@ fn hitch_dropout_and_recovery() {
 /// advisory shows: the steering bits (0, 1) of InputsValid clear and
 /// WarningLevel 3 within one cycle + [`TCG_SLACK`] of the first bad frame,
 /// clear throughout the fault with every other bit set, and whole again
-/// within `recovery_bound` of the first good frame. Returns the figures.
+/// within `recovery_bound` of the first good frame. Returns the figures. An
+/// attempt during which the test's own sender stalled through most of the
+/// fault is inconclusive and repeated, up to three times.
 fn steering_fault(
     rig: &mut Rig,
     fault: SteeringFault,
     duration: Duration,
     recovery_bound: Duration,
 ) -> String {
+    let mut inconclusive = Vec::new();
+    for _ in 0..3 {
+        match steering_fault_once(rig, fault, duration, recovery_bound) {
+            Ok(figures) if inconclusive.is_empty() => return figures,
+            Ok(figures) => {
+                return format!(
+                    "{figures} (after {} inconclusive: {})",
+                    inconclusive.len(),
+                    inconclusive.join("; ")
+                );
+            }
+            Err(why) => inconclusive.push(why),
+        }
+    }
+    panic!(
+        "{fault:?}: three inconclusive attempts: {}",
+        inconclusive.join("; ")
+    );
+}
+
+/// One attempt of [`steering_fault`]: `Err` when the test's sender or the
+/// daemon stalled through most of the fault (nothing to judge), and the
+/// attempt is repeated.
+fn steering_fault_once(
+    rig: &mut Rig,
+    fault: SteeringFault,
+    duration: Duration,
+    recovery_bound: Duration,
+) -> Result<String, String> {
     let on = rig.sender.set(|i| i.steering_fault = fault);
     std::thread::sleep(duration);
     let off = rig.sender.set(|i| i.steering_fault = SteeringFault::None);
@@ -600,12 +654,19 @@ fn steering_fault(
     );
     // Throughout the fault, once flagged: steering invalid, all else valid.
     let during = rig.reader.between(flagged.at, last_bad);
-    let during = judgeable(
+    let during = match try_judgeable(
         &rig.reader,
         &rig.sender,
         &during,
         &[InputMessage::Wheels, InputMessage::Hitch],
-    );
+    ) {
+        Ok(during) => during,
+        Err(why) => {
+            // Let the steering recover before the next attempt.
+            std::thread::sleep(Duration::from_millis(500));
+            return Err(why);
+        }
+    };
     let wrong: Vec<_> = during
         .iter()
         .filter(|r| {
@@ -638,14 +699,14 @@ fn steering_fault(
         ms(recover)
     );
     std::thread::sleep(Duration::from_millis(300));
-    format!(
+    Ok(format!(
         "{fault:?} for {:.0} ms: flagged {:.1} ms after the first bad frame, valid {:.1} ms \
          after the first good one (bound {:.0} ms)",
         ms(duration),
         ms(detect),
         ms(recover),
         ms(recovery_bound)
-    )
+    ))
 }
 
 /// Injected E2E errors on SAS_STEERING, everything else good (checks and

@@ -1007,19 +1007,25 @@ impl AdvisoryReader {
     ) -> Option<Received> {
         let deadline = Instant::now().max(after) + timeout;
         loop {
-            if let Some(r) = self
+            // From the end: the list only grows, and is in time order but
+            // for kernel timestamps a little out of it.
+            let found = self
                 .received
                 .lock()
                 .unwrap()
                 .iter()
-                .find(|r| r.at >= after && predicate(&r.advisory))
-            {
-                return Some(*r);
+                .rev()
+                .take_while(|r| r.at + Duration::from_secs(1) >= after)
+                .filter(|r| r.at >= after && predicate(&r.advisory))
+                .min_by_key(|r| r.at)
+                .copied();
+            if found.is_some() {
+                return found;
             }
             if Instant::now() >= deadline {
                 return None;
             }
-            std::thread::sleep(Duration::from_millis(2));
+            std::thread::sleep(Duration::from_millis(5));
         }
     }
 
@@ -1312,18 +1318,24 @@ impl InputSender {
     ) -> Instant {
         let deadline = Instant::now() + Duration::from_secs(2);
         loop {
-            if let Some(s) = self
-                .sent()
+            let found = self
+                .sent
+                .lock()
+                .unwrap()
                 .iter()
-                .find(|s| s.message == message && s.at >= t && clean(s.faulty))
-            {
-                return s.at;
+                .rev()
+                .take_while(|s| s.at >= t)
+                .filter(|s| s.message == message && clean(s.faulty))
+                .last()
+                .map(|s| s.at);
+            if let Some(at) = found {
+                return at;
             }
             assert!(
                 Instant::now() < deadline,
                 "the sender wrote no {message:?} frame within 2 s"
             );
-            std::thread::sleep(Duration::from_millis(2));
+            std::thread::sleep(Duration::from_millis(5));
         }
     }
 
@@ -1352,6 +1364,23 @@ impl InputSender {
             sent.iter().any(|s| s.message == *m && s.at <= from)
                 && previous.is_some_and(|p| at.saturating_duration_since(p) <= max_gap)
         })
+    }
+
+    /// The longest gap between consecutive frames of `message` written
+    /// between `from` and `to`, and how many there were (for messages).
+    pub fn gaps(&self, message: InputMessage, from: Instant, to: Instant) -> (Duration, usize) {
+        let sent = self.sent.lock().unwrap();
+        let times: Vec<Instant> = sent
+            .iter()
+            .filter(|s| s.message == message && s.at >= from && s.at <= to)
+            .map(|s| s.at)
+            .collect();
+        let longest = times
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .max()
+            .unwrap_or_default();
+        (longest, times.len())
     }
 
     pub fn stop(&mut self) {
