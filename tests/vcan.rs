@@ -100,7 +100,9 @@ fn counter_fault_windows(scenario: &Path) -> Vec<std::ops::RangeInclusive<f64>> 
 /// catching up sends them; see [`vcan_harness::burst_before`]) or where the
 /// advisory equals a replay row 40-150 ms older (the daemon read its inputs
 /// late, [`vcan_harness::Disagreement::stale`]), for at most 2% of the
-/// advisories (bus) or 3% (log); measured: 0-4 of ~650.
+/// advisories compared with the bus; against the log, where the player's
+/// timing is the uncontrolled part, up to 3% of any kind. Measured: 0-1 of
+/// 250-650 against the bus, 0-1 against the log.
 ///
 /// Both comparisons use [`compare_with_replay`] (±[`LIVE_WINDOW_S`],
 /// ±[`QUANTUM_DEG`]) against replays cycling at 500 Hz, and leave out the
@@ -231,7 +233,12 @@ fn live_matches_replay(iface: &str, drive_log: &str, play: impl FnOnce() -> Outp
             Duration::from_millis(1),
         )
     };
-    for (what, c, percent) in [("the recorded bus", &bus, 2), (drive_log, &logged, 3)] {
+    // Against the log, the player's timing is the uncontrolled part (the bus
+    // comparison pins the daemon down): any kind counts, 3% may.
+    for (what, c, percent, strict) in [
+        ("the recorded bus", &bus, 2, true),
+        (drive_log, &logged, 3, false),
+    ] {
         let bursty = c.failures.iter().filter(|d| at_burst(d.t_s)).count();
         let stale = c
             .failures
@@ -241,7 +248,7 @@ fn live_matches_replay(iface: &str, drive_log: &str, play: impl FnOnce() -> Outp
         let clean: Vec<_> = c
             .failures
             .iter()
-            .filter(|d| !d.stale && !at_burst(d.t_s))
+            .filter(|d| strict && !d.stale && !at_burst(d.t_s))
             .collect();
         let allowed = c.compared * percent / 100;
         println!(
@@ -251,10 +258,10 @@ fn live_matches_replay(iface: &str, drive_log: &str, play: impl FnOnce() -> Outp
             clean.len()
         );
         assert!(
-            clean.is_empty() && bursty + stale <= allowed,
-            "{} of {} live advisories disagree with the replay of {what}: {} neither after a \
-             burst nor from late reads (none may), {bursty} within 40 ms after a burst and \
-             {stale} from late reads (together at most {allowed} may); the first ones:\n{}",
+            clean.is_empty() && c.failures.len() <= allowed,
+            "{} of {} live advisories disagree with the replay of {what} (at most {allowed} \
+             may): {bursty} within 40 ms after a burst, {stale} from late reads, {} other (none \
+             may against the bus); the first ones:\n{}",
             c.failures.len(),
             c.compared,
             clean.len(),
