@@ -1185,7 +1185,8 @@ fn sighup_refuses_a_broken_config_and_applies_a_good_one() {
 /// Unprivileged: `as-user vcanuser trailer-advisor run` (uid 1000, groups
 /// 1000 and video only, no capabilities) reads the bus and publishes the
 /// advisory like root does (a CAN_RAW socket needs no privilege): inputs
-/// decoded (hitch 10.00 deg), >= 80% of 50 advisories per second.
+/// decoded (hitch 10.00 deg), at least 80% of 50 advisories per second over
+/// 2 s.
 #[test]
 fn runs_unprivileged() {
     let iface = vcan("vcan8");
@@ -1204,14 +1205,14 @@ fn runs_unprivileged() {
                 reader.tail(10, t0)
             )
         });
-    std::thread::sleep(Duration::from_millis(1100));
+    std::thread::sleep(Duration::from_millis(2100));
     daemon.assert_running("as an unprivileged user");
     let uid = daemon.status_field("Uid");
     let groups = daemon.status_field("Groups");
     let caps = daemon.status_field("CapEff");
-    let second = reader.between(whole.at, whole.at + Duration::from_secs(1));
+    let second = reader.between(whole.at, whole.at + Duration::from_secs(2));
     println!(
-        "MEASURED unprivileged: Uid {uid}, Groups {groups}, CapEff {caps}; {} advisories in 1 s",
+        "MEASURED unprivileged: Uid {uid}, Groups {groups}, CapEff {caps}; {} advisories in 2 s",
         second.len()
     );
     assert!(
@@ -1223,7 +1224,11 @@ fn runs_unprivileged() {
         "in group root: {groups}"
     );
     assert_eq!(caps, "0000000000000000", "has capabilities");
-    assert!(second.len() as f64 >= MIN_RATE_SHARE * 50.0);
+    assert!(
+        second.len() as f64 >= MIN_RATE_SHARE * 100.0,
+        "{} advisories in 2 s",
+        second.len()
+    );
     assert!(
         judgeable(&reader, &sender, &second, &ALL_INPUTS)
             .iter()
