@@ -11,6 +11,10 @@
 //! shares two host cores with other work, so every latency bound below is
 //! the specified figure plus a stated slack ([`TCG_SLACK`]); each test prints
 //! what it measured (`--show-output`).
+//!
+//! Not here yet: the framebuffer and SIGUSR1 dump (`run` has no display).
+//! `lasting_counter_fault_stays_invalid` is ignored: it fails on a known
+//! decoder behaviour (run it with `scripts/vcan-test lasting --ignored`).
 #![cfg(feature = "vcan-tests")]
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
