@@ -21,7 +21,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 use trailer_advisor::can::{CanFrame, DbcFile, MessageEncoder, SignalId};
 use trailer_advisor::candump;
 use trailer_advisor::config::Config;
@@ -742,13 +742,26 @@ pub fn counter_gaps(rows: &[Advisory]) -> usize {
         .count()
 }
 
+/// A live advisory that no replay row in its window matches.
+#[derive(Debug, Clone)]
+pub struct Disagreement {
+    /// Live time (s).
+    pub t_s: f64,
+    /// It equals a replay row from 40 to 150 ms before its window: computed
+    /// from inputs read late (the daemon's biased `select!` runs due cycles
+    /// before it reads queued frames, so when cycles take a whole period
+    /// under TCG its reads starve while the advisories keep their pace).
+    pub stale: bool,
+    pub text: String,
+}
+
 /// What [`compare_with_replay`] found.
 #[derive(Debug, Default)]
 pub struct Comparison {
     pub compared: usize,
     pub skipped: usize,
-    /// Live time (s) and description of each disagreement.
-    pub failures: Vec<(f64, String)>,
+    /// Every disagreement.
+    pub failures: Vec<Disagreement>,
     /// Per compared advisory, |dt| to the nearest replay row with the same
     /// warning, validity bits and hitch angle (raw steps), when there is one.
     pub exact_offsets_ms: Vec<f64>,
@@ -762,8 +775,8 @@ pub struct Comparison {
 ///   is SNA, and otherwise lie within the range the rows' values span, plus
 ///   `quantum` (rounding to the 0.01 deg step) on each side.
 ///
-/// Live advisories outside the replay's time span (before the first input
-/// or after the last) are skipped, not compared.
+/// Live advisories outside the replay's time span, or before the first
+/// input frame (time 0), are skipped, not compared.
 pub fn compare_with_replay(
     live: &[Timed],
     replay: &[Timed],
@@ -775,7 +788,8 @@ pub fn compare_with_replay(
         panic!("the replay has no advisory rows");
     };
     for l in live {
-        if l.t_s < first.t_s || l.t_s > last.t_s {
+        // Before the first input frame there is nothing to compare.
+        if l.t_s < first.t_s.max(0.0) || l.t_s > last.t_s {
             c.skipped += 1;
             continue;
         }
@@ -857,7 +871,25 @@ pub fn compare_with_replay(
                 }
                 previous = Some(r.advisory);
             }
-            c.failures.push((l.t_s, text));
+            let same = |r: &Advisory| {
+                let close = |x: Option<f64>, y: Option<f64>| match (x, y) {
+                    (Some(x), Some(y)) => (x - y).abs() <= quantum,
+                    (None, None) => true,
+                    _ => false,
+                };
+                r.warning == a.warning
+                    && r.inputs_valid == a.inputs_valid
+                    && close(r.hitch_deg, a.hitch_deg)
+                    && close(r.heading_change_deg, a.heading_change_deg)
+            };
+            let stale = replay
+                .iter()
+                .any(|r| r.t_s >= l.t_s - 0.150 && r.t_s < l.t_s - window_s && same(&r.advisory));
+            c.failures.push(Disagreement {
+                t_s: l.t_s,
+                stale,
+                text,
+            });
         }
     }
     c
@@ -881,8 +913,8 @@ pub struct Received {
 }
 
 /// A thread reading `TRAILER_ADVISORY` from an interface (kernel filter on
-/// its id) with a blocking socketcan `CanFdSocket`, stamping each frame with
-/// the test's clock. It reopens the socket when the interface goes down or
+/// its id) with a blocking socketcan `CanFdSocket`, dating each frame by its
+/// kernel receive time on the test's clock. It reopens the socket when the interface goes down or
 /// away, so it sees the advisories resume.
 #[derive(Debug)]
 pub struct AdvisoryReader {
@@ -897,6 +929,7 @@ fn open_filtered(iface: &str, id: u32) -> std::io::Result<CanFdSocket> {
     let socket = CanFdSocket::open(iface)?;
     socket.set_filters(&[CanFilter::new(id, 0x7FF | EFF_FLAG)])?;
     socket.set_read_timeout(Duration::from_millis(50))?;
+    socket.set_recv_timestamp(true)?;
     Ok(socket)
 }
 
@@ -921,9 +954,15 @@ impl AdvisoryReader {
                         }
                         continue;
                     };
-                    match s.read_frame() {
-                        Ok(frame) => {
-                            let at = Instant::now();
+                    match s.read_frame_with_timestamp() {
+                        Ok((frame, kernel_time)) => {
+                            // The kernel's receive time, so a reader thread
+                            // starved for a while still dates frames right.
+                            let age = SystemTime::now()
+                                .duration_since(kernel_time)
+                                .unwrap_or_default();
+                            let now = Instant::now();
+                            let at = now.checked_sub(age).unwrap_or(now);
                             if let Some(advisory) = layout.decode(&CanFrame::from(&frame)) {
                                 received.lock().unwrap().push(Received { at, advisory });
                             }
@@ -970,19 +1009,25 @@ impl AdvisoryReader {
     ) -> Option<Received> {
         let deadline = Instant::now().max(after) + timeout;
         loop {
-            if let Some(r) = self
+            // From the end: the list only grows, and is in time order but
+            // for kernel timestamps a little out of it.
+            let found = self
                 .received
                 .lock()
                 .unwrap()
                 .iter()
-                .find(|r| r.at >= after && predicate(&r.advisory))
-            {
-                return Some(*r);
+                .rev()
+                .take_while(|r| r.at + Duration::from_secs(1) >= after)
+                .filter(|r| r.at >= after && predicate(&r.advisory))
+                .min_by_key(|r| r.at)
+                .copied();
+            if found.is_some() {
+                return found;
             }
             if Instant::now() >= deadline {
                 return None;
             }
-            std::thread::sleep(Duration::from_millis(2));
+            std::thread::sleep(Duration::from_millis(5));
         }
     }
 
@@ -1275,19 +1320,69 @@ impl InputSender {
     ) -> Instant {
         let deadline = Instant::now() + Duration::from_secs(2);
         loop {
-            if let Some(s) = self
-                .sent()
+            let found = self
+                .sent
+                .lock()
+                .unwrap()
                 .iter()
-                .find(|s| s.message == message && s.at >= t && clean(s.faulty))
-            {
-                return s.at;
+                .rev()
+                .take_while(|s| s.at >= t)
+                .filter(|s| s.message == message && clean(s.faulty))
+                .last()
+                .map(|s| s.at);
+            if let Some(at) = found {
+                return at;
             }
             assert!(
                 Instant::now() < deadline,
                 "the sender wrote no {message:?} frame within 2 s"
             );
-            std::thread::sleep(Duration::from_millis(2));
+            std::thread::sleep(Duration::from_millis(5));
         }
+    }
+
+    /// Whether each of `messages` was written at least every `max_gap` over
+    /// the `window` before `at`: the sender itself did not stall (under TCG
+    /// the test's own thread can miss its 10 ms cycle long enough for a real
+    /// timeout on the bus).
+    pub fn kept_up(
+        &self,
+        messages: &[InputMessage],
+        at: Instant,
+        window: Duration,
+        max_gap: Duration,
+    ) -> bool {
+        let sent = self.sent.lock().unwrap();
+        let from = at.checked_sub(window).unwrap_or(at);
+        messages.iter().all(|m| {
+            let mut previous: Option<Instant> = None;
+            for s in sent.iter().filter(|s| s.message == *m && s.at <= at) {
+                if s.at >= from && previous.is_some_and(|p| s.at - p > max_gap) {
+                    return false;
+                }
+                previous = Some(s.at);
+            }
+            // Started before the window, and not silent at its end.
+            sent.iter().any(|s| s.message == *m && s.at <= from)
+                && previous.is_some_and(|p| at.saturating_duration_since(p) <= max_gap)
+        })
+    }
+
+    /// The longest gap between consecutive frames of `message` written
+    /// between `from` and `to`, and how many there were (for messages).
+    pub fn gaps(&self, message: InputMessage, from: Instant, to: Instant) -> (Duration, usize) {
+        let sent = self.sent.lock().unwrap();
+        let times: Vec<Instant> = sent
+            .iter()
+            .filter(|s| s.message == message && s.at >= from && s.at <= to)
+            .map(|s| s.at)
+            .collect();
+        let longest = times
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .max()
+            .unwrap_or_default();
+        (longest, times.len())
     }
 
     pub fn stop(&mut self) {
