@@ -146,8 +146,18 @@ pub struct DaemonConfig {
     /// Advisory cycle rate: one prediction and one `TRAILER_ADVISORY` per
     /// cycle.
     pub cycle_hz: f64,
-    /// Period of the rates-and-errors summary log line.
+    /// Period of the health summary log line (rates, errors, latency,
+    /// CPU and memory), and of the health CAN message when enabled.
     pub summary_interval_s: f64,
+    /// Run the cycle on the arrival of this mapped message (e.g.
+    /// "HITCH_ANGLE") rather than on a free-running timer: the advisory then
+    /// leaves within the processing time of its newest input. A cycle needs
+    /// 3/4 of a period since the last one; when the message stops, the
+    /// timer takes over 1.5 periods after the last cycle.
+    pub sync_message: Option<String>,
+    /// Send this DBC message (e.g. "ADVISOR_HEALTH") with the health figures
+    /// at every summary.
+    pub health_message: Option<String>,
 }
 
 impl Default for DaemonConfig {
@@ -155,6 +165,8 @@ impl Default for DaemonConfig {
         Self {
             cycle_hz: 50.0,
             summary_interval_s: 60.0,
+            sync_message: None,
+            health_message: None,
         }
     }
 }

@@ -9,8 +9,8 @@
 
 use crate::advisor::{Advisor, CycleInputs, Direction};
 use crate::can::{
-    CanFrame, DecodePlan, Decoder, Gear, IngestOutcome, Inputs, MessageEncoder, PlanErrors,
-    SignalId, TimedFrame,
+    CanFrame, DecodePlan, Decoder, FrameKind, Gear, IngestOutcome, Inputs, MessageEncoder,
+    PlanErrors, SignalId, TimedFrame,
 };
 use crate::config::{Config, ConfigError};
 use std::path::Path;
@@ -24,6 +24,12 @@ pub enum PipelineError {
     Config(#[from] ConfigError),
     #[error("{path}: [can.output] message lacks signal {signal}")]
     OutputSignal { path: String, signal: &'static str },
+    #[error("{}: daemon.sync_message = {name:?}: expected one of the mapped messages ({mapped})", config.display())]
+    SyncMessage {
+        config: std::path::PathBuf,
+        name: String,
+        mapped: String,
+    },
 }
 
 /// The `TRAILER_ADVISORY` encoder with its signals looked up once.
@@ -124,7 +130,12 @@ pub struct Pipeline {
     pub advisor: Advisor,
     output: Option<Output>,
     cycle_ns: i64,
+    /// When the next timer cycle is due: the fixed grid, or with a sync
+    /// message the fallback after it stopped coming.
     next_cycle_ns: Option<i64>,
+    /// `daemon.sync_message`: its lookup key (id, bit 31 when extended).
+    sync_key: Option<u32>,
+    last_cycle_ns: Option<i64>,
     standstill_mps: f64,
 }
 
@@ -136,12 +147,33 @@ impl Pipeline {
         let output = crate::can::output_encoder(config, dbc_override)?
             .map(|e| Output::new(e, &config.source))
             .transpose()?;
+        let sync_key = match &config.daemon.sync_message {
+            None => None,
+            Some(name) => Some(
+                plan.messages
+                    .iter()
+                    .find(|m| &m.name == name)
+                    .map(|m| m.key)
+                    .ok_or_else(|| PipelineError::SyncMessage {
+                        config: config.source.clone(),
+                        name: name.clone(),
+                        mapped: plan
+                            .messages
+                            .iter()
+                            .map(|m| m.name.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                    })?,
+            ),
+        };
         Ok(Self {
             decoder: Decoder::new(plan),
             advisor: Advisor::new(config)?,
             output,
             cycle_ns: (1e9 / config.daemon.cycle_hz).round() as i64,
             next_cycle_ns: None,
+            sync_key,
+            last_cycle_ns: None,
             standstill_mps: config.prediction.standstill_speed_mps,
         })
     }
@@ -161,6 +193,7 @@ impl Pipeline {
             self.advisor.pose().trailer_yaw_rad(),
         );
         fresh.next_cycle_ns = self.next_cycle_ns;
+        fresh.last_cycle_ns = self.last_cycle_ns;
         *self = fresh;
         Ok(())
     }
@@ -174,8 +207,11 @@ impl Pipeline {
         self.decoder.ingest(frame)
     }
 
-    /// One advisory cycle at `now_ns`.
+    /// One advisory cycle at `now_ns`, whatever the schedule (callers that
+    /// keep the schedule use [`Self::cycle_on_frame`] and
+    /// [`Self::cycle_on_timer`]).
     pub fn cycle(&mut self, now_ns: i64) -> CycleOutput {
+        self.last_cycle_ns = Some(now_ns);
         self.decoder.tick(now_ns);
         let inputs = self.decoder.snapshot(now_ns);
         let cycle_inputs = CycleInputs {
@@ -197,15 +233,64 @@ impl Pipeline {
         }
     }
 
-    /// Offline: runs every cycle due before `frame` on the recorded clock
-    /// (the first cycle at the first frame's time), then ingests the frame.
+    /// Whether cycles follow `daemon.sync_message` (else the fixed grid).
+    pub fn synced(&self) -> bool {
+        self.sync_key.is_some()
+    }
+
+    /// The cycle a frame just ingested triggers: with `daemon.sync_message`,
+    /// a frame of that message once at least 3/4 of a cycle has passed since
+    /// the last one (so a 100 Hz sync message gives a 50 Hz cycle on every
+    /// other frame). The timer then waits 1.5 cycles before it takes over.
+    pub fn cycle_on_frame(&mut self, frame: &TimedFrame) -> Option<CycleOutput> {
+        let key = self.sync_key?;
+        let f = &frame.frame;
+        if matches!(f.kind, FrameKind::Error | FrameKind::Remote) || f.key() != key {
+            return None;
+        }
+        let t = frame.timestamp_ns;
+        let due = self
+            .last_cycle_ns
+            .is_none_or(|last| t.saturating_sub(last) >= self.cycle_ns * 3 / 4);
+        if !due {
+            return None;
+        }
+        let out = self.cycle(t);
+        self.next_cycle_ns = Some(t.saturating_add(self.cycle_ns * 3 / 2));
+        Some(out)
+    }
+
+    /// When the timer's next cycle is due (the first at `now_ns`).
+    pub fn next_timer_ns(&mut self, now_ns: i64) -> i64 {
+        *self.next_cycle_ns.get_or_insert(now_ns)
+    }
+
+    /// The timer's cycle at `now_ns` (at or after [`Self::next_timer_ns`]):
+    /// the grid moves on by one cycle, skipping the ones missed.
+    pub fn cycle_on_timer(&mut self, now_ns: i64) -> CycleOutput {
+        let due = self.next_timer_ns(now_ns);
+        let mut next = due.saturating_add(self.cycle_ns);
+        if next <= now_ns {
+            next += (now_ns - next) / self.cycle_ns * self.cycle_ns + self.cycle_ns;
+        }
+        self.next_cycle_ns = Some(next);
+        self.cycle(now_ns)
+    }
+
+    /// Offline: runs every timer cycle due before `frame` on the recorded
+    /// clock (the first at the first frame's time), ingests the frame, and
+    /// runs the cycle it triggers (`daemon.sync_message`).
     pub fn feed(
         &mut self,
         frame: &TimedFrame,
         on_cycle: &mut impl FnMut(CycleOutput),
     ) -> IngestOutcome {
         self.run_until(frame.timestamp_ns, on_cycle);
-        self.ingest(frame)
+        let outcome = self.ingest(frame);
+        if let Some(out) = self.cycle_on_frame(frame) {
+            on_cycle(out);
+        }
+        outcome
     }
 
     /// Runs the cycles due up to and including `end_ns`.
@@ -213,7 +298,7 @@ impl Pipeline {
         self.run_until(end_ns + 1, on_cycle);
     }
 
-    /// Cycles strictly before `t_ns`.
+    /// Timer cycles strictly before `t_ns`.
     fn run_until(&mut self, t_ns: i64, on_cycle: &mut impl FnMut(CycleOutput)) {
         let next = *self.next_cycle_ns.get_or_insert(t_ns);
         if t_ns < next {
