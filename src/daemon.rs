@@ -223,7 +223,7 @@ impl LatencyStats {
         )
     }
 
-    /// `<25us:3 <50us:120 … >=20000us:0`, the bins in order.
+    /// `<25us:3,<50us:120,…,>=20000us:0`, the bins in order.
     pub fn histogram(&self) -> String {
         let mut parts: Vec<String> = LATENCY_EDGES_US
             .iter()
@@ -235,7 +235,7 @@ impl LatencyStats {
             LATENCY_EDGES_US[LATENCY_EDGES_US.len() - 1],
             self.bins[LATENCY_EDGES_US.len()]
         ));
-        parts.join(" ")
+        parts.join(",")
     }
 }
 
@@ -509,11 +509,7 @@ pub async fn run(
     let mut pipeline = Pipeline::new(&config, options.dbc_override.as_deref())?;
     // The top view starts with the vehicle pointing up the screen, as
     // `render` draws a state.
-    pipeline.advisor.set_pose(
-        nalgebra::Point2::origin(),
-        std::f64::consts::FRAC_PI_2,
-        std::f64::consts::FRAC_PI_2,
-    );
+    pipeline.place_upright();
     let mut health_encoder = HealthEncoder::new(&config, options.dbc_override.as_deref())?;
     let mut summary_every = Duration::from_secs_f64(config.daemon.summary_interval_s);
     let mut sigterm = signal(SignalKind::terminate()).map_err(DaemonError::Signals)?;

@@ -198,6 +198,13 @@ impl Pipeline {
         Ok(())
     }
 
+    /// Places the rig at the origin pointing up the screen (+y), the pose
+    /// `render` draws a state in: where `run` starts its world frame.
+    pub fn place_upright(&mut self) {
+        let up = std::f64::consts::FRAC_PI_2;
+        self.advisor.set_pose(nalgebra::Point2::origin(), up, up);
+    }
+
     pub fn cycle_ns(&self) -> i64 {
         self.cycle_ns
     }

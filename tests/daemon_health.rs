@@ -129,10 +129,10 @@ fn latency_bins_split_at_their_edges() {
     }
     assert_eq!(stats.count(), 6);
     let hist = stats.histogram();
-    assert!(hist.starts_with("<25us:2 <50us:1 "), "{hist}");
-    assert!(hist.contains("<1000us:1 <2000us:1 "), "{hist}");
-    assert!(hist.ends_with(">=20000us:1"), "{hist}");
-    assert_eq!(hist.split(' ').count(), LATENCY_EDGES_US.len() + 1);
+    assert!(hist.starts_with("<25us:2,<50us:1,"), "{hist}");
+    assert!(hist.contains(",<1000us:1,<2000us:1,"), "{hist}");
+    assert!(hist.ends_with(",>=20000us:1"), "{hist}");
+    assert_eq!(hist.split(',').count(), LATENCY_EDGES_US.len() + 1);
     let (p50, p99, max) = stats.percentiles();
     // Sorted: 0, 24999, 25000, 999999, 1000000, 25000000; p50 index 2.5 → 3.
     assert_eq!((p50, p99, max), (999_999, 25_000_000, 25_000_000));

@@ -12,9 +12,8 @@
 //! the specified figure plus a stated slack ([`TCG_SLACK`]); each test prints
 //! what it measured (`--show-output`).
 //!
-//! Not here yet: the framebuffer and SIGUSR1 dump (`run` has no display).
-//! `lasting_counter_fault_stays_invalid` is ignored: it fails on a known
-//! decoder behaviour (run it with `scripts/vcan-test lasting --ignored`).
+//! The framebuffer test draws on the VM's vfb `/dev/fb0` as the
+//! unprivileged user (group video).
 #![cfg(feature = "vcan-tests")]
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -1239,4 +1238,300 @@ fn runs_unprivileged() {
         "inputs should stay valid:\n{}",
         reader.tail(20, whole.at)
     );
+}
+
+/// Bytes of `/dev/fb0` as the daemon left them: the visible mode's rows.
+fn read_fb0(width: usize, height: usize, bytes_per_pixel: usize) -> Vec<u8> {
+    let stride: usize = std::fs::read_to_string("/sys/class/graphics/fb0/stride")
+        .ok()
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap_or(width * bytes_per_pixel);
+    let all = std::fs::read("/dev/fb0").expect("cannot read /dev/fb0");
+    let row = width * bytes_per_pixel;
+    assert!(
+        all.len() >= stride * height,
+        "/dev/fb0 holds {} bytes",
+        all.len()
+    );
+    (0..height)
+        .flat_map(|y| all[y * stride..y * stride + row].iter().copied())
+        .collect()
+}
+
+fn png_pixels(path: &Path) -> (u32, u32, Vec<u8>) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    (info.width, info.height, buf)
+}
+
+/// The framebuffer: `run`, as the unprivileged user with only group video
+/// for `/dev/fb0`, draws the bus state (parked, steering straight, hitch
+/// 12.5 deg) on the vfb device; `/dev/fb0` read back equals byte for byte
+/// `render --raw` of the same state in the same pixel format (BGR565, the
+/// layout vfb offers at 16 bpp). SIGUSR1 then writes a PNG dump into
+/// `display.dump_dir` within 1 s (+ [`TCG_SLACK`]) whose pixels equal
+/// `render --out` of that state.
+#[test]
+fn framebuffer_shows_render_of_the_bus_state_and_sigusr1_dumps() {
+    let iface = vcan("vcan9");
+    let user = std::env::var("VCAN_VM_USER").unwrap_or_else(|_| "vcanuser".to_owned());
+    let dir = scratch();
+    let dumps = dir.path().join("dumps");
+    std::fs::create_dir(&dumps).unwrap();
+    // The daemon's user writes the dumps; the scratch dir is root's.
+    for d in [dir.path(), dumps.as_path()] {
+        std::fs::set_permissions(d, std::os::unix::fs::PermissionsExt::from_mode(0o777)).unwrap();
+    }
+    let display = format!(
+        "\n[display]\nwidth = 800\nheight = 480\npixel_format = \"bgr565\"\nfps = 30\n\
+         device = \"/dev/fb0\"\nset_mode = true\ndump_dir = {:?}\ndump_on_warning_change = false\n",
+        dumps.display().to_string()
+    );
+    let config_path = config_copy(dir.path(), |t| format!("{t}{display}"));
+    let config = load_config(&config_path);
+    let hitch_raw = 1250_i64;
+    // The value the decoder makes of the raw 1250 (factor 0.01), printed
+    // exactly, so `render` draws the very same f64.
+    let hitch_deg = hitch_raw as f64 * 0.01;
+    let inputs = BusInputs {
+        hitch_deg,
+        ..BusInputs::default()
+    };
+    let mut daemon = Daemon::start_with(Some(&user), &iface, &config_path, true);
+    let reader = AdvisoryReader::start(&iface, &AdvisoryLayout::of(&config));
+    let t0 = Instant::now();
+    let _sender = InputSender::start(&iface, &config, inputs);
+    reader
+        .wait_for(t0, Duration::from_secs(10), |a| all_valid(a, hitch_deg))
+        .unwrap_or_else(|| {
+            panic!(
+                "no whole advisory within 10 s:\n{}\n{}",
+                reader.tail(10, t0),
+                daemon.log()
+            )
+        });
+    // A second of frames at 30 fps with the same state.
+    std::thread::sleep(Duration::from_millis(1000));
+    daemon.assert_running("drawing on /dev/fb0");
+    let groups = daemon.status_field("Groups");
+    let shown = read_fb0(800, 480, 2);
+
+    let expected_raw = dir.path().join("expected.raw");
+    let expected_png = dir.path().join("expected.png");
+    run_ok(
+        Command::new(bin())
+            .args(["render", "--config"])
+            .arg(&config_path)
+            .args([
+                "--hitch-deg",
+                &format!("{hitch_deg}"),
+                "--steer-deg",
+                "0",
+                "--speed",
+                "0",
+                "--pixel-format",
+                "bgr565",
+                "--raw",
+            ])
+            .arg(&expected_raw)
+            .arg("--out")
+            .arg(&expected_png),
+        "render of the bus state",
+    );
+    let expected = std::fs::read(&expected_raw).unwrap();
+    let differing = shown.iter().zip(&expected).filter(|(a, b)| a != b).count();
+    println!(
+        "MEASURED framebuffer: {} bytes read back from /dev/fb0 (daemon in groups {groups}), {differing} differ from render --raw",
+        shown.len()
+    );
+    if differing > 0
+        && let Some(keep) = std::env::var_os("TA_VCAN_KEEP")
+    {
+        let keep = std::path::PathBuf::from(keep);
+        std::fs::create_dir_all(&keep).unwrap();
+        std::fs::write(keep.join("fb0-shown.raw"), &shown).unwrap();
+        std::fs::copy(&expected_raw, keep.join("fb0-expected.raw")).unwrap();
+    }
+    assert_eq!(shown.len(), expected.len(), "frame sizes differ");
+    assert_eq!(
+        differing, 0,
+        "/dev/fb0 differs from render in {differing} bytes"
+    );
+
+    // SIGUSR1: a PNG dump of the current frame.
+    assert_eq!(
+        std::fs::read_dir(&dumps).unwrap().count(),
+        0,
+        "dumps before SIGUSR1"
+    );
+    let asked = Instant::now();
+    daemon.signal(Signal::SIGUSR1);
+    let deadline = asked + Duration::from_secs(1) + TCG_SLACK;
+    let dump = loop {
+        let pngs: Vec<_> = std::fs::read_dir(&dumps)
+            .unwrap()
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "png"))
+            .collect();
+        if let Some(p) = pngs.first() {
+            break p.clone();
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no PNG dump within 1 s of SIGUSR1:\n{}",
+            daemon.log()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let took = asked.elapsed();
+    let (w, h, pixels) = png_pixels(&dump);
+    let (ew, eh, expected_pixels) = png_pixels(&expected_png);
+    let png_differing = pixels
+        .iter()
+        .zip(&expected_pixels)
+        .filter(|(a, b)| a != b)
+        .count();
+    println!(
+        "MEASURED SIGUSR1: {} after {} ms, {w}x{h}, {png_differing} bytes differ from render --out",
+        dump.display(),
+        took.as_millis()
+    );
+    assert_eq!((w, h), (ew, eh));
+    assert_eq!(png_differing, 0, "the dump differs from render");
+    daemon.assert_running("after SIGUSR1");
+    assert!(
+        daemon.log().contains("SIGUSR1: PNG dump requested"),
+        "{}",
+        daemon.log()
+    );
+}
+
+/// `daemon.sync_message`: with the cycle on the hitch sensor's frames, the
+/// advisory follows its newest input within the processing time. The
+/// summary line (every second here) reports the latency percentiles and
+/// histogram, CPU and memory, and the ADVISOR_HEALTH frame carries the same
+/// figures: p99 within 1 ms natively, 1 ms + [`TCG_SLACK`] under TCG.
+#[test]
+fn sync_cycle_latency_and_health_report() {
+    let iface = vcan("vcan10");
+    let dir = scratch();
+    let config_path = config_copy(dir.path(), |t| {
+        format!(
+            "{t}\n[daemon]\nsync_message = \"HITCH_ANGLE\"\nhealth_message = \"ADVISOR_HEALTH\"\nsummary_interval_s = 1.0\n"
+        )
+    });
+    let config = load_config(&config_path);
+    let mut daemon = Daemon::start(&iface, &config_path);
+    let mut dump = Candump::start(&iface);
+    let reader = AdvisoryReader::start(&iface, &AdvisoryLayout::of(&config));
+    let t0 = Instant::now();
+    let _sender = InputSender::start(&iface, &config, BusInputs::default());
+    reader
+        .wait_for(t0, Duration::from_secs(10), |a| all_valid(a, 10.0))
+        .unwrap_or_else(|| panic!("no whole advisory within 10 s:\n{}", reader.tail(10, t0)));
+    std::thread::sleep(Duration::from_millis(3500));
+    daemon.assert_running("with a sync message");
+    let frames = dump.stop();
+    let log = daemon.log();
+    let summaries: Vec<&str> = log.lines().filter(|l| l.contains(" summary ")).collect();
+    assert!(summaries.len() >= 3, "summary lines:\n{log}");
+    let field = |line: &str, name: &str| -> String {
+        line.split_whitespace()
+            .find_map(|w| w.strip_prefix(&format!("{name}=")))
+            .unwrap_or_else(|| panic!("no {name} in {line}"))
+            .trim_matches('"')
+            .to_owned()
+    };
+    let last = summaries[summaries.len() - 1];
+    let p99_us: u64 = field(last, "latency_p99_us").parse().unwrap();
+    let sent: u64 = field(last, "sent").parse().unwrap();
+    let hist = log
+        .lines()
+        .rev()
+        .find(|l| l.contains(" summary "))
+        .map(|l| field(l, "latency_hist"))
+        .unwrap_or_default();
+    println!(
+        "MEASURED sync latency (TCG): p99 {p99_us} us, {sent} advisories in the last second; histogram {hist}"
+    );
+    assert!(
+        sent >= (MIN_RATE_SHARE * 50.0) as u64,
+        "{sent} advisories/s"
+    );
+    assert!(
+        Duration::from_micros(p99_us) <= Duration::from_millis(1) + TCG_SLACK,
+        "latency p99 {p99_us} us"
+    );
+    // In sync mode the advisory follows a HITCH_ANGLE frame: on the bus, every
+    // advisory's nearest earlier input is a hitch frame.
+    let adv_id = AdvisoryLayout::of(&config).id();
+    let hitch_id = 0x18FF_2A42;
+    let mut after_hitch = 0;
+    let mut advisories = 0;
+    let mut previous: Option<&LoggedFrame> = None;
+    for f in &frames {
+        if f.frame.id == adv_id && !f.frame.extended {
+            advisories += 1;
+            if previous.is_some_and(|p| p.frame.id == hitch_id && p.frame.extended) {
+                after_hitch += 1;
+            }
+        } else if f.frame.id != 0x3C1 {
+            previous = Some(f);
+        }
+    }
+    println!(
+        "MEASURED sync: {after_hitch} of {advisories} advisories right after a HITCH_ANGLE frame"
+    );
+    assert!(advisories > 100, "{advisories} advisories");
+    assert!(
+        after_hitch * 10 >= advisories * 9,
+        "{after_hitch} of {advisories}"
+    );
+
+    // ADVISOR_HEALTH, decoded with the DBC, against the summary line of the
+    // same interval.
+    let dbc = trailer_advisor::can::DbcFile::load(&manifest("dbc/reference.dbc")).unwrap();
+    let health = trailer_advisor::can::MessageEncoder::new(
+        &dbc,
+        "ADVISOR_HEALTH",
+        trailer_advisor::can::E2eKind::Crc8SaeJ1850,
+        Some("HealthCounter"),
+        Some("HealthCrc"),
+        0x0202,
+    )
+    .unwrap();
+    let healths: Vec<&LoggedFrame> = frames.iter().filter(|f| f.frame.id == 0x3C1).collect();
+    assert!(
+        healths.len() >= 2,
+        "{} ADVISOR_HEALTH frames",
+        healths.len()
+    );
+    let h = healths[healths.len() - 1];
+    let get = |name: &str| health.decode(health.signal(name).unwrap(), &h.frame.data);
+    let (cpu, rss, lat, online) = (
+        get("CpuLoad"),
+        get("PeakRss"),
+        get("LatencyP99"),
+        get("BusOnline"),
+    );
+    println!(
+        "MEASURED ADVISOR_HEALTH: CpuLoad {cpu:.1} %, PeakRss {rss:.1} MiB, LatencyP99 {lat} us, BusOnline {online}"
+    );
+    let crc = can_support::e2e_byte0(can_support::J1850, 0x0202, &h.frame.data[..8]);
+    assert_eq!(h.frame.data[0], crc, "ADVISOR_HEALTH CRC");
+    assert_eq!(online, 1.0);
+    assert!((1.0..=20.0).contains(&rss), "PeakRss {rss} MiB");
+    let peak_kib: f64 = summaries
+        .iter()
+        .map(|l| field(l, "peak_rss_kib").parse::<f64>().unwrap())
+        .fold(0.0, f64::max);
+    assert!(
+        (rss - peak_kib / 1024.0).abs() <= 0.2,
+        "PeakRss {rss} MiB, log {peak_kib} KiB"
+    );
+    assert!((0.0..=100.0).contains(&cpu));
 }

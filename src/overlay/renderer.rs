@@ -28,6 +28,8 @@ pub enum RenderError {
 pub struct Renderer {
     frame: Framebuffer,
     camera: Option<TopViewCamera>,
+    /// (trailer drawn, prediction drawn) of the last frame.
+    framed: Option<(bool, bool)>,
     frame_index: u64,
     sink: Option<FbSink>,
     dumper: Option<Dumper>,
@@ -42,6 +44,7 @@ impl Renderer {
         Ok(Self {
             frame,
             camera: None,
+            framed: None,
             frame_index: 0,
             sink: Some(sink),
             dumper: Dumper::spawn(config)?,
@@ -59,6 +62,7 @@ impl Renderer {
                 config.rotation(),
             )?,
             camera: None,
+            framed: None,
             frame_index: 0,
             sink: None,
             dumper: Dumper::spawn(config)?,
@@ -83,6 +87,16 @@ impl Renderer {
     /// animation).
     pub fn render(&mut self, scene: &Scene) -> Result<&Framebuffer, RenderError> {
         let panel = Layout::for_size(self.frame.size()).top_view;
+        // What the view frames changed (the trailer or the prediction came
+        // or went): fit it afresh, as a still frame of the scene would be.
+        let framed = (
+            scene.pose.is_some_and(|p| p.trailer_yaw_rad.is_some()),
+            scene.prediction.is_some(),
+        );
+        if self.framed != Some(framed) {
+            self.camera = None;
+            self.framed = Some(framed);
+        }
         let camera = match &mut self.camera {
             Some(camera) => {
                 camera.follow(scene, &panel);

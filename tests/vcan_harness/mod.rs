@@ -171,6 +171,11 @@ impl Daemon {
     /// As `user` through `as-user` (uid 1000 in group video inside the VM),
     /// or as the test's own user.
     pub fn start_as(user: Option<&str>, iface: &str, config: &Path) -> Self {
+        Self::start_with(user, iface, config, false)
+    }
+
+    /// [`Self::start_as`], drawing on the config's display when `display`.
+    pub fn start_with(user: Option<&str>, iface: &str, config: &Path, display: bool) -> Self {
         let dir = scratch();
         let stderr_path = dir.path().join("daemon.stderr");
         let stderr = std::fs::File::create(&stderr_path).unwrap();
@@ -187,9 +192,12 @@ impl Daemon {
             .arg("--config")
             .arg(config)
             .arg("--iface")
-            .arg(iface)
-            // These tests judge the CAN side; the overlay is tested apart.
-            .arg("--no-display")
+            .arg(iface);
+        if !display {
+            // Most tests judge the CAN side; the overlay is tested apart.
+            command.arg("--no-display");
+        }
+        command
             .env("RUST_LOG", "info")
             .env("NO_COLOR", "1")
             .stdin(Stdio::null())

@@ -1,0 +1,61 @@
+//! The daemon's frame equals `render`'s for the same state: the live path
+//! (advisor from the upright start, SceneBuilder, Renderer with its camera
+//! kept across frames) against `Scene::from_state` drawn once. The vcan
+//! harness checks the same on a real /dev/fb0 with the real daemon.
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use embedded_graphics::Drawable;
+use std::path::Path;
+use trailer_advisor::advisor::{CycleInputs, Direction};
+use trailer_advisor::config::Config;
+use trailer_advisor::overlay::live::SceneBuilder;
+use trailer_advisor::overlay::renderer::Renderer;
+use trailer_advisor::overlay::{Framebuffer, Overlay, Scene};
+use trailer_advisor::pipeline::Pipeline;
+
+fn config() -> Config {
+    Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware-config/default.toml"))
+        .unwrap()
+}
+
+fn still_frame(config: &Config, hitch_deg: f64) -> Vec<u8> {
+    let scene = Scene::from_state(config, hitch_deg, 0.0, 0.0).unwrap();
+    let d = &config.display;
+    let mut frame = Framebuffer::new(d.width, d.height, d.pixel_format, d.rotation()).unwrap();
+    let Ok(()) = Overlay::new(&scene).draw(&mut frame);
+    frame.bytes().to_vec()
+}
+
+#[test]
+fn live_frames_of_a_standing_rig_equal_render_of_its_state() {
+    let config = config();
+    let mut pipeline = Pipeline::new(&config, None).unwrap();
+    pipeline.place_upright();
+    let mut builder = SceneBuilder::new(&config).unwrap();
+    let mut renderer = Renderer::offscreen(&config.display).unwrap();
+    let hitch_deg: f64 = 12.5;
+    let mut last = Vec::new();
+    // The first second without a hitch sensor (the view frames the car
+    // alone), then 2 s with it, as the daemon sees a sensor come up.
+    for i in 0..150 {
+        let hitch = (i >= 50).then(|| hitch_deg.to_radians());
+        let advisory = pipeline.advisor.cycle(
+            i * 20_000_000,
+            CycleInputs {
+                steering_wheel_rad: Some(0.0),
+                speed_abs_mps: Some(0.0),
+                direction: Some(Direction::Stopped),
+                hitch_angle_rad: hitch,
+            },
+        );
+        builder.observe(&advisory);
+        let scene = builder.scene(&advisory, &[]);
+        last = renderer.render(&scene).unwrap().bytes().to_vec();
+    }
+    let still = still_frame(&config, hitch_deg);
+    let differing = last.iter().zip(&still).filter(|(a, b)| a != b).count();
+    assert_eq!(differing, 0, "{differing} bytes differ");
+    // And the comparison can fail: another hitch angle gives another frame.
+    let other = still_frame(&config, hitch_deg + 1.0);
+    assert!(last.iter().zip(&other).filter(|(a, b)| a != b).count() > 100);
+}
