@@ -110,8 +110,27 @@ pub struct LiveDisplay {
 
 impl LiveDisplay {
     pub fn new(config: &Config) -> Result<Self, LiveDisplayError> {
+        Self::with_renderer(
+            config,
+            super::renderer::Renderer::for_device(&config.display)?,
+        )
+    }
+
+    /// Draws in memory only (dumps as configured): a head unit whose panel
+    /// is driven by something else, and the live-budget benchmark.
+    pub fn offscreen(config: &Config) -> Result<Self, LiveDisplayError> {
+        Self::with_renderer(
+            config,
+            super::renderer::Renderer::offscreen(&config.display)?,
+        )
+    }
+
+    fn with_renderer(
+        config: &Config,
+        renderer: super::renderer::Renderer,
+    ) -> Result<Self, LiveDisplayError> {
         Ok(Self {
-            renderer: super::renderer::Renderer::for_device(&config.display)?,
+            renderer,
             builder: SceneBuilder::new(config)?,
             fps: f64::from(config.display.fps),
             errors: 0,
