@@ -623,6 +623,18 @@ fn steering_fault(
     );
 }
 
+/// The advisory of a rig whose steering is refused: the steering bits of
+/// InputsValid clear, no prediction (PredTrailerHeadingChange SNA), and the
+/// warning from the jackknife margin alone, level 0 at the 10 deg the
+/// sender holds (the hitch angle is still valid; level 3 would say the
+/// advisory knows nothing).
+fn steering_flagged(a: &vcan_harness::Advisory) -> bool {
+    a.inputs_valid & bit::STEERING == 0
+        && a.heading_change_deg.is_none()
+        && a.warning == 0
+        && hitch_ok(a, 10.0)
+}
+
 /// One attempt of [`steering_fault`]: `Err` when the test's sender or the
 /// daemon stalled through most of the fault (nothing to judge), and the
 /// attempt is repeated.
@@ -647,9 +659,7 @@ fn steering_fault_once(
         .unwrap();
     let flagged = rig
         .reader
-        .wait_for(first_bad, Duration::from_secs(1), |a| {
-            a.inputs_valid & bit::STEERING == 0 && a.warning == 3
-        })
+        .wait_for(first_bad, Duration::from_secs(1), |a| steering_flagged(a))
         .unwrap_or_else(|| {
             panic!(
                 "{fault:?}: steering never flagged:\n{}",
@@ -680,7 +690,8 @@ fn steering_fault_once(
     let wrong: Vec<_> = during
         .iter()
         .filter(|r| {
-            r.advisory.inputs_valid != bit::ALL_MAPPED & !bit::STEERING || r.advisory.warning != 3
+            r.advisory.inputs_valid != bit::ALL_MAPPED & !bit::STEERING
+                || !steering_flagged(&r.advisory)
         })
         .collect();
     assert!(
@@ -747,12 +758,10 @@ fn steering_crc_and_counter_errors() {
     rig.daemon.assert_running("after the E2E errors");
 }
 
-/// A counter fault that lasts (500 ms of jumps) must keep the steering
-/// invalid throughout. It does not: src/can/health.rs resynchronises the
-/// counter once no frame was accepted for the 100 ms timeout, accepts the
-/// jumped frame and reports the steering valid until the next one, so one
-/// frame in about eleven reads valid (seen as a level-0 advisory in the
-/// middle of the fault).
+/// A counter fault that lasts (500 ms of jumps) keeps the steering invalid
+/// throughout: the counter resynchronises only after the sender fell
+/// silent for the timeout, not after 100 ms without an accepted frame
+/// (which once let one jumped frame in about eleven through).
 #[test]
 fn lasting_counter_fault_stays_invalid() {
     let iface = vcan("vcan9");
