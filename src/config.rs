@@ -24,6 +24,9 @@ pub enum ConfigError {
         path: PathBuf,
         error: std::io::Error,
     },
+    /// Larger than [`crate::files::MAX_CONFIG_BYTES`], refused unread.
+    #[error(transparent)]
+    TooLarge(crate::files::ReadError),
     #[error("{path}: {message}")]
     Parse { path: PathBuf, message: String },
     #[error("{path}: {key} = {value}: expected {expected}")]
@@ -183,12 +186,16 @@ pub struct Config {
 }
 
 impl Config {
-    /// Reads, parses and validates a file.
+    /// Reads, parses and validates a file of at most
+    /// [`crate::files::MAX_CONFIG_BYTES`].
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
-            path: path.to_owned(),
-            error,
-        })?;
+        use crate::files::{MAX_CONFIG_BYTES, ReadError, read_capped_to_string};
+        let text = read_capped_to_string(path, MAX_CONFIG_BYTES, "a configuration").map_err(
+            |e| match e {
+                ReadError::Io { path, error } => ConfigError::Read { path, error },
+                too_large @ ReadError::TooLarge { .. } => ConfigError::TooLarge(too_large),
+            },
+        )?;
         Self::from_toml(&text, path)
     }
 

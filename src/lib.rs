@@ -10,6 +10,7 @@ pub mod can;
 pub mod candump;
 pub mod config;
 pub mod daemon;
+pub mod files;
 pub mod model;
 pub mod overlay;
 pub mod pipeline;

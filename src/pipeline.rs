@@ -18,7 +18,9 @@ use std::path::Path;
 /// Why a pipeline could not be built.
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
-    #[error("{0}")]
+    // Transparent: `{0}` with `#[from]` printed the problems twice through
+    // `{:#}` (once as the message, once as its source).
+    #[error(transparent)]
     Plan(#[from] PlanErrors),
     #[error(transparent)]
     Config(#[from] ConfigError),

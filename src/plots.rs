@@ -4,9 +4,10 @@
 use plotters::prelude::*;
 use std::path::Path;
 
-/// A plotting failure, naming the output file.
+/// A plotting failure, naming the output file: `cannot draw plot: ...` or
+/// `cannot write: <the OS reason>`.
 #[derive(Debug, thiserror::Error)]
-#[error("{path}: cannot draw plot: {message}")]
+#[error("{path}: {message}")]
 pub struct PlotError {
     pub path: String,
     pub message: String,
@@ -15,7 +16,7 @@ pub struct PlotError {
 fn err(path: &Path, e: impl std::fmt::Display) -> PlotError {
     PlotError {
         path: path.display().to_string(),
-        message: e.to_string(),
+        message: format!("cannot draw plot: {e}"),
     }
 }
 
@@ -76,7 +77,9 @@ fn bounds(panel: &Panel) -> ((f64, f64), (f64, f64)) {
     (pad(x), pad(y))
 }
 
-/// Draws panels in a grid of `columns` into a PNG of `width` x `height`.
+/// Draws panels in a grid of `columns` into a PNG of `width` x `height`,
+/// written whole or not at all ([`crate::files::write_atomically`]: a full
+/// disk leaves no truncated PNG behind).
 pub fn figure(
     path: &Path,
     width: u32,
@@ -85,7 +88,24 @@ pub fn figure(
     panels: &[Panel],
 ) -> Result<(), PlotError> {
     register_font().map_err(|e| err(path, e))?;
-    let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
+    let mut rgb = vec![0u8; width as usize * height as usize * 3];
+    draw(&mut rgb, path, width, height, columns, panels)?;
+    let bytes = crate::overlay::png::encode_rgb8(width, height, &rgb).map_err(|e| err(path, e))?;
+    crate::files::write_atomically(path, &bytes).map_err(|e| PlotError {
+        path: path.display().to_string(),
+        message: format!("cannot write: {}", e.source),
+    })
+}
+
+fn draw(
+    rgb: &mut [u8],
+    path: &Path,
+    width: u32,
+    height: u32,
+    columns: usize,
+    panels: &[Panel],
+) -> Result<(), PlotError> {
+    let root = BitMapBackend::with_buffer(rgb, (width, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     let rows = panels.len().div_ceil(columns.max(1));
     let areas = root.split_evenly((rows, columns.max(1)));

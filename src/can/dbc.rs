@@ -21,6 +21,9 @@ pub enum DbcError {
         path: PathBuf,
         error: std::io::Error,
     },
+    /// Larger than [`crate::files::MAX_DBC_BYTES`], refused unread.
+    #[error(transparent)]
+    TooLarge(crate::files::ReadError),
     #[error("{}:{}: {message}", path.display(), line.map_or("?".to_owned(), |l| l.to_string()))]
     Parse {
         path: PathBuf,
@@ -48,11 +51,12 @@ pub fn key_of(id: MessageId) -> u32 {
 }
 
 impl DbcFile {
-    /// Reads and parses a file.
+    /// Reads and parses a file of at most [`crate::files::MAX_DBC_BYTES`].
     pub fn load(path: &Path) -> Result<Self, DbcError> {
-        let bytes = std::fs::read(path).map_err(|error| DbcError::Read {
-            path: path.to_owned(),
-            error,
+        use crate::files::{MAX_DBC_BYTES, ReadError, read_capped};
+        let bytes = read_capped(path, MAX_DBC_BYTES, "a DBC").map_err(|e| match e {
+            ReadError::Io { path, error } => DbcError::Read { path, error },
+            too_large @ ReadError::TooLarge { .. } => DbcError::TooLarge(too_large),
         })?;
         // DBC files are often Windows-1252; decode bytes that are not UTF-8
         // from it rather than refusing the file.

@@ -1,13 +1,14 @@
 //! `trailer-advisor replay`: recorded drives through the advisor, into a
 //! review folder per log.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use trailer_advisor::advisory::WarningLevel;
 use trailer_advisor::config::Config;
+use trailer_advisor::files::{MAX_LOG_BYTES, error_chain, read_capped, read_capped_to_string};
 use trailer_advisor::overlay::live::SceneBuilder;
 use trailer_advisor::overlay::png;
 use trailer_advisor::overlay::renderer::Renderer;
@@ -74,6 +75,11 @@ struct FrameWriter {
 
 impl FrameWriter {
     fn cycle(&mut self, advisory: &trailer_advisor::advisor::Advisory, status: &[String]) {
+        if self.error.is_some() {
+            // The review fails at the end anyway (a full disk, say): do
+            // not draw and fail again every cycle.
+            return;
+        }
         self.builder.observe(advisory);
         let i = self.index;
         self.index += 1;
@@ -100,7 +106,7 @@ impl FrameWriter {
         let frame = match self.renderer.render(&scene) {
             Ok(frame) => frame,
             Err(e) => {
-                self.error.get_or_insert(e.to_string());
+                self.error.get_or_insert(error_chain(&e));
                 return;
             }
         };
@@ -114,7 +120,7 @@ impl FrameWriter {
                 {
                     Ok(()) => self.written += 1,
                     Err(e) => {
-                        self.error.get_or_insert(e.to_string());
+                        self.error.get_or_insert(error_chain(&e));
                     }
                 }
             } else {
@@ -137,9 +143,6 @@ impl FrameWriter {
         }
     }
 }
-
-/// Logs larger than this are refused: they are read into memory whole.
-const MAX_LOG_BYTES: u64 = 4 << 30;
 
 pub fn run(args: &Args) -> Result<()> {
     let config = Config::load(&args.config)?;
@@ -184,7 +187,7 @@ pub fn run(args: &Args) -> Result<()> {
                         let Some((log, out)) = targets.get(i) else {
                             break;
                         };
-                        done.push((i, replay_one(log, out, &config, args, show_progress)));
+                        done.push((i, replay_named(log, out, &config, args, show_progress)));
                     }
                     done
                 })
@@ -198,12 +201,12 @@ pub fn run(args: &Args) -> Result<()> {
     let mut results = results;
     results.sort_by_key(|(i, _)| *i);
     let mut failed = 0;
-    for (i, result) in &results {
+    for (_, result) in &results {
         match result {
             Ok(line) => println!("{line}"),
             Err(e) => {
                 failed += 1;
-                eprintln!("error: {}: {e:#}", targets[*i].0.display());
+                eprintln!("error: {e:#}");
             }
         }
     }
@@ -233,7 +236,10 @@ struct ReviewSink {
     hitch_offset_m: f64,
     trailer_length_m: f64,
     t0_ns: Option<i64>,
-    io_error: Option<std::io::Error>,
+    /// The first write error, with the file it hit.
+    io_error: Option<(PathBuf, std::io::Error)>,
+    csv_path: PathBuf,
+    log_path: PathBuf,
     frames: Option<FrameWriter>,
 }
 
@@ -270,17 +276,16 @@ impl ReplaySink for ReviewSink {
         if let Some(frames) = &mut self.frames {
             frames.cycle(a, &trailer_advisor::daemon::status_messages(out));
         }
-        let mut write = || -> std::io::Result<()> {
-            self.csv.write_all(review::csv_row(&cycle).as_bytes())?;
-            if let Some(frame) = &out.frame {
-                trailer_advisor::candump::write_line(&mut self.log, a.time_ns, "can0", frame)?;
-            }
-            Ok(())
-        };
-        if let Err(e) = write()
-            && self.io_error.is_none()
+        if self.io_error.is_some() {
+            return;
+        }
+        if let Err(e) = self.csv.write_all(review::csv_row(&cycle).as_bytes()) {
+            self.io_error = Some((self.csv_path.clone(), e));
+        } else if let Some(frame) = &out.frame
+            && let Err(e) =
+                trailer_advisor::candump::write_line(&mut self.log, a.time_ns, "can0", frame)
         {
-            self.io_error = Some(e);
+            self.io_error = Some((self.log_path.clone(), e));
         }
     }
 }
@@ -292,8 +297,7 @@ fn load_truth(log: &Path) -> Result<Option<Vec<[f64; 5]>>> {
     if !path.exists() {
         return Ok(None);
     }
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let text = read_capped_to_string(&path, MAX_LOG_BYTES, "a ground-truth CSV")?;
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let f: Vec<f64> = line
@@ -308,6 +312,28 @@ fn load_truth(log: &Path) -> Result<Option<Vec<[f64; 5]>>> {
     Ok(Some(rows))
 }
 
+/// [`replay_one`] with its error naming the log once, the review by its
+/// final name (not the staging folder's), and saying nothing was kept.
+fn replay_named(
+    log: &Path,
+    out: &Path,
+    config: &Config,
+    args: &Args,
+    show_progress: bool,
+) -> Result<String> {
+    replay_one(log, out, config, args, show_progress).map_err(|e| {
+        let staging = StagedDir::staging_path(out).display().to_string();
+        let text = format!("{e:#}").replace(&staging, &out.display().to_string());
+        let name = log.display().to_string();
+        let text = if text.starts_with(&name) {
+            text
+        } else {
+            format!("{name}: {text}")
+        };
+        anyhow::anyhow!("{text}; {} left as it was", out.display())
+    })
+}
+
 fn replay_one(
     log: &Path,
     out: &Path,
@@ -316,16 +342,8 @@ fn replay_one(
     show_progress: bool,
 ) -> Result<String> {
     let started = Instant::now();
-    let size = std::fs::metadata(log)
-        .with_context(|| format!("{}: cannot read", log.display()))?
-        .len();
-    if size > MAX_LOG_BYTES {
-        bail!(
-            "{}: {size} bytes: expected at most {MAX_LOG_BYTES} (split the log)",
-            log.display()
-        );
-    }
-    let bytes = std::fs::read(log).with_context(|| format!("{}: cannot read", log.display()))?;
+    // Refused from its size before reading; a stream is read up to the cap.
+    let bytes = read_capped(log, MAX_LOG_BYTES, "a candump log (split it)")?;
     let mut pipeline = Pipeline::new(config, args.dbc.as_deref())?;
     pipeline.advisor.set_paths(false);
     let scenario = Scenario::load(&log.with_extension("toml"))
@@ -343,15 +361,14 @@ fn replay_one(
 
     let staged = StagedDir::new(out)?;
     let dir = staged.path().to_owned();
-    let create = |name: &str| -> Result<BufWriter<File>> {
-        let path = dir.join(name);
-        Ok(BufWriter::new(
-            File::create(&path).map_err(io_error(&path))?,
-        ))
+    let create = |path: &Path| -> Result<BufWriter<File>> {
+        Ok(BufWriter::new(File::create(path).map_err(io_error(path))?))
     };
+    let csv_path = dir.join("advisory.csv");
+    let log_path = dir.join("advisory.log");
     let mut sink = ReviewSink {
-        csv: create("advisory.csv")?,
-        log: create("advisory.log")?,
+        csv: create(&csv_path)?,
+        log: create(&log_path)?,
         rows: Vec::new(),
         events: EventTracker::default(),
         warning_cycles: [0; 4],
@@ -362,6 +379,8 @@ fn replay_one(
         trailer_length_m: config.trailer.length_m,
         t0_ns: None,
         io_error: None,
+        csv_path,
+        log_path,
         frames: None,
     };
     if !args.no_render {
@@ -406,8 +425,8 @@ fn replay_one(
         }
     })
     .map_err(|e| anyhow::anyhow!("{}: {e}", log.display()))?;
-    if let Some(e) = sink.io_error.take() {
-        return Err(e).with_context(|| format!("{}: cannot write the review", dir.display()));
+    if let Some((path, e)) = sink.io_error.take() {
+        return Err(io_error(&path)(e).into());
     }
     sink.csv
         .flush()

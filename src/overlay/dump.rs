@@ -8,6 +8,14 @@
 //! never waited for. The thread encodes the PNG, writes it atomically into
 //! the dump directory, and removes the oldest dumps beyond the configured
 //! count and size.
+//!
+//! A dump that cannot be written (the directory read-only or missing, the
+//! disk full) is counted in [`DumpStats::failed`] and logged with the file
+//! and the OS reason — the first failure and then every 2^n-th, so a full
+//! disk at 30 fps does not flood the journal — and nothing else changes:
+//! no temporary file stays behind, the renderer goes on, and dumps resume
+//! once there is room again. An unusable directory at start is logged, not
+//! fatal: the overlay matters more than its dumps.
 
 use super::display::DisplayConfig;
 use super::framebuffer::Framebuffer;
@@ -108,11 +116,6 @@ pub struct DumpStats {
 
 #[derive(Debug, thiserror::Error)]
 pub enum DumpError {
-    #[error("{path}: cannot create the dump directory")]
-    CreateDir {
-        path: PathBuf,
-        source: std::io::Error,
-    },
     #[error("cannot start the dumper thread: {0}")]
     Spawn(std::io::Error),
 }
@@ -166,17 +169,26 @@ impl DumpStore {
         ))
     }
 
-    /// Writes one PNG and trims the directory. A PNG larger than the whole
-    /// byte budget is refused rather than written.
-    pub fn store(&self, path: &Path, bytes: &[u8]) -> Result<u64, std::io::Error> {
+    /// Writes one PNG and trims the directory, creating the directory
+    /// first if it is missing. A PNG larger than the whole byte budget is
+    /// refused rather than written. The error names the file and gives the
+    /// OS reason.
+    pub fn store(&self, path: &Path, bytes: &[u8]) -> Result<u64, String> {
         if bytes.len() as u64 > self.max_bytes {
-            return Err(std::io::Error::other(format!(
-                "{} bytes exceed display.dump_max_bytes = {}",
+            return Err(format!(
+                "{}: {} bytes exceed display.dump_max_bytes = {}",
+                path.display(),
                 bytes.len(),
                 self.max_bytes
-            )));
+            ));
         }
-        png::write_atomically(path, bytes).map_err(std::io::Error::other)?;
+        std::fs::create_dir_all(&self.dir).map_err(|e| {
+            format!(
+                "{}: cannot create the dump directory: {e}",
+                self.dir.display()
+            )
+        })?;
+        png::write_atomically(path, bytes).map_err(|e| crate::files::error_chain(&e))?;
         Ok(self.trim(path))
     }
 
@@ -236,11 +248,16 @@ impl Dumper {
         Self::start(store, schedule).map(Some)
     }
 
+    /// Starts the thread. A directory that cannot be created is logged and
+    /// tried again at every dump.
     pub fn start(store: DumpStore, schedule: DumpSchedule) -> Result<Self, DumpError> {
-        std::fs::create_dir_all(&store.dir).map_err(|source| DumpError::CreateDir {
-            path: store.dir.clone(),
-            source,
-        })?;
+        if let Err(error) = std::fs::create_dir_all(&store.dir) {
+            tracing::warn!(
+                dir = %store.dir.display(),
+                %error,
+                "display.dump_dir cannot be created; dumps fail until it can"
+            );
+        }
         let (sender, receiver) = sync_channel(QUEUE_FRAMES);
         let stats = Arc::new(DumpStats::default());
         let thread_stats = Arc::clone(&stats);
@@ -315,7 +332,7 @@ fn write_dumps(store: &DumpStore, receiver: &Receiver<Job>, stats: &DumpStats) {
     for (sequence, job) in (store.next_sequence()..).zip(receiver.iter()) {
         let path = store.path_for(sequence, job.frame_index, job.reason);
         let result = png::encode(&job.frame)
-            .map_err(std::io::Error::other)
+            .map_err(|e| crate::files::error_chain(&e))
             .and_then(|bytes| store.store(&path, &bytes));
         match result {
             Ok(removed) => {
@@ -324,8 +341,10 @@ fn write_dumps(store: &DumpStore, receiver: &Receiver<Job>, stats: &DumpStats) {
                 tracing::debug!(path = %path.display(), reason = job.reason.name(), "overlay dump");
             }
             Err(error) => {
-                stats.failed.fetch_add(1, Ordering::Relaxed);
-                tracing::warn!(path = %path.display(), %error, "overlay dump failed");
+                let failed = stats.failed.fetch_add(1, Ordering::Relaxed) + 1;
+                if failed.is_power_of_two() {
+                    tracing::warn!(failed, "overlay dump failed: {error}");
+                }
             }
         }
     }

@@ -5,10 +5,10 @@
 //! the render path.
 //!
 //! Files are written atomically: into a temporary file in the same
-//! directory, synced, then renamed, so a reader never sees a truncated PNG.
+//! directory, synced, then renamed, so a reader never sees a truncated PNG;
+//! a failed write removes the temporary file.
 
 use super::framebuffer::Framebuffer;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// A PNG could not be made or written.
@@ -46,27 +46,13 @@ pub fn encode_rgb8(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, PngEr
     Ok(out)
 }
 
-/// Writes `bytes` to `path` atomically (temporary file + rename).
+/// Writes `bytes` to `path` atomically (temporary file + rename; a device
+/// in place), see [`crate::files::write_atomically`].
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), PngError> {
-    let io = |source| PngError::Io {
-        path: path.to_owned(),
-        source,
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    let result = (|| {
-        let mut file = std::fs::File::create(&tmp)?;
-        file.write_all(bytes)?;
-        file.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(io)
+    crate::files::write_atomically(path, bytes).map_err(|e| PngError::Io {
+        path: e.path,
+        source: e.source,
+    })
 }
 
 /// Encodes the frame and writes it atomically to `path`.

@@ -1,0 +1,189 @@
+//! Input files read with a size cap, and output files written whole.
+//!
+//! Every file the commands read is small when sane (a configuration is a few
+//! KiB, a DBC at most a few MiB) except candump logs. [`read_capped`] refuses
+//! a file over its limit from its size alone, before reading it, and reads
+//! at most one byte past the limit from anything without a size (a FIFO,
+//! `/dev/zero`): a mistyped path never fills the memory.
+//!
+//! [`write_atomically`] writes a regular file under a temporary name beside
+//! it and renames it into place, so a reader never sees a truncated file; on
+//! any error the temporary file is removed. A target that exists and is not
+//! a regular file (`/dev/stdout`, `/dev/null`, `/dev/full`, a FIFO) is
+//! written in place: renaming over a device node would replace it.
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+
+/// Largest configuration file read: the shipped ones are under 4 KiB.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+/// Largest DBC file read: opendbc's largest is under 1 MiB, a full J1939
+/// DBC about 10 MiB.
+pub const MAX_DBC_BYTES: u64 = 32 << 20;
+/// Largest candump log `replay` reads (it holds the log in memory).
+pub const MAX_LOG_BYTES: u64 = 4 << 30;
+
+/// `1 MiB`, `32 MiB`, `4 GiB`: a limit as the messages give it.
+pub fn human_bytes(bytes: u64) -> String {
+    const UNITS: [(&str, u64); 3] = [("GiB", 1 << 30), ("MiB", 1 << 20), ("KiB", 1 << 10)];
+    for (unit, size) in UNITS {
+        if bytes >= size && bytes.is_multiple_of(size) {
+            return format!("{} {unit}", bytes / size);
+        }
+    }
+    format!("{bytes} bytes")
+}
+
+/// A file could not be read, or is larger than its limit.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    // `error`, not `source`: the message already holds it, and a `source`
+    // would print it twice in an error chain (`{:#}`).
+    #[error("{}: cannot read: {error}", path.display())]
+    Io {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error(
+        "{}: {}: expected at most {max} bytes ({}) for {what}",
+        path.display(),
+        size.map_or_else(|| format!("more than {max} bytes"), |s| format!("{s} bytes")),
+        human_bytes(*max)
+    )]
+    TooLarge {
+        path: PathBuf,
+        /// The file's size when it has one; `None` for a stream that went on
+        /// past the limit.
+        size: Option<u64>,
+        max: u64,
+        /// What the file is: "a configuration", "a DBC", "a candump log".
+        what: &'static str,
+    },
+}
+
+/// Reads `path` whole if it holds at most `max` bytes. `what` names the kind
+/// of file in the message.
+pub fn read_capped(path: &Path, max: u64, what: &'static str) -> Result<Vec<u8>, ReadError> {
+    let io = |error| ReadError::Io {
+        path: path.to_owned(),
+        error,
+    };
+    let too_large = |size| ReadError::TooLarge {
+        path: path.to_owned(),
+        size,
+        max,
+        what,
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let metadata = file.metadata().map_err(io)?;
+    let known = metadata.is_file().then_some(metadata.len());
+    if let Some(size) = known
+        && size > max
+    {
+        return Err(too_large(Some(size)));
+    }
+    let capacity = known.unwrap_or(0).min(max);
+    let mut bytes = Vec::with_capacity(usize::try_from(capacity).unwrap_or(0));
+    file.take(max.saturating_add(1))
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    if bytes.len() as u64 > max {
+        // Grew while being read, or a stream without a size.
+        return Err(too_large(known.filter(|s| *s > max)));
+    }
+    Ok(bytes)
+}
+
+/// [`read_capped`] for text: the bytes must be UTF-8.
+pub fn read_capped_to_string(
+    path: &Path,
+    max: u64,
+    what: &'static str,
+) -> Result<String, ReadError> {
+    let bytes = read_capped(path, max, what)?;
+    String::from_utf8(bytes).map_err(|_| ReadError::Io {
+        path: path.to_owned(),
+        error: std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            "stream did not contain valid UTF-8",
+        ),
+    })
+}
+
+/// An output file could not be written; the OS reason is the source.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: cannot write", path.display())]
+pub struct WriteError {
+    pub path: PathBuf,
+    #[source]
+    pub source: std::io::Error,
+}
+
+/// Writes `bytes` to `path` whole or not at all: a regular file through a
+/// temporary file in the same directory (synced, then renamed); a device or
+/// FIFO that exists in place. On an error no temporary file is left.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+    let error = |source| WriteError {
+        path: path.to_owned(),
+        source,
+    };
+    if let Ok(metadata) = std::fs::metadata(path) {
+        if metadata.is_dir() {
+            return Err(error(std::io::Error::from(
+                std::io::ErrorKind::IsADirectory,
+            )));
+        }
+        if !metadata.is_file() {
+            let mut file = std::fs::OpenOptions::new()
+                .write(true)
+                .open(path)
+                .map_err(error)?;
+            return file
+                .write_all(bytes)
+                .and_then(|()| file.flush())
+                .map_err(error);
+        }
+    }
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    let result = (|| {
+        let mut file = std::fs::File::create(&tmp)?;
+        file.write_all(bytes)?;
+        file.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(error)
+}
+
+/// An error and its sources, `: `-separated, as anyhow's `{:#}` prints
+/// them: for messages that must carry the OS reason (`No space left on
+/// device`) under an error that only names the file.
+pub fn error_chain(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut source = error.source();
+    while let Some(e) = source {
+        text.push_str(": ");
+        text.push_str(&e.to_string());
+        source = e.source();
+    }
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::human_bytes;
+
+    #[test]
+    fn limits_read_as_units() {
+        assert_eq!(human_bytes(1 << 20), "1 MiB");
+        assert_eq!(human_bytes(32 << 20), "32 MiB");
+        assert_eq!(human_bytes(4 << 30), "4 GiB");
+        assert_eq!(human_bytes(1536), "1536 bytes");
+    }
+}
