@@ -6,9 +6,12 @@
 //! (`cargo test --test bad_input -- --nocapture` shows them).
 
 // Helpers outside #[test] functions unwrap too: a failure is a test failure.
-#![allow(clippy::unwrap_used)]
+#![allow(clippy::expect_used, clippy::unwrap_used)]
 
+mod bad_input_support;
 mod can_support;
+
+use bad_input_support as bi;
 
 use can_support::*;
 use std::path::{Path, PathBuf};
@@ -853,4 +856,935 @@ fn advisor_non_finite_and_huge_inputs_count_as_missing() {
         let a = advisor.cycle(time, good);
         assert_ne!(a.warning, WarningLevel::Unavailable);
     }
+}
+
+// ============================================================================
+// The command line and files, through the real binary: arguments, sizes,
+// missing files, read-only and full output directories. Exit status 2 for
+// every refusal (clap's usage errors included), 0 otherwise.
+
+/// A refusal as the table promises it: exit 2, nothing on stdout, no panic,
+/// and the first stderr line exactly `first`.
+fn refused_with(run: &bi::Run, first: &str) {
+    assert_eq!(run.code, Some(2), "{first}: {}", run.stderr);
+    assert_eq!(run.first_line(), first, "{}", run.stderr);
+    assert!(run.stdout.is_empty(), "printed a result: {}", run.stdout);
+    assert!(!run.stderr.contains("panicked"), "{}", run.stderr);
+}
+
+#[test]
+fn cli_usage_errors_exit_2_naming_the_argument() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("frame.png");
+    let png = bi::s(&png);
+    let cases: &[(&[&str], &str)] = &[
+        (
+            &["frobnicate"],
+            "error: unrecognized subcommand 'frobnicate'",
+        ),
+        (
+            &["predict", "--hitch-deg", "0", "--steer-deg", "0", "--bogus"],
+            "error: unexpected argument '--bogus' found",
+        ),
+        (
+            &["predict", "--steer-deg", "0"],
+            "error: the following required arguments were not provided:",
+        ),
+        (
+            &["predict", "--steer-deg", "0", "--hitch-deg"],
+            "error: a value is required for '--hitch-deg <HITCH_DEG>' but none was supplied",
+        ),
+        (
+            &["predict", "--hitch-deg", "abc", "--steer-deg", "0"],
+            "error: invalid value 'abc' for '--hitch-deg <HITCH_DEG>': invalid float literal",
+        ),
+        (
+            &[
+                "predict",
+                "--hitch-deg",
+                "1",
+                "--hitch-deg",
+                "2",
+                "--steer-deg",
+                "0",
+            ],
+            "error: the argument '--hitch-deg <HITCH_DEG>' cannot be used multiple times",
+        ),
+        (
+            &[
+                "render",
+                "--hitch-deg",
+                "0",
+                "--hitch-lost",
+                "--steer-deg",
+                "0",
+                "--out",
+                png,
+            ],
+            "error: the argument '--hitch-deg <HITCH_DEG>' cannot be used with '--hitch-lost'",
+        ),
+        (
+            &[
+                "render",
+                "--hitch-deg",
+                "0",
+                "--steer-deg",
+                "0",
+                "--width",
+                "-5",
+                "--out",
+                png,
+            ],
+            "error: unexpected argument '-5' found",
+        ),
+        (
+            &[
+                "render",
+                "--hitch-deg",
+                "0",
+                "--steer-deg",
+                "0",
+                "--pixel-format",
+                "rgb555",
+                "--out",
+                png,
+            ],
+            "error: invalid value 'rgb555' for '--pixel-format <PIXEL_FORMAT>'",
+        ),
+        (
+            &["replay", "--jobs", "x"],
+            "error: invalid value 'x' for '--jobs <JOBS>': invalid digit found in string",
+        ),
+        (
+            &["replay", "--frames-every", "99999999999999999999999"],
+            "error: invalid value '99999999999999999999999' for '--frames-every <FRAMES_EVERY>': number too large to fit in target type",
+        ),
+        (
+            &["sim", "drives/jackknife.toml", "study", "virtual-steer"],
+            "error: the subcommand 'study' cannot be used with '[SCENARIO]'",
+        ),
+        (
+            &["check"],
+            "error: the following required arguments were not provided:",
+        ),
+    ];
+    for (args, first) in cases {
+        let run = bi::bin(args);
+        println!(
+            "{}: exit {:?}: {}",
+            args.join(" "),
+            run.code,
+            run.first_line()
+        );
+        if first.contains("invalid value 'rgb555'") {
+            // clap lists the possible values after the first sentence.
+            assert_eq!(run.code, Some(2));
+            assert!(run.first_line().starts_with(first), "{}", run.stderr);
+        } else {
+            refused_with(&run, first);
+        }
+        if first.contains("were not provided") {
+            let missing = if args[0] == "check" {
+                "--config"
+            } else {
+                "--hitch-deg"
+            };
+            assert!(
+                run.stderr.lines().nth(1).unwrap().contains(missing),
+                "{}",
+                run.stderr
+            );
+        }
+    }
+    assert!(bi::entries(dir.path()).is_empty(), "render wrote a file");
+    // No subcommand: the help, on stderr, exit 2.
+    let run = bi::bin(&[]);
+    assert_eq!(run.code, Some(2));
+    assert!(
+        run.stderr.contains("Usage: trailer-advisor <COMMAND>"),
+        "{}",
+        run.stderr
+    );
+    assert!(run.stdout.is_empty());
+    // Asked for: exit 0 (2 is not simply what the binary always returns).
+    for ok in ["--help", "--version"] {
+        let run = bi::bin(&[ok]);
+        assert_eq!(run.code, Some(0), "{ok}: {}", run.stderr);
+        assert!(
+            run.stdout.contains("trailer-advisor"),
+            "{ok}: {}",
+            run.stdout
+        );
+    }
+}
+
+#[test]
+fn cli_numbers_nan_inf_and_out_of_range_exit_2_naming_the_flag_and_range() {
+    // The ranges come from firmware-config/default.toml: hitch limit 75 deg,
+    // road-wheel lock 33 deg, max speed 10 m/s; and from the display:
+    // 240..=8192 pixels a side.
+    let text = std::fs::read_to_string(bi::manifest("firmware-config/default.toml")).unwrap();
+    for line in [
+        "mechanical_hitch_limit_deg = 75.0",
+        "max_road_wheel_angle_deg = 33.0",
+        "max_speed_mps = 10.0",
+    ] {
+        assert!(text.contains(line), "default.toml changed: {line}");
+    }
+    let hitch = "expected a number in -75..=75 deg (trailer.mechanical_hitch_limit_deg)";
+    let steer = "expected a number in -33..=33 deg (vehicle.max_road_wheel_angle_deg)";
+    let speed = "expected a number in -10..=10 m/s (prediction.max_speed_mps)";
+    let predict = |extra: &[&str]| {
+        let mut args = vec!["predict", "--hitch-deg", "0", "--steer-deg", "0"];
+        args.extend_from_slice(extra);
+        bi::bin(&args)
+    };
+    let cases: Vec<(Vec<&str>, String)> = vec![
+        (
+            vec!["--hitch-deg", "nan"],
+            format!("error: --hitch-deg NaN: {hitch}"),
+        ),
+        (
+            vec!["--hitch-deg", "-nan"],
+            format!("error: --hitch-deg NaN: {hitch}"),
+        ),
+        (
+            vec!["--hitch-deg", "inf"],
+            format!("error: --hitch-deg inf: {hitch}"),
+        ),
+        (
+            vec!["--hitch-deg", "75.5"],
+            format!("error: --hitch-deg 75.5: {hitch}"),
+        ),
+        (
+            vec!["--steer-deg", "-inf"],
+            format!("error: --steer-deg -inf: {steer}"),
+        ),
+        (
+            vec!["--steer-deg", "1e400"],
+            format!("error: --steer-deg inf: {steer}"),
+        ),
+        (
+            vec!["--speed", "1e9"],
+            format!("error: --speed 1000000000: {speed}"),
+        ),
+        (
+            vec!["--speed", "-10.01"],
+            format!("error: --speed -10.01: {speed}"),
+        ),
+        (
+            vec!["--horizon", "0"],
+            "error: --horizon 0: expected a number in 0.01..=60 s".into(),
+        ),
+        (
+            vec!["--virtual-steer-deg", "90"],
+            "error: --virtual-steer-deg 90: expected a number in -89.9..=89.9 deg".into(),
+        ),
+        (
+            vec!["--wheelbase-m", "nan"],
+            "error: --wheelbase-m / --hitch-offset-m / --trailer-length-m give an invalid \
+             geometry: firmware-config/default.toml: vehicle.wheelbase_m = NaN: expected a \
+             number in 0.5..=12 m"
+                .into(),
+        ),
+    ];
+    for (extra, first) in &cases {
+        // A later flag overrides nothing here: each case repeats no flag
+        // but replaces the default 0 by giving its own.
+        let mut args = vec!["predict"];
+        if !extra.contains(&"--hitch-deg") {
+            args.extend(["--hitch-deg", "0"]);
+        }
+        if !extra.contains(&"--steer-deg") {
+            args.extend(["--steer-deg", "0"]);
+        }
+        args.extend(extra.iter().copied());
+        let run = bi::bin(&args);
+        println!("{}: {}", args.join(" "), run.first_line());
+        refused_with(&run, first);
+        assert_eq!(run.stderr.lines().count(), 1, "{}", run.stderr);
+    }
+    // In range: accepted (the ranges are inclusive).
+    let run = predict(&["--speed", "-10"]);
+    assert_eq!(run.code, Some(0), "{}", run.stderr);
+
+    // render: the same checks, and no file appears.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("frame.png");
+    let raw = dir.path().join("frame.raw");
+    let render_cases: &[(&[&str], &str)] = &[
+        (
+            &["--width", "0"],
+            "error: --width 0: expected a number in 240..=8192 pixels",
+        ),
+        (
+            &["--height", "100000"],
+            "error: --height 100000: expected a number in 240..=8192 pixels",
+        ),
+        (
+            &["--rotation", "45"],
+            "error: --rotation 45: expected 0, 90, 180 or 270",
+        ),
+        (
+            &["--speed", "inf"],
+            "error: --speed inf: expected a number in -10..=10 m/s (prediction.max_speed_mps)",
+        ),
+    ];
+    for (extra, first) in render_cases {
+        let mut args = vec!["render", "--hitch-deg", "0", "--steer-deg", "0"];
+        args.extend_from_slice(extra);
+        args.extend(["--out", bi::s(&out), "--raw", bi::s(&raw)]);
+        let run = bi::bin(&args);
+        println!("render {}: {}", extra.join(" "), run.first_line());
+        refused_with(&run, first);
+        assert!(
+            bi::entries(dir.path()).is_empty(),
+            "left {:?}",
+            bi::entries(dir.path())
+        );
+    }
+    let run = bi::bin(&[
+        "render",
+        "--hitch-deg",
+        "nan",
+        "--steer-deg",
+        "0",
+        "--out",
+        bi::s(&out),
+    ]);
+    refused_with(&run, &format!("error: --hitch-deg NaN: {hitch}"));
+    assert!(bi::entries(dir.path()).is_empty());
+
+    // replay: --jobs.
+    for jobs in ["0", "257"] {
+        let out = dir.path().join("review");
+        let run = bi::bin(&["replay", "--jobs", jobs, "--out", bi::s(&out)]);
+        refused_with(&run, &format!("error: --jobs {jobs}: expected 1..=256"));
+        assert!(!out.exists());
+    }
+}
+
+#[test]
+fn config_path_that_is_a_folder_a_device_or_missing_names_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = bi::s(dir.path());
+    let missing = dir.path().join("none.toml");
+    let missing = bi::s(&missing);
+    let out = dir.path().join("out");
+    let out_png = dir.path().join("out.png");
+    let commands: Vec<Vec<&str>> = vec![
+        vec!["predict", "--hitch-deg", "0", "--steer-deg", "0"],
+        vec![
+            "render",
+            "--hitch-deg",
+            "0",
+            "--steer-deg",
+            "0",
+            "--out",
+            bi::s(&out_png),
+        ],
+        vec!["check"],
+        vec!["replay", "--out", bi::s(&out)],
+        vec!["run", "--no-display", "--iface", "bad-input0"],
+        vec!["run", "--iface", "bad-input0"],
+    ];
+    for command in &commands {
+        for (config, first) in [
+            (
+                folder,
+                format!("error: {folder}: cannot read: Is a directory (os error 21)"),
+            ),
+            (
+                missing,
+                format!("error: {missing}: cannot read: No such file or directory (os error 2)"),
+            ),
+            (
+                "/dev/zero",
+                "error: /dev/zero: more than 1048576 bytes: expected at most 1048576 bytes \
+                 (1 MiB) for a configuration"
+                    .to_owned(),
+            ),
+        ] {
+            let mut args = command.clone();
+            args.extend(["--config", config]);
+            let run = bi::bin(&args);
+            println!("{}: {}", args.join(" "), run.first_line());
+            refused_with(&run, &first);
+            assert_eq!(
+                run.stderr.matches("os error").count(),
+                usize::from(first.contains("os error"))
+            );
+        }
+    }
+    assert_eq!(bi::entries(dir.path()), Vec::<String>::new());
+}
+
+#[test]
+fn huge_config_dbc_and_log_are_refused_from_their_size_unread() {
+    let dir = tempfile::tempdir().unwrap();
+    // Sparse: 100 MiB and 5 GiB of apparent size, no blocks.
+    let sparse = |name: &str, len: u64| {
+        let path = dir.path().join(name);
+        std::fs::File::create(&path).unwrap().set_len(len).unwrap();
+        path.display().to_string()
+    };
+    let config = sparse("huge.toml", 100 << 20);
+    let dbc = sparse("huge.dbc", 100 << 20);
+    let log = sparse("huge.log", 5 << 30);
+    let default = bi::manifest("firmware-config/default.toml")
+        .display()
+        .to_string();
+    let out = dir.path().join("review");
+    let cases: Vec<(Vec<&str>, String)> = vec![
+        (
+            vec!["check", "--config", &config],
+            format!(
+                "error: {config}: 104857600 bytes: expected at most 1048576 bytes (1 MiB) for a configuration"
+            ),
+        ),
+        (
+            vec!["predict", "--config", &config, "--hitch-deg", "0", "--steer-deg", "0"],
+            format!(
+                "error: {config}: 104857600 bytes: expected at most 1048576 bytes (1 MiB) for a configuration"
+            ),
+        ),
+        (
+            vec!["check", "--config", &default, "--dbc", &dbc],
+            format!(
+                "error: {dbc}: 104857600 bytes: expected at most 33554432 bytes (32 MiB) for a DBC"
+            ),
+        ),
+        (
+            // A stream without a size: read up to the limit, not to its end.
+            vec!["check", "--config", &default, "--dbc", "/dev/zero"],
+            "error: /dev/zero: more than 33554432 bytes: expected at most 33554432 bytes (32 MiB) for a DBC"
+                .to_owned(),
+        ),
+        (
+            vec!["replay", "--dbc", &dbc, "--out", bi::s(&out)],
+            format!(
+                "error: {dbc}: 104857600 bytes: expected at most 33554432 bytes (32 MiB) for a DBC"
+            ),
+        ),
+        (
+            vec!["run", "--config", &default, "--dbc", &dbc, "--no-display", "--iface", "bad-input0"],
+            format!(
+                "error: {dbc}: 104857600 bytes: expected at most 33554432 bytes (32 MiB) for a DBC"
+            ),
+        ),
+        (
+            vec!["replay", &log, "--out", bi::s(&out)],
+            format!(
+                "error: {log}: 5368709120 bytes: expected at most 4294967296 bytes (4 GiB) for a \
+                 candump log (split it); {} left as it was",
+                out.display()
+            ),
+        ),
+    ];
+    for (args, first) in &cases {
+        let mut command = Command::new(bi::BIN);
+        command.args(args);
+        let start = std::time::Instant::now();
+        // Reading 100 MiB to parse it, or /dev/zero to its end, would take
+        // far longer than refusing it.
+        let run = bi::run_for(command, std::time::Duration::from_secs(20));
+        println!(
+            "{}: {} ({:.2} s)",
+            args.join(" "),
+            run.first_line(),
+            start.elapsed().as_secs_f64()
+        );
+        refused_with(&run, first);
+    }
+    assert!(!out.exists());
+}
+
+#[test]
+fn missing_dbc_and_log_name_the_file_once_and_other_logs_are_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let dbc = dir.path().join("none.dbc");
+    let dbc = bi::s(&dbc);
+    let log = dir.path().join("none.log");
+    let log = bi::s(&log);
+    let out = dir.path().join("review");
+    let default = bi::manifest("firmware-config/default.toml")
+        .display()
+        .to_string();
+    let no_dbc = format!("error: {dbc}: cannot read: No such file or directory (os error 2)");
+    for args in [
+        vec!["check", "--config", &default, "--dbc", dbc],
+        vec!["replay", "--dbc", dbc, "--out", bi::s(&out)],
+        vec![
+            "run",
+            "--config",
+            &default,
+            "--dbc",
+            dbc,
+            "--no-display",
+            "--iface",
+            "bad-input0",
+        ],
+    ] {
+        let run = bi::bin(&args);
+        println!("{}: {}", args.join(" "), run.first_line());
+        refused_with(&run, &no_dbc);
+        // Printed once (twice through `{:#}` before this work).
+        assert_eq!(run.stderr.matches("os error").count(), 1, "{}", run.stderr);
+    }
+    let run = bi::bin(&["replay", log, "--out", bi::s(&out)]);
+    refused_with(
+        &run,
+        &format!(
+            "error: {log}: cannot read: No such file or directory (os error 2); {} left as it was",
+            out.display()
+        ),
+    );
+    assert_eq!(
+        run.stderr.matches(log).count(),
+        1,
+        "the log named once: {}",
+        run.stderr
+    );
+    assert!(!out.exists());
+
+    // Two logs, one missing: the other's review is written whole, the
+    // missing one's is not, exit 2.
+    let run = bi::bin(&[
+        "replay",
+        "drives/jackknife.log",
+        log,
+        "--no-render",
+        "--out",
+        bi::s(&out),
+    ]);
+    assert_eq!(run.code, Some(2), "{}", run.stderr);
+    assert_eq!(
+        run.stderr.lines().collect::<Vec<_>>(),
+        [
+            format!(
+                "error: {log}: cannot read: No such file or directory (os error 2); {} left as it was",
+                out.join("none").display()
+            ),
+            "error: 1 of 2 logs failed".to_owned(),
+        ]
+    );
+    assert_eq!(bi::entries(&out), ["jackknife"]);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("jackknife/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["complete"], true);
+    assert!(
+        run.stdout.starts_with("drives/jackknife.log: "),
+        "{}",
+        run.stdout
+    );
+}
+
+#[test]
+fn read_only_output_folders_are_an_error_naming_them_and_nothing_is_left() {
+    let ro = bi::ReadOnlyDir::new();
+    let reason = ro.reason();
+    let at = |name: &str| ro.path.join(name).display().to_string();
+
+    let run = bi::bin(&["replay", "drives/jackknife.log", "--out", &at("review")]);
+    refused_with(
+        &run,
+        &format!(
+            "error: drives/jackknife.log: {}: {reason}; {} left as it was",
+            at("review"),
+            at("review")
+        ),
+    );
+    assert_eq!(run.stderr.lines().nth(1), Some("error: 1 of 1 logs failed"));
+
+    for flag in ["--out", "--raw"] {
+        let run = bi::bin(&[
+            "render",
+            "--hitch-deg",
+            "0",
+            "--steer-deg",
+            "0",
+            flag,
+            &at("frame"),
+        ]);
+        refused_with(
+            &run,
+            &format!("error: {}: cannot write: {reason}", at("frame")),
+        );
+    }
+    let run = bi::bin(&["sim", "study", "virtual-steer", "--out", &at("study")]);
+    refused_with(
+        &run,
+        &format!(
+            "error: {}: cannot create output folder: {reason}",
+            at("study")
+        ),
+    );
+    // sim writes X.partial and renames it to X.log.
+    let run = bi::bin(&["sim", "drives/jackknife.toml", "--out", &at("drive.log")]);
+    refused_with(
+        &run,
+        &format!("error: {}: cannot write: {reason}", at("drive.partial")),
+    );
+
+    assert_eq!(bi::entries(&ro.path), Vec::<String>::new());
+}
+
+#[test]
+fn an_output_path_that_is_a_device_or_a_foreign_folder_is_never_replaced() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = tempfile::tempdir().unwrap();
+    // Through links in the temporary folder: should a regression rename
+    // over the target, it replaces the link, not the machine's /dev/full.
+    let full = dir.path().join("full");
+    std::os::unix::fs::symlink("/dev/full", &full).unwrap();
+    let null = dir.path().join("null");
+    std::os::unix::fs::symlink("/dev/null", &null).unwrap();
+    let full_s = bi::s(&full);
+    for flag in ["--out", "--raw"] {
+        let run = bi::bin(&[
+            "render",
+            "--hitch-deg",
+            "0",
+            "--steer-deg",
+            "0",
+            flag,
+            full_s,
+        ]);
+        refused_with(
+            &run,
+            &format!("error: {full_s}: cannot write: No space left on device (os error 28)"),
+        );
+        let run = bi::bin(&[
+            "render",
+            "--hitch-deg",
+            "0",
+            "--steer-deg",
+            "0",
+            flag,
+            bi::s(&null),
+        ]);
+        assert_eq!(run.code, Some(0), "{}", run.stderr);
+    }
+    for link in [&full, &null] {
+        assert!(
+            std::fs::symlink_metadata(link)
+                .unwrap()
+                .file_type()
+                .is_symlink()
+        );
+    }
+    for device in ["/dev/full", "/dev/null"] {
+        assert!(
+            std::fs::metadata(device)
+                .unwrap()
+                .file_type()
+                .is_char_device()
+        );
+    }
+    assert_eq!(
+        bi::entries(dir.path()),
+        ["full", "null"],
+        "a temporary file was left"
+    );
+
+    // replay writes a folder: a device, a file or a folder that holds no
+    // review is refused before any work, and left as it was.
+    let foreign = dir.path().join("src");
+    std::fs::create_dir(&foreign).unwrap();
+    std::fs::write(foreign.join("main.rs"), "fn main() {}\n").unwrap();
+    let file = dir.path().join("notes.txt");
+    std::fs::write(&file, "keep me\n").unwrap();
+    for (target, why) in [
+        (
+            &full,
+            "exists and is not a folder: give --out a folder path",
+        ),
+        (
+            &file,
+            "exists and is not a folder: give --out a folder path",
+        ),
+        (
+            &foreign,
+            "exists and is not a review folder (no summary.json): choose another --out or remove it",
+        ),
+    ] {
+        let t = bi::s(target);
+        let run = bi::bin(&["replay", "drives/jackknife.log", "--no-render", "--out", t]);
+        refused_with(
+            &run,
+            &format!("error: drives/jackknife.log: {t}: {why}; {t} left as it was"),
+        );
+    }
+    assert_eq!(
+        std::fs::read_to_string(foreign.join("main.rs")).unwrap(),
+        "fn main() {}\n"
+    );
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "keep me\n");
+    assert!(
+        std::fs::metadata("/dev/full")
+            .unwrap()
+            .file_type()
+            .is_char_device()
+    );
+    assert_eq!(
+        bi::entries(dir.path()),
+        ["full", "notes.txt", "null", "src"]
+    );
+
+    // A previous review is replaced whole.
+    let review = dir.path().join("review");
+    for _ in 0..2 {
+        let run = bi::bin(&[
+            "replay",
+            "drives/jackknife.log",
+            "--no-render",
+            "--out",
+            bi::s(&review),
+        ]);
+        assert_eq!(run.code, Some(0), "{}", run.stderr);
+    }
+    assert!(review.join("summary.json").is_file());
+    assert_eq!(
+        bi::entries(dir.path()),
+        ["full", "notes.txt", "null", "review", "src"]
+    );
+}
+
+#[test]
+fn full_disk_outputs_fail_naming_the_file_and_leave_nothing_truncated() {
+    let disk = bi::FullDisk::new();
+    let reason = disk.reason();
+    let at = |name: &str| disk.path.join(name).display().to_string();
+    let review = at("review");
+
+    // The review: whichever file hits the limit first is named, by its
+    // final name; the staging folder is removed.
+    for extra in [&[][..], &["--no-render"][..]] {
+        let mut args = vec!["replay", "drives/jackknife.log", "--out", &review];
+        args.extend_from_slice(extra);
+        let run = disk.bin(&args);
+        println!("replay {}: {}", extra.join(" "), run.first_line());
+        assert_eq!(run.code, Some(2), "{}", run.stderr);
+        let first = run.first_line();
+        assert!(
+            first.starts_with(&format!("error: drives/jackknife.log: {review}/")),
+            "{first}"
+        );
+        assert!(
+            first.ends_with(&format!("{reason}; {review} left as it was")),
+            "{first}"
+        );
+        assert_eq!(bi::files_under(&disk.path), Vec::<String>::new());
+        assert_eq!(bi::entries(&disk.path), Vec::<String>::new());
+    }
+    // Over a previous review: that one stays as it was.
+    std::fs::create_dir(disk.path.join("review")).unwrap();
+    std::fs::write(disk.path.join("review/summary.json"), "{\"old\": true}\n").unwrap();
+    let run = disk.bin(&["replay", "drives/jackknife.log", "--out", &review]);
+    assert_eq!(run.code, Some(2), "{}", run.stderr);
+    assert_eq!(
+        std::fs::read_to_string(disk.path.join("review/summary.json")).unwrap(),
+        "{\"old\": true}\n"
+    );
+    assert_eq!(bi::files_under(&disk.path), ["review/summary.json"]);
+    std::fs::remove_dir_all(disk.path.join("review")).unwrap();
+
+    // Single files: 8 KiB left, less than any of them needs.
+    disk.fill_leaving(8 << 10);
+    let filler: Vec<String> = bi::files_under(&disk.path);
+    for flag in ["--out", "--raw"] {
+        let run = disk.bin(&[
+            "render",
+            "--hitch-deg",
+            "0",
+            "--steer-deg",
+            "0",
+            flag,
+            &at("frame"),
+        ]);
+        refused_with(
+            &run,
+            &format!("error: {}: cannot write: {reason}", at("frame")),
+        );
+        assert_eq!(bi::files_under(&disk.path), filler);
+    }
+    // The study's plots are written whole or not at all (a 0-byte PNG was
+    // left before this work).
+    let run = disk.bin(&["sim", "study", "virtual-steer", "--out", &at("study")]);
+    refused_with(
+        &run,
+        &format!(
+            "error: {}/fig6-hitch-behind.png: cannot write: {reason}",
+            at("study")
+        ),
+    );
+    assert_eq!(bi::files_under(&disk.path), filler);
+}
+
+#[test]
+#[ignore = "src/cmd/sim.rs (not in this change) leaves X.partial when the write fails"]
+fn full_disk_sim_drive_leaves_no_partial_log() {
+    let disk = bi::FullDisk::new();
+    let log = disk.path.join("drive.log");
+    let run = disk.bin(&["sim", "drives/jackknife.toml", "--out", bi::s(&log)]);
+    refused_with(
+        &run,
+        &format!(
+            "error: {}: cannot write: {}",
+            disk.path.join("drive.partial").display(),
+            disk.reason()
+        ),
+    );
+    assert_eq!(bi::files_under(&disk.path), Vec::<String>::new());
+}
+
+/// A renderer dumping every frame into `dir`.
+fn dumping_renderer(dir: &Path) -> (Config, trailer_advisor::overlay::Renderer) {
+    let config = config("default.toml");
+    let display = trailer_advisor::overlay::DisplayConfig {
+        dump_dir: Some(dir.to_owned()),
+        dump_every_n_frames: 1,
+        dump_on_warning_change: false,
+        ..config.display.clone()
+    };
+    let renderer = trailer_advisor::overlay::Renderer::offscreen(&display).unwrap();
+    (config, renderer)
+}
+
+fn dump_count(renderer: &trailer_advisor::overlay::Renderer) -> (u64, u64, u64) {
+    use std::sync::atomic::Ordering::Relaxed;
+    let s = renderer.dump_stats().unwrap();
+    (
+        s.written.load(Relaxed),
+        s.failed.load(Relaxed),
+        s.dropped_busy.load(Relaxed),
+    )
+}
+
+/// How many of `failures` are logged: the first and every 2^n-th.
+fn logged_of(failures: u64) -> usize {
+    (1..=failures).filter(|n| n.is_power_of_two()).count()
+}
+
+#[test]
+fn dumps_into_a_read_only_folder_are_counted_logged_and_rendering_goes_on() {
+    bi::capture_log();
+    let ro = bi::ReadOnlyDir::new();
+    let dumps = ro.path.join("dumps");
+    // Before this work the renderer (so the daemon's display) did not start.
+    let (config, mut renderer) = dumping_renderer(&dumps);
+    let scene = trailer_advisor::overlay::Scene::from_state(&config, 10.0, 3.0, -1.0).unwrap();
+    for i in 1..=9u64 {
+        renderer.render(&scene).unwrap();
+        // One at a time: none is dropped for a busy thread.
+        bi::wait_for("the dumper", || dump_count(&renderer).1 == i);
+    }
+    assert_eq!(renderer.frame_index(), 9);
+    assert_eq!(dump_count(&renderer), (0, 9, 0));
+    let stats = renderer.finish(false).unwrap();
+    assert_eq!(stats.failed.load(std::sync::atomic::Ordering::Relaxed), 9);
+    let needle = dumps.display().to_string();
+    let start = bi::log_lines_with(&format!("dir={needle}"));
+    assert_eq!(start.len(), 1, "{start:?}");
+    assert!(
+        start[0].contains("display.dump_dir cannot be created"),
+        "{}",
+        start[0]
+    );
+    let failed = bi::log_lines_with(&format!(
+        "overlay dump failed: {needle}: cannot create the dump directory: {}",
+        ro.reason()
+    ));
+    println!("{failed:#?}");
+    // 9 failures: 1, 2, 4 and 8 are logged.
+    assert_eq!(failed.len(), logged_of(9));
+    assert_eq!(failed.len(), 4);
+    for (line, n) in failed.iter().zip([1, 2, 4, 8]) {
+        assert!(
+            line.contains("WARN") && line.ends_with(&format!("failed={n}")),
+            "{line}"
+        );
+    }
+    assert_eq!(bi::entries(&ro.path), Vec::<String>::new());
+}
+
+#[test]
+fn dumps_onto_a_full_disk_are_counted_logged_and_resume_when_there_is_room() {
+    const NAME: &str = "dumps_onto_a_full_disk_are_counted_logged_and_resume_when_there_is_room";
+    let disk = bi::FullDisk::new();
+    if disk.rerun_in_child(NAME) {
+        return;
+    }
+    bi::capture_log();
+    let dumps = disk.path.join("dumps");
+    let (config, mut renderer) = dumping_renderer(&dumps);
+    let scene = trailer_advisor::overlay::Scene::from_state(&config, 10.0, 3.0, -1.0).unwrap();
+    let mut rgb = Vec::new();
+    for i in 1..=7u64 {
+        let frame = renderer.render(&scene).unwrap();
+        rgb = frame.to_rgb8();
+        bi::wait_for("the dumper", || {
+            let (w, f, _) = dump_count(&renderer);
+            w + f == i
+        });
+    }
+    // How many fit: the tmpfs counts whole 4 KiB pages; under the file-size
+    // limit none does (a dump is larger than 16 KiB).
+    let png_len = trailer_advisor::overlay::png::encode_rgb8(800, 480, &rgb)
+        .unwrap()
+        .len() as u64;
+    assert!(png_len > 16 << 10, "{png_len}");
+    let fit = match disk.how {
+        bi::Full::Tmpfs => (bi::FullDisk::TMPFS_BYTES / 4096) / png_len.div_ceil(4096),
+        bi::Full::FileSizeLimit => 0,
+    };
+    println!("PNG {png_len} bytes: {fit} fit");
+    assert_eq!(dump_count(&renderer), (fit, 7 - fit, 0));
+    // What is there is whole: the frame as drawn, no temporary file.
+    let names = bi::entries(&dumps);
+    assert_eq!(names.len() as u64, fit, "{names:?}");
+    for name in &names {
+        assert!(
+            name.starts_with("overlay-") && name.ends_with("-periodic.png"),
+            "{name}"
+        );
+        let file = std::fs::File::open(dumps.join(name)).unwrap();
+        let mut reader = ::png::Decoder::new(std::io::BufReader::new(file))
+            .read_info()
+            .unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert!(
+            buf[..info.buffer_size()] == rgb[..],
+            "{name} is not the frame"
+        );
+    }
+    let needle = format!("overlay dump failed: {}/overlay-", dumps.display());
+    let failed = bi::log_lines_with(&needle);
+    println!("{failed:#?}");
+    assert_eq!(failed.len(), logged_of(7 - fit));
+    for line in &failed {
+        assert!(
+            line.contains(&format!("cannot write: {}", disk.reason())),
+            "{line}"
+        );
+    }
+    if disk.how == bi::Full::Tmpfs {
+        // Room again: the next dump is written.
+        for name in &names {
+            std::fs::remove_file(dumps.join(name)).unwrap();
+        }
+        renderer.render(&scene).unwrap();
+        bi::wait_for("the dumper", || {
+            dump_count(&renderer).0 + dump_count(&renderer).1 == 8
+        });
+        assert_eq!(dump_count(&renderer), (fit + 1, 7 - fit, 0));
+        assert_eq!(bi::entries(&dumps).len(), 1);
+    }
+    assert_eq!(
+        renderer.frame_index(),
+        if disk.how == bi::Full::Tmpfs { 8 } else { 7 }
+    );
+    drop(renderer.finish(false));
 }

@@ -14,29 +14,32 @@ pub struct Args {
     #[arg(long, default_value = "firmware-config/default.toml")]
     config: PathBuf,
     /// Hitch angle phi = vehicle yaw - trailer yaw, degrees, left positive.
-    #[arg(long, allow_negative_numbers = true)]
+    // `allow_hyphen_values`, not `allow_negative_numbers`: the latter takes
+    // `-inf` and `-nan` for flags ("unexpected argument '-i'") instead of
+    // letting the range check name the flag and its range.
+    #[arg(long, allow_hyphen_values = true)]
     hitch_deg: f64,
     /// Front road-wheel angle, degrees, left positive.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     steer_deg: f64,
     /// Signed rear-axle speed, m/s (negative = reversing).
-    #[arg(long, default_value_t = -1.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = -1.0, allow_hyphen_values = true)]
     speed: f64,
     /// Preview horizon, s (default: the config's, 1 s in the shipped ones).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     horizon: Option<f64>,
     /// Requested virtual trailer steer angle, degrees: adds the road-wheel
     /// angle that produces it (eq. 10 [IV]).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     virtual_steer_deg: Option<f64>,
     /// Override the wheelbase L, m.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     wheelbase_m: Option<f64>,
     /// Override the hitch offset L_H, m (+ behind the rear axle).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     hitch_offset_m: Option<f64>,
     /// Override the trailer length L_T (hitch to trailer axle), m.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     trailer_length_m: Option<f64>,
     /// Print one JSON object instead of a table.
     #[arg(long)]

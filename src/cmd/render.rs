@@ -21,7 +21,7 @@ pub struct Args {
     /// Hitch angle phi = vehicle yaw - trailer yaw, degrees, left positive.
     #[arg(
         long,
-        allow_negative_numbers = true,
+        allow_hyphen_values = true,
         required_unless_present = "hitch_lost"
     )]
     hitch_deg: Option<f64>,
@@ -30,10 +30,10 @@ pub struct Args {
     #[arg(long, conflicts_with = "hitch_deg")]
     hitch_lost: bool,
     /// Front road-wheel angle, degrees, left positive (as in `predict`).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     steer_deg: f64,
     /// Signed rear-axle speed, m/s (negative = reversing).
-    #[arg(long, default_value_t = -1.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = -1.0, allow_hyphen_values = true)]
     speed: f64,
     /// A status-line message (repeatable), e.g. "CRC ERRORS: STEERING".
     #[arg(long = "status", value_name = "TEXT")]
