@@ -1,9 +1,13 @@
-//! The bad-input table of `fuzz/BAD_INPUT.md`, for the layers below the
-//! daemon: candump log lines, CAN frames, DBC files, configuration files and
-//! the numbers the advisor is given. One test per row group; each asserts
-//! the documented behaviour (the message names the file, the line or
-//! column, and the key; nothing panics) and prints the message it checked
-//! (`cargo test --test bad_input -- --nocapture` shows them).
+//! The bad-input table of README.md ("Bad input"): the layers below the
+//! daemon (candump log lines, CAN frames, DBC files, configuration files,
+//! the numbers the advisor is given) and, through the real binary, the
+//! command line and the files around it (arguments, missing and huge files,
+//! read-only and full output folders, devices as outputs, the overlay
+//! dumper). One test per row group; each asserts the documented behaviour
+//! (the message names the file, the line or column, the key or the flag;
+//! the exit status; nothing panics; nothing partial is left) and prints the
+//! message it checked (`cargo test --release --test bad_input -- --nocapture`
+//! shows them).
 
 // Helpers outside #[test] functions unwrap too: a failure is a test failure.
 #![allow(clippy::expect_used, clippy::unwrap_used)]
