@@ -1478,15 +1478,24 @@ fn sync_cycle_latency_and_health_report() {
         field(last, "latency_p50_us").parse().unwrap(),
         field(last, "latency_p99_us").parse().unwrap(),
     );
-    let sent: u64 = field(last, "sent").parse().unwrap();
+    let per_second: Vec<u64> = summaries[1..]
+        .iter()
+        .map(|l| field(l, "sent").parse().unwrap())
+        .collect();
+    let mean = per_second.iter().sum::<u64>() as f64 / per_second.len() as f64;
     println!(
-        "MEASURED sync latency under TCG (not the native figure): p50 {p50_us} us, p99 {p99_us} us, \
-         {sent} advisories in the last second; histogram {}",
+        "MEASURED sync latency under TCG (not the native figure): p50 {p50_us} us, p99 {p99_us} us; \
+         advisories per second {per_second:?}; last histogram {}",
         field(last, "latency_hist")
     );
+    // The flood test's rule: the mean holds the rate, no second below 30.
     assert!(
-        sent >= (MIN_RATE_SHARE * 50.0) as u64,
-        "{sent} advisories/s"
+        mean >= MIN_RATE_SHARE * 50.0,
+        "advisories per second {per_second:?}"
+    );
+    assert!(
+        per_second.iter().all(|&n| n >= 30),
+        "advisories per second {per_second:?}"
     );
     // In sync mode the advisory follows a HITCH_ANGLE frame: on the bus, every
     // advisory's nearest earlier input is a hitch frame.
