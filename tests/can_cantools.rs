@@ -521,7 +521,13 @@ fn reference_dbc_loads_strictly_in_cantools() {
         String::from_utf8_lossy(&out.stderr)
     );
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("8 messages"), "{text}");
+    assert!(text.contains("9 messages"), "{text}");
+    assert!(
+        text.contains(
+            "ADVISOR_HEALTH       0x3C1 standard classical 8 bytes, cycle 10000 ms, 7 signals"
+        ),
+        "{text}"
+    );
     assert!(
         text.contains("HITCH_ANGLE          0x18FF2A42 extended"),
         "{text}"

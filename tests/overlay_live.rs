@@ -58,4 +58,26 @@ fn live_frames_of_a_standing_rig_equal_render_of_its_state() {
     // And the comparison can fail: another hitch angle gives another frame.
     let other = still_frame(&config, hitch_deg + 1.0);
     assert!(last.iter().zip(&other).filter(|(a, b)| a != b).count() > 100);
+
+    // After many unchanged frames (which the renderer does not redraw), a
+    // changed state is drawn: the hitch moves to 13.5 deg.
+    let advisory = pipeline.advisor.cycle(
+        150 * 20_000_000,
+        CycleInputs {
+            steering_wheel_rad: Some(0.0),
+            speed_abs_mps: Some(0.0),
+            direction: Some(Direction::Stopped),
+            hitch_angle_rad: Some((hitch_deg + 1.0).to_radians()),
+        },
+    );
+    builder.observe(&advisory);
+    let moved = renderer
+        .render(&builder.scene(&advisory, &[]))
+        .unwrap()
+        .bytes()
+        .to_vec();
+    // The view keeps its centre (it follows the rig), so compare with the
+    // frame before: the trailer moved, so many pixels changed.
+    let changed = moved.iter().zip(&last).filter(|(a, b)| a != b).count();
+    assert!(changed > 100, "only {changed} bytes changed: not redrawn");
 }

@@ -30,12 +30,18 @@ pub struct Renderer {
     camera: Option<TopViewCamera>,
     /// (trailer drawn, prediction drawn) of the last frame.
     framed: Option<(bool, bool)>,
+    /// The scene last drawn, and how many frames since showed it unchanged.
+    last_scene: Option<Scene>,
+    unchanged_frames: u32,
     frame_index: u64,
     sink: Option<FbSink>,
     dumper: Option<Dumper>,
 }
 
 impl Renderer {
+    /// An unchanged frame is presented again after this many frames.
+    const REPRESENT_EVERY: u32 = 30;
+
     /// Draws to `display.device` (mode set as [`FbSink::open`] says) and
     /// dumps as `[display]` says.
     pub fn for_device(config: &DisplayConfig) -> Result<Self, RenderError> {
@@ -45,6 +51,8 @@ impl Renderer {
             frame,
             camera: None,
             framed: None,
+            last_scene: None,
+            unchanged_frames: 0,
             frame_index: 0,
             sink: Some(sink),
             dumper: Dumper::spawn(config)?,
@@ -63,6 +71,8 @@ impl Renderer {
             )?,
             camera: None,
             framed: None,
+            last_scene: None,
+            unchanged_frames: 0,
             frame_index: 0,
             sink: None,
             dumper: Dumper::spawn(config)?,
@@ -86,6 +96,20 @@ impl Renderer {
     /// offers it to the dumper. Returns the frame (e.g. for `replay`'s
     /// animation).
     pub fn render(&mut self, scene: &Scene) -> Result<&Framebuffer, RenderError> {
+        // The same scene as the last frame (a standing rig, steady inputs):
+        // the frame is the same, so neither draw nor present it; present it
+        // again once a second all the same, in case something else drew on
+        // the device.
+        if self.last_scene.as_ref() == Some(scene) && self.unchanged_frames < Self::REPRESENT_EVERY
+        {
+            self.unchanged_frames += 1;
+            if let Some(dumper) = &mut self.dumper {
+                dumper.offer(self.frame_index, scene.warning, &self.frame);
+            }
+            self.frame_index += 1;
+            return Ok(&self.frame);
+        }
+        self.unchanged_frames = 0;
         let panel = Layout::for_size(self.frame.size()).top_view;
         // What the view frames changed (the trailer or the prediction came
         // or went): fit it afresh, as a still frame of the scene would be.
@@ -112,6 +136,7 @@ impl Renderer {
             dumper.offer(self.frame_index, scene.warning, &self.frame);
         }
         self.frame_index += 1;
+        self.last_scene = Some(scene.clone());
         Ok(&self.frame)
     }
 
