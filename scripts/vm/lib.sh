@@ -7,9 +7,9 @@
 VM_KERNEL_META=linux-image-amd64
 # Host packages the VM path needs (and the commands that prove them installed).
 VM_PACKAGES=(qemu-system-x86 busybox-static cpio can-utils iproute2 util-linux
-    kmod fbset xz-utils zstd coreutils findutils grep sed dash bash mawk)
+    kmod fbset xz-utils zstd coreutils findutils grep sed dash bash mawk passwd)
 VM_PACKAGE_PROBES=(qemu-system-x86_64 cpio candump cansend ip setpriv modinfo
-    fbset xz zstd dash bash)
+    fbset xz zstd dash bash useradd)
 
 # Modules loaded in the guest, in this order (dependencies are added in front
 # automatically from `modinfo -F depends`).  "?" marks optional ones: a
@@ -25,7 +25,8 @@ VM_MODULES=(virtio_ring virtio virtio_pci_modern_dev virtio_pci_legacy_dev
 VM_HOST_BINS=(dash bash ip setpriv setsid flock taskset prlimit fbset
     candump cansend cangen canplayer cansequence canbusload cansniffer cangw
     canfdtest log2asc log2long asc2log isotpsend isotprecv isotpdump
-    isotpsniffer grep egrep fgrep sed awk mawk find xargs)
+    isotpsniffer grep egrep fgrep sed awk mawk find xargs
+    useradd groupadd usermod userdel groupdel)
 # Libraries a glibc-dynamic Rust binary may want, copied if the host has them.
 VM_HOST_LIBS=(ld-linux-x86-64.so.2 libc.so.6 libm.so.6 libgcc_s.so.1
     libpthread.so.0 libdl.so.2 librt.so.1 libutil.so.1 libresolv.so.2
@@ -322,6 +323,14 @@ vm_build_initramfs() {
     done < <(/bin/busybox --list-full)
     install -m 0755 "$VM_DIR/init" "$ROOT/init"
     install -m 0755 "$VM_DIR/bin/as-user" "$ROOT/usr/bin/as-user"
+    # The sd_notify(3) receiver for deploy/vm-start-check (the guest has no
+    # systemd); std-only Rust, 0.4 MB where socat would bring 7 MB of libraries.
+    if command -v rustc >/dev/null 2>&1; then
+        rustc --edition 2021 -O -C strip=symbols -o "$ROOT/usr/bin/notify-listen" \
+            "$VM_DIR/notify-listen.rs" >&2 || vm_die "rustc $VM_DIR/notify-listen.rs failed"
+    else
+        vm_note "no rustc: the guest gets no notify-listen (deploy/vm-start-check needs it)"
+    fi
     cp "$kdir"/modules/*.ko "$ROOT/lib/modules/$release/vm/"
     cp "$kdir/modules.dep" "$ROOT/lib/modules/$release/modules.dep"
     : > "$ROOT/lib/modules/$release/modules.alias"
@@ -345,7 +354,8 @@ vm_build_initramfs() {
 vm_initramfs_key() {
     local kdir=$1 b
     {
-        cat "$VM_DIR/init" "$VM_DIR/bin/as-user" "$VM_DIR/lib.sh"
+        cat "$VM_DIR/init" "$VM_DIR/bin/as-user" "$VM_DIR/lib.sh" "$VM_DIR/notify-listen.rs"
+        rustc --version 2>/dev/null || true
         printf '%s\n' "$kdir" "${VCAN_VM_EXTRA_BINS:-}" "${VCAN_VM_EXTRA_MODULES:-}"
         stat -c '%Y %s' /var/lib/dpkg/status /bin/busybox 2>/dev/null
         for b in ${VCAN_VM_EXTRA_BINS:-}; do
