@@ -19,6 +19,8 @@
 
 mod can_support;
 mod vcan_harness;
+#[path = "vcan_deploy/mod.rs"]
+mod vcan_deploy;
 
 use nix::sys::signal::Signal;
 use std::path::Path;
@@ -1565,4 +1567,12 @@ fn sync_cycle_latency_and_health_report() {
         "PeakRss {rss} MiB, log {peak_kib} KiB"
     );
     assert!((0.0..=100.0).contains(&cpu));
+}
+
+/// The unit installs and starts in the QEMU harness: deploy/install into the
+/// guest, ExecStart run as systemd would, checked, reloaded, stopped and
+/// uninstalled (tests/vcan_deploy/mod.rs, deploy/vm-start-check).
+#[test]
+fn unit_installs_and_starts() {
+    vcan_deploy::unit_installs_and_starts();
 }
