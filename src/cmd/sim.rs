@@ -37,6 +37,34 @@ enum StudyCommand {
         #[command(subcommand)]
         which: Study,
     },
+    /// The soak test: hours of simulated driving at full bus load with
+    /// random faults through the daemon's pipeline, as fast as the CPU goes;
+    /// exits nonzero on a panic, an inconsistent output or growing memory.
+    Soak(SoakArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct SoakArgs {
+    /// Simulated hours of driving.
+    #[arg(long, default_value_t = 1.0)]
+    hours: f64,
+    /// Seed of the drive, the faults and the filler traffic.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Overlay frames per simulated second, drawn into an in-memory 800x480
+    /// framebuffer (0: none; the daemon draws 30).
+    #[arg(long, default_value_t = 1.0)]
+    render_fps: f64,
+    /// Also write the report as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Vehicle config; its [can] section is the bus.
+    #[arg(long, default_value = "firmware-config/default.toml")]
+    config: PathBuf,
+    /// For the test that the checker can fail: degrees added to the true
+    /// hitch angle it compares with.
+    #[arg(long, default_value_t = 0.0, hide = true)]
+    check_offset_deg: f64,
 }
 
 #[derive(Debug, clap::Subcommand)]
@@ -66,6 +94,7 @@ pub fn run(args: &Args) -> Result<()> {
                     out,
                 },
         }) => virtual_steer(behind, in_front, out),
+        Some(StudyCommand::Soak(soak_args)) => soak(soak_args),
         None if args.interactive => interactive(args),
         None => match &args.scenario {
             Some(path) => drive(path, args.out.as_deref(), args.to.as_deref()),
@@ -162,6 +191,34 @@ fn virtual_steer(behind: &Path, in_front: &Path, out: &Path) -> Result<()> {
     let path = out.join("virtual-steer.csv");
     std::fs::write(&path, csv).with_context(|| format!("{}: cannot write", path.display()))?;
     println!("wrote {}", path.display());
+    Ok(())
+}
+
+fn soak(args: &SoakArgs) -> Result<()> {
+    use trailer_advisor::sim::soak::{SoakOptions, run};
+    let options = SoakOptions {
+        hours: super::check_arg("--hours", args.hours, 1e-3, 24.0, "h")?,
+        seed: args.seed,
+        render_fps: super::check_arg("--render-fps", args.render_fps, 0.0, 120.0, "frames/s")?,
+        check_offset_deg: super::check_arg(
+            "--check-offset-deg",
+            args.check_offset_deg,
+            -10.0,
+            10.0,
+            "deg",
+        )?,
+    };
+    let config = Config::load(&args.config)?;
+    let report = run(&config, &options)?;
+    print!("{}", report.summary());
+    if let Some(path) = &args.json {
+        let json = serde_json::to_vec_pretty(&report)?;
+        write_whole(path, &json)?;
+        println!("wrote {}", path.display());
+    }
+    if !report.ok {
+        anyhow::bail!("soak failed: {}", report.failures.join("; "));
+    }
     Ok(())
 }
 
