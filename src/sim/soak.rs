@@ -770,3 +770,248 @@ pub fn run(config: &Config, options: &SoakOptions) -> Result<SoakReport, SoakErr
         failures,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::can::{CanFrame, Role};
+    use crate::model::{Inputs, RigState};
+    use crate::sim::scenario::TruthSample;
+
+    fn config() -> Config {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("firmware-config")
+            .join("default.toml");
+        Config::load(&path).unwrap()
+    }
+
+    /// The reference config's InputsValid bits (DBC comment of
+    /// TRAILER_ADVISORY.InputsValid): everything but bit 6, vehicle speed.
+    const MAPPED: u16 = 0b11_1011_1111;
+    const HITCH_BITS: u16 = 1 << 8 | 1 << 9;
+
+    /// A run one simulated second in (faults start after 2 s), and its last
+    /// cycle, in which every input is valid.
+    fn one_second_in() -> (Run, Expectation, CycleOutput, TruthView) {
+        let options = SoakOptions {
+            hours: 0.01,
+            render_fps: 0.0,
+            ..SoakOptions::default()
+        };
+        let mut run = Run::new(&config(), &options).unwrap();
+        run.capture = true;
+        while run.sample_ns < 1_000_000_000 {
+            run.interval();
+        }
+        let (expect, out, truth) = run.last_cycle.take().unwrap();
+        assert_eq!(out.inputs.valid_mask(), MAPPED);
+        assert_eq!(expect.must_valid, MAPPED);
+        (run, expect, out, truth)
+    }
+
+    fn fresh_checker() -> Checker {
+        let config = config();
+        let pipeline = Pipeline::new(&config, None).unwrap();
+        Checker::new(&config, pipeline.decoder.plan(), 0.0).unwrap()
+    }
+
+    #[test]
+    fn a_genuine_second_passes_every_check() {
+        let (run, expect, out, truth) = one_second_in();
+        assert_eq!(run.cycles, 50);
+        assert_eq!(run.checker.mismatches, Mismatches::default());
+        assert_eq!(run.checker.compared.hitch_angle, 49);
+        assert_eq!(fresh_checker().check(&expect, &out, &truth), 0);
+    }
+
+    #[test]
+    fn a_hitch_angle_off_by_two_bus_steps_is_caught_twice() {
+        let (_, expect, mut out, truth) = one_second_in();
+        let hitch = out.advisory.inputs.hitch_angle_rad.unwrap();
+        out.advisory.inputs.hitch_angle_rad = Some(hitch + 0.02f64.to_radians());
+        let mut checker = fresh_checker();
+        assert_eq!(checker.check(&expect, &out, &truth), 2);
+        // Against the truth, and the frame no longer carries the advisory.
+        assert_eq!(checker.mismatches.hitch_angle, 1);
+        assert_eq!(checker.mismatches.frame, 1);
+    }
+
+    #[test]
+    fn a_hitch_bit_missing_from_the_frame_is_caught() {
+        let (_, expect, mut out, truth) = one_second_in();
+        // InputsValid: start bit 96, Intel, so bit 8 of it is bit 0 of byte 13.
+        let frame = out.frame.as_mut().unwrap();
+        assert_eq!(u16::from_le_bytes([frame.data[12], frame.data[13]]), MAPPED);
+        frame.data[13] &= !1;
+        let mut checker = fresh_checker();
+        checker.check(&expect, &out, &truth);
+        assert_eq!(checker.mismatches.inputs_valid, 1);
+        // The advisory still has the hitch angle the frame says is invalid.
+        assert_eq!(checker.mismatches.advisory, 1);
+        // InputsValid against the decoder's mask, and the CRC.
+        assert_eq!(checker.mismatches.frame, 1);
+        assert!(checker.examples.iter().any(|e| e.contains("crc raw")));
+    }
+
+    #[test]
+    fn a_scheduled_fault_the_output_does_not_show_is_caught() {
+        let (_, _, out, truth) = one_second_in();
+        let dropout = Expectation {
+            must_valid: MAPPED & !HITCH_BITS,
+            must_invalid: HITCH_BITS | !MAPPED,
+        };
+        let mut checker = fresh_checker();
+        assert_eq!(checker.check(&dropout, &out, &truth), 2);
+        assert_eq!(checker.mismatches.inputs_valid, 1);
+        assert_eq!(checker.mismatches.warning, 1);
+    }
+
+    #[test]
+    fn a_repeated_advisory_counter_is_caught() {
+        let (_, expect, out, truth) = one_second_in();
+        let mut checker = fresh_checker();
+        assert_eq!(checker.check(&expect, &out, &truth), 0);
+        assert_eq!(checker.check(&expect, &out, &truth), 1);
+        assert_eq!(checker.mismatches.frame, 1);
+        assert!(checker.examples[0].contains("counter raw"));
+    }
+
+    #[test]
+    fn fault_windows_follow_the_timeout_and_the_counter_rules() {
+        let t = Timing {
+            sample_ns: 10_000_000,
+            cycle_ns: 20_000_000,
+            max_bad_counters: 5,
+        };
+        let ms = 1_000_000;
+        let hitch = (1 << Role::HitchAngle.index()) | (1 << Role::HitchStatus.index());
+        let steering = 0b11;
+        // 100 ms timeout: 10 cycles of a 10 ms message.
+        let dropout = ScheduledFault::new(
+            SoakFault::HitchDropout,
+            Some(2),
+            10_000 * ms + ms / 2,
+            10_500 * ms + ms / 2,
+            hitch,
+            100 * ms,
+            &t,
+        );
+        let jump = ScheduledFault::new(
+            SoakFault::SteeringCounterJump,
+            Some(0),
+            20_000 * ms + ms / 2,
+            20_300 * ms + ms / 2,
+            steering,
+            100 * ms,
+            &t,
+        );
+        let mut schedule = FaultSchedule::new(vec![vec![dropout], vec![jump]], MAPPED, &t);
+        let valid = |e: Expectation, bits: u16| e.must_valid & bits == bits;
+        let invalid = |e: Expectation, bits: u16| e.must_invalid & bits == bits;
+        let either =
+            |e: Expectation, bits: u16| e.must_valid & bits == 0 && e.must_invalid & bits == 0;
+        for (t_ms, check, bits, what) in [
+            (
+                0,
+                invalid as fn(Expectation, u16) -> bool,
+                u16::MAX,
+                "nothing received yet",
+            ),
+            (20, valid, MAPPED, "first frames read"),
+            // Last frame before the dropout at most 10 ms before its start.
+            (10_080, valid, hitch, "the timeout has not run out"),
+            (10_100, either, hitch, "the timeout may have run out"),
+            (10_120, either, hitch, "the timeout may have run out"),
+            (10_140, invalid, hitch, "timeout + cycle after the start"),
+            (10_500, invalid, hitch, "still in the dropout"),
+            // The first frame after it: sample 10 510, on the bus by 10 520.
+            (
+                10_520,
+                either,
+                hitch,
+                "the first frame after it may be read",
+            ),
+            (10_540, valid, hitch, "the first frame after it is read"),
+            (10_540, valid, steering, "steering untouched"),
+            (20_000, valid, steering, "before the jumps"),
+            (
+                20_020,
+                either,
+                steering,
+                "the first jump may match by chance",
+            ),
+            (20_040, invalid, steering, "the second jump is read"),
+            (20_300, invalid, steering, "still jumping"),
+            // Up to 5 clean frames refused after the burst.
+            (20_360, either, steering, "recovering"),
+            (20_380, valid, steering, "recovered"),
+            (20_380, valid, hitch, "hitch untouched"),
+        ] {
+            let e = schedule.expect_at(t_ms * ms);
+            assert!(check(e, bits), "{t_ms} ms: {what}: {e:?}");
+            assert_eq!(
+                e.must_invalid & !MAPPED,
+                !MAPPED,
+                "{t_ms} ms: unmapped bits"
+            );
+        }
+    }
+
+    #[test]
+    fn frames_cost_their_worst_case_stuffed_length() {
+        // Davis et al. 2007: (55 + 10 s) bit times with an 11-bit id,
+        // (80 + 10 s) with a 29-bit one, s data bytes.
+        let standard = |n: usize| CanFrame::classical(0x123, false, &[0xFF; 8][..n]).unwrap();
+        let extended = |n: usize| CanFrame::classical(0x1234_567, true, &[0; 8][..n]).unwrap();
+        for n in [0, 1, 4, 8] {
+            assert_eq!(frame_bits(&standard(n)), 55 + 10 * n as u32);
+            assert_eq!(frame_bits(&extended(n)), 80 + 10 * n as u32);
+        }
+        assert_eq!(frame_bits(&CanFrame::error(0x88, &[0; 8])), 23);
+    }
+
+    #[test]
+    fn an_interval_is_filled_to_the_last_bit_time_in_bus_order() {
+        let config = config();
+        let pipeline = Pipeline::new(&config, None).unwrap();
+        let plan = pipeline.decoder.plan().clone();
+        let mut traffic = Traffic::new(&config, &plan, 9).unwrap();
+        let truth = TruthSample {
+            time_s: 1.0,
+            state: RigState::at_origin(0.1),
+            inputs: Inputs {
+                speed_mps: -1.0,
+                road_wheel_angle_rad: 0.05,
+            },
+            collided: false,
+        };
+        let t0 = 1_000_000_000;
+        let interval = 10_000_000;
+        traffic.interval(t0, interval, &truth, &[None, None, None, None], true);
+        let frames = &traffic.frames;
+        assert!(
+            frames
+                .windows(2)
+                .all(|w| w[0].timestamp_ns < w[1].timestamp_ns)
+        );
+        assert!(
+            frames
+                .iter()
+                .all(|f| f.timestamp_ns > t0 && f.timestamp_ns <= t0 + interval)
+        );
+        let mapped: Vec<u32> = frames
+            .iter()
+            .map(|f| f.frame.key())
+            .filter(|k| plan.messages.iter().any(|m| m.key == *k))
+            .collect();
+        assert_eq!(mapped.len(), 3);
+        // 500 kbit/s: 5000 bit times per 10 ms, less than the shortest
+        // frame (55) left idle.
+        let bits: u32 =
+            frames.iter().map(|f| frame_bits(&f.frame)).sum::<u32>() + traffic.advisory_bits;
+        assert!(bits <= 5000 && bits > 5000 - 55, "{bits} bit times");
+        // The last frame ends with the last bit time used.
+        let last = frames.last().unwrap().timestamp_ns;
+        assert_eq!(last, t0 + i64::from(bits) * 2000);
+    }
+}

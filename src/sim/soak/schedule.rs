@@ -238,23 +238,32 @@ impl FaultSchedule {
                 at_ms = fault.valid_again_ns / ms + rng.range_i64(1_000, 20_000);
                 faults.push(fault);
             }
-            lanes.push(Lane {
-                faults,
-                next_active: 0,
-                next_expect: 0,
-            });
+            lanes.push(faults);
         }
         let mapped = plan
             .roles
             .iter()
             .fold(0u16, |bits, r| bits | 1 << r.role.index());
-        Ok(Self {
-            lanes,
+        Ok(Self::new(lanes, mapped, t))
+    }
+
+    /// A schedule of these lanes (each in time order, its faults and
+    /// recoveries not overlapping) for roles `mapped`.
+    pub fn new(lanes: Vec<Vec<ScheduledFault>>, mapped: u16, t: &Timing) -> Self {
+        Self {
+            lanes: lanes
+                .into_iter()
+                .map(|faults| Lane {
+                    faults,
+                    next_active: 0,
+                    next_expect: 0,
+                })
+                .collect(),
             mapped,
             // The first frames are read by the cycle after the first
             // interval ends.
             startup_ns: 2 * t.sample_ns,
-        })
+        }
     }
 
     /// Every fault, in lane order.
@@ -284,6 +293,13 @@ impl FaultSchedule {
 
     /// What the cycle at `t_ns` must show (calls in time order).
     pub fn expect_at(&mut self, t_ns: i64) -> Expectation {
+        if t_ns <= 0 {
+            // Every frame ends after the clock's zero: nothing read yet.
+            return Expectation {
+                must_valid: 0,
+                must_invalid: u16::MAX,
+            };
+        }
         if t_ns < self.startup_ns {
             return Expectation {
                 must_valid: 0,

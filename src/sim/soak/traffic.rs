@@ -103,7 +103,7 @@ pub(super) struct Traffic {
     /// The standard id that takes the last bit times of an interval.
     top_off: FillerId,
     /// Bits of `TRAILER_ADVISORY` every cycle (0: no output).
-    advisory_bits: u32,
+    pub(super) advisory_bits: u32,
     advisory_priority: u64,
     rng: Rng,
     encoded: Vec<TimedFrame>,

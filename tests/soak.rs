@@ -1,0 +1,150 @@
+//! The soak test of issue 7 end to end: `trailer-advisor sim soak` for an
+//! hour of simulated driving at full bus load with random faults, judged
+//! from its JSON report; and the same command with a deliberately wrong
+//! truth, which must fail.
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Output};
+use std::time::Instant;
+
+fn soak(args: &[&str], json: &Path) -> (Output, Value) {
+    let output = Command::new(env!("CARGO_BIN_EXE_trailer-advisor"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["sim", "soak", "--json"])
+        .arg(json)
+        .args(args)
+        .output()
+        .unwrap();
+    let report = serde_json::from_slice(&std::fs::read(json).unwrap()).unwrap();
+    (output, report)
+}
+
+fn u(v: &Value) -> u64 {
+    v.as_u64().unwrap_or_else(|| panic!("not a count: {v}"))
+}
+
+/// Every fault the issue names, by the report's names.
+const KINDS: [&str; 9] = [
+    "hitch_dropout",
+    "hitch_fault_status",
+    "steering_crc_error",
+    "wheel_speed_crc_error",
+    "steering_counter_jump",
+    "wheel_speed_loss",
+    "garbage_payload",
+    "short_frames",
+    "error_frames",
+];
+
+#[test]
+fn an_hour_at_full_bus_load_with_random_faults_stays_consistent() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("soak.json");
+    let began = Instant::now();
+    let (output, r) = soak(&["--hours", "1", "--seed", "7"], &json);
+    let wall = began.elapsed().as_secs_f64();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    eprintln!("{stdout}(test wall time {wall:.1} s)");
+    assert!(
+        output.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert_eq!(r["ok"], true);
+
+    assert_eq!(u(&r["panics"]), 0);
+    // 50 Hz for 3600 s.
+    assert_eq!(u(&r["cycles"]), 180_000);
+    assert_eq!(u(&r["compared"]["cycles"]), 180_000);
+    assert_eq!(u(&r["compared"]["frames"]), 180_000);
+
+    // Every kind injected, and (but for error frames, which invalidate
+    // nothing) long enough to be seen.
+    for kind in KINDS {
+        let c = r["faults"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["kind"] == kind)
+            .unwrap_or_else(|| panic!("{kind} missing from the report"));
+        assert!(u(&c["injected"]) >= 20, "{kind}: {c}");
+        if kind != "error_frames" {
+            assert!(u(&c["observable"]) >= 10, "{kind}: {c}");
+        }
+    }
+    assert!(u(&r["frames"]["error_frames"]) > 0);
+    assert!(u(&r["frames"]["garbage"]) > 0);
+    assert!(u(&r["frames"]["short"]) > 0);
+
+    // Zero mismatches, of checks that ran: most cycles compared the hitch
+    // angle, many had inputs that had to be invalid, every warning level
+    // was reached.
+    assert_eq!(u(&r["mismatch_total"]), 0, "{}", r["mismatch_examples"]);
+    for (check, count) in r["mismatches"].as_object().unwrap() {
+        assert_eq!(u(count), 0, "{check}");
+    }
+    let compared = &r["compared"];
+    for what in ["hitch_angle", "steering_wheel_angle", "speed", "direction"] {
+        assert!(u(&compared[what]) > 120_000, "{what}: {compared}");
+    }
+    assert!(u(&compared["must_invalid_cycles"]) > 10_000, "{compared}");
+    for (level, n) in compared["warning_cycles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+    {
+        assert!(u(n) > 0, "warning level {level} never reached");
+    }
+
+    // Full load of a 500 kbit/s bus: 5000 bit times per 10 ms, 8-byte
+    // frames of 135 to 160 bit times at worst-case stuffing.
+    assert_eq!(u(&r["bus"]["bitrate_bps"]), 500_000);
+    let load = r["bus"]["load"].as_f64().unwrap();
+    assert!(load > 0.98 && load <= 1.0, "load {load}");
+    let per_s = r["bus"]["frames_per_s"].as_f64().unwrap();
+    assert!(
+        per_s > 500_000.0 / 160.0 && per_s < 500_000.0 / 135.0 + 100.0,
+        "{per_s} frames/s"
+    );
+
+    // The overlay drawn once per simulated second.
+    assert_eq!(u(&r["renders"]), 3600);
+    assert_eq!(u(&r["render_errors"]), 0);
+
+    // Memory: a sample per simulated minute, flat after the warm-up.
+    let rss = &r["rss"];
+    assert_eq!(rss["samples_kib"].as_array().unwrap().len(), 61);
+    let growth = rss["growth_kib"].as_i64().unwrap();
+    assert!(growth < 1024, "RSS grew {growth} KiB: {rss}");
+    assert!(u(&rss["max_kib"]) < 64 * 1024, "{rss}");
+}
+
+#[test]
+fn the_soak_fails_when_the_truth_it_checks_against_is_off() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("soak.json");
+    // Two hundredths of a degree: four times what the bus rounding allows.
+    let (output, r) = soak(
+        &[
+            "--hours",
+            "0.01",
+            "--render-fps",
+            "0",
+            "--check-offset-deg",
+            "0.02",
+        ],
+        &json,
+    );
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("soak failed"));
+    assert_eq!(r["ok"], false);
+    // 36 s at 50 Hz; every hitch comparison fails, nothing else does.
+    assert_eq!(u(&r["cycles"]), 1800);
+    let compared = u(&r["compared"]["hitch_angle"]);
+    assert!(compared > 1000, "{compared}");
+    assert_eq!(u(&r["mismatches"]["hitch_angle"]), compared);
+    assert_eq!(u(&r["mismatch_total"]), compared);
+}
