@@ -3,27 +3,28 @@
 //! ([`Pipeline::ingest`] for every frame, [`Pipeline::cycle`] at
 //! `daemon.cycle_hz`), on the simulated clock and as fast as the CPU goes.
 //!
-//! Everything is made in-process from one seed: the drive (forward and
-//! reverse moves; reversing follows a virtual trailer steer angle through
-//! eq. 10 [IV], which keeps the hitch angle in range), the bus (the mapped
-//! messages from [`BusEncoder`], the DBC's unmapped messages and other ECUs'
-//! frames filling the bus) and the fault schedule. Each cycle is checked
-//! against what the *schedule* and the *simulator's truth* say, never
-//! against the decoder's own view: which inputs must read valid or invalid,
-//! the warning, the decoded values within the bus resolution, and the
+//! Everything is made in-process from one seed: the drive (`soak/drive.rs`:
+//! forward and reverse moves; reversing follows a virtual trailer steer
+//! angle through eq. 10 \[IV\] and stops before the jackknife angle), the bus
+//! (`soak/traffic.rs`: the mapped messages from [`crate::sim::bus::BusEncoder`],
+//! the DBC's unmapped messages and other ECUs' frames filling the bus) and
+//! the faults (`soak/schedule.rs`). Each cycle is checked (`soak/check.rs`) against
+//! what the *schedule* and the *simulator's truth* say, never against the
+//! decoder's own view: which inputs must read valid or invalid, the
+//! warning, the decoded values within the bus resolution, and the
 //! `TRAILER_ADVISORY` frame decoded back against the advisory. The overlay
-//! is drawn into an in-memory framebuffer at a low rate, RSS is sampled
-//! every simulated minute, and panics are caught and counted.
+//! is drawn into an in-memory 800x480 framebuffer at a low rate, RSS is
+//! sampled every simulated minute, and panics are caught and counted.
 //!
 //! The bus: classical CAN at [`BITRATE_BPS`], every frame costed at its
 //! worst-case bit-stuffed length (Davis et al. 2007: `8n + 47 +
 //! floor((34 + 8n - 1) / 4)` bit times for an 11-bit id, `8n + 67 +
 //! floor((54 + 8n - 1) / 4)` for a 29-bit one, interframe space included),
 //! `TRAILER_ADVISORY` as CAN FD with a data phase [`FD_DATA_RATIO`] times
-//! faster. Each 10 ms is filled to the last bit time: at 8-byte frames that
-//! is about 3 650 frames/s, of which 300 are the mapped inputs. Frames are
-//! stamped with the end of their transmission, in arbitration order, as
-//! SocketCAN stamps what it receives.
+//! faster. Each 10 ms is filled to the last bit time: about 3 500 frames/s,
+//! 300 of them the mapped inputs. Frames are stamped with the end of their
+//! transmission, in arbitration order, as SocketCAN stamps what it
+//! receives.
 
 mod check;
 mod drive;
@@ -320,15 +321,19 @@ impl SoakReport {
             self.render_fps,
             self.render_errors
         ));
-        s.push_str("faults injected (observable):");
+        s.push_str("faults injected (of which long enough that a cycle must show them):");
         for (i, c) in self.faults.iter().enumerate() {
             s.push_str(if i % 3 == 0 { "\n  " } else { ", " });
-            s.push_str(&format!(
-                "{} {} ({})",
-                c.kind.name(),
-                c.injected,
-                c.observable
-            ));
+            s.push_str(&if c.kind == SoakFault::ErrorFrames {
+                format!(
+                    "{} {} ({} frames)",
+                    c.kind.name(),
+                    c.injected,
+                    self.frames.error_frames
+                )
+            } else {
+                format!("{} {} ({})", c.kind.name(), c.injected, c.observable)
+            });
         }
         s.push('\n');
         let c = &self.compared;
@@ -962,7 +967,7 @@ mod tests {
         // Davis et al. 2007: (55 + 10 s) bit times with an 11-bit id,
         // (80 + 10 s) with a 29-bit one, s data bytes.
         let standard = |n: usize| CanFrame::classical(0x123, false, &[0xFF; 8][..n]).unwrap();
-        let extended = |n: usize| CanFrame::classical(0x1234_567, true, &[0; 8][..n]).unwrap();
+        let extended = |n: usize| CanFrame::classical(0x0123_4567, true, &[0; 8][..n]).unwrap();
         for n in [0, 1, 4, 8] {
             assert_eq!(frame_bits(&standard(n)), 55 + 10 * n as u32);
             assert_eq!(frame_bits(&extended(n)), 80 + 10 * n as u32);

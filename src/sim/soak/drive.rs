@@ -12,7 +12,7 @@ use crate::steering::SteeringTable;
 enum Phase {
     Forward,
     Reverse,
-    /// Rolling to a stop, then a pause; `next` follows.
+    /// Rolling to a stop, then a pause; then reverse or forward.
     Stop {
         next_reverse: bool,
     },
@@ -50,7 +50,7 @@ pub struct DriveStats {
 
 /// Longitudinal acceleration limit (wheel-speed plausibility is 150 m/s^2).
 const ACCEL_MPS2: f64 = 1.5;
-/// Road-wheel angle rate, as [`Scenario::steer_rate_deg_s`]'s default.
+/// Road-wheel angle rate, as a scenario's default `steer_rate_deg_s`.
 const STEER_RATE_DEG_S: f64 = 40.0;
 /// Reversing stops here and the driver pulls forward to straighten.
 const REVERSE_ABORT_HITCH_DEG: f64 = 40.0;
@@ -150,8 +150,10 @@ impl Driver {
             Phase::Forward if self.hitch_deg().abs() > 25.0 => 0.0,
             Phase::Forward => self.target_angle_rad,
             // Eq. 10 [IV]: the steering that gives this virtual trailer
-            // steer angle; reversing with the ball behind the axle, holding
-            // it is stable.
+            // steer angle. Reversing with the ball behind the axle, holding
+            // it is stable while that steering is within the lock; beyond
+            // it the hitch angle runs towards the jackknife angle (the
+            // caution and imminent warnings) until the driver stops.
             Phase::Reverse => self
                 .geometry
                 .road_wheel_for_virtual_steer(phi, self.target_angle_rad)

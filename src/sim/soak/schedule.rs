@@ -34,9 +34,21 @@ pub struct Timing {
 
 impl ScheduledFault {
     /// The windows, from the decoder's documented rules (module doc of
-    /// [`crate::can::health`]) and the sender's period; every frame of an
-    /// interval ends within it (at most one sample period after its
-    /// sample), fault edges lie between samples.
+    /// [`crate::can::health`]) and the bus layout: fault edges lie between
+    /// samples, and a frame sampled at `s` is on the bus by `s + p` (`p`
+    /// the sample period), so the first frame a fault touches is read by
+    /// `start + 2p` and the first one after it by `end + 2p`.
+    ///
+    /// - Dropout: the last frame before it arrives after `start - p` and
+    ///   times out `timeout` later: valid until `start + timeout - p`,
+    ///   invalid from `start + timeout + cycle` (the bound).
+    /// - Fault status, CRC error, garbage, short frames: invalid from the
+    ///   first frame touched. All but the status leave the alive counter
+    ///   behind, so the first clean frame after them is refused as a jump.
+    /// - Counter jumps: the first jumped value may be the expected one by
+    ///   chance (1 in 15), the second is refused; after the burst up to
+    ///   `max_bad_counters` clean frames are refused.
+    /// - Error frames: nothing may become invalid.
     pub fn new(
         kind: SoakFault,
         message: Option<usize>,
@@ -47,9 +59,7 @@ impl ScheduledFault {
         t: &Timing,
     ) -> Self {
         let p = t.sample_ns;
-        // Frames the decoder may still refuse after the fault: a CRC or
-        // length error leaves the counter behind (one jump), a counter
-        // burst up to `max_bad_counters` clean frames.
+        // (either from, invalid from, clean frames refused after the end)
         let (either_from, invalid_from, after) = match kind {
             SoakFault::HitchDropout | SoakFault::WheelSpeedLoss => (
                 start_ns + timeout_ns - p,
@@ -61,7 +71,6 @@ impl ScheduledFault {
             | SoakFault::WheelSpeedCrcError
             | SoakFault::GarbagePayload
             | SoakFault::ShortFrames => (start_ns, start_ns + 2 * p, 1),
-            // The first jumped counter may by chance be the expected one.
             SoakFault::SteeringCounterJump => {
                 (start_ns, start_ns + 3 * p, i64::from(t.max_bad_counters))
             }
@@ -203,8 +212,7 @@ impl FaultSchedule {
         ];
         let ms = 1_000_000i64;
         let mut lanes = Vec::new();
-        for (message, kinds) in lanes_spec {
-            let mut kinds = kinds;
+        for (message, mut kinds) in lanes_spec {
             if let Some(m) = message
                 && plan.messages[m].crc.is_none()
             {

@@ -170,9 +170,8 @@ impl Traffic {
             };
             (frame_bits(&frame), priority(&frame))
         });
-        let mapped: Vec<u32> = plan.messages.iter().map(|m| m.key).collect();
         let mut periodic = Vec::new();
-        let mut taken: Vec<u32> = mapped.clone();
+        let mut taken: Vec<u32> = plan.messages.iter().map(|m| m.key).collect();
         taken.extend(output_key);
         for path in &plan.dbc_paths {
             let dbc = DbcFile::load(path).map_err(|e| SoakError::Setup(e.to_string()))?;
@@ -311,8 +310,6 @@ impl Traffic {
                 _ => {}
             }
         }
-        // Standing still keeps the gear of the last move (reverse between
-        // reversing moves), as the bus encoder reads it off the segments.
         self.encoded.clear();
         self.bus
             .frames_at(truth, &self.window, 0, &mut self.encoded);
@@ -386,6 +383,8 @@ impl Traffic {
             {
                 errors += 1;
                 if cursor + ERROR_FRAME_BITS <= budget {
+                    // Linux CAN_ERR_PROT | CAN_ERR_BUSERROR, CAN_ERR_CRTL,
+                    // CAN_ERR_ACK, CAN_ERR_TRX.
                     let class = [0x88, 0x04, 0x20, 0x10][self.rng.below(4)];
                     let details = self.rng.next_u64().to_le_bytes();
                     cursor += ERROR_FRAME_BITS;
@@ -433,6 +432,9 @@ impl Traffic {
         self.tags.push(tag);
     }
 
+    /// Standing still, the bus encoder sends reverse when the scenario has
+    /// a reversing segment, else park: the window's one segment is the last
+    /// move, so the gear stays in reverse between reversing moves.
     pub(super) fn set_gear_hint(&mut self, last_moving_speed_mps: f64) {
         self.window.segments[0] = idle_segment(last_moving_speed_mps);
     }
