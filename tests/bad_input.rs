@@ -1627,7 +1627,6 @@ fn full_disk_outputs_fail_naming_the_file_and_leave_nothing_truncated() {
 }
 
 #[test]
-#[ignore = "src/cmd/sim.rs (not in this change) leaves X.partial when the write fails"]
 fn full_disk_sim_drive_leaves_no_partial_log() {
     let disk = bi::FullDisk::new();
     let log = disk.path.join("drive.log");
@@ -1636,7 +1635,7 @@ fn full_disk_sim_drive_leaves_no_partial_log() {
         &run,
         &format!(
             "error: {}: cannot write: {}",
-            disk.path.join("drive.partial").display(),
+            disk.path.join("drive.log").display(),
             disk.reason()
         ),
     );

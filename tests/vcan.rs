@@ -18,9 +18,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod can_support;
-mod vcan_harness;
 #[path = "vcan_deploy/mod.rs"]
 mod vcan_deploy;
+mod vcan_harness;
 
 use nix::sys::signal::Signal;
 use std::path::Path;

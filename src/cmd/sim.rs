@@ -20,7 +20,7 @@ pub struct Args {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Play the drive onto this SocketCAN interface in real time instead.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "out")]
     to: Option<String>,
     /// As in the paper: pause every second and ask for speed and steering.
     #[arg(long)]
@@ -79,7 +79,7 @@ enum Study {
         #[arg(long, default_value = "firmware-config/semi-tractor.toml")]
         in_front: PathBuf,
         /// Output folder.
-        #[arg(long, default_value = "review/virtual-steer")]
+        #[arg(long, default_value = "study/virtual-steer")]
         out: PathBuf,
     },
 }
@@ -278,11 +278,9 @@ fn drive(path: &Path, out: Option<&Path>, to: Option<&str>) -> Result<()> {
 
 /// Writes a file under a temporary name and renames it into place, so a
 /// failure never leaves a truncated file that looks whole.
+/// Whole or not at all (no temporary file left on an error).
 fn write_whole(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension("partial");
-    std::fs::write(&tmp, bytes).with_context(|| format!("{}: cannot write", tmp.display()))?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("{}: cannot rename into place", path.display()))?;
+    trailer_advisor::files::write_atomically(path, bytes)?;
     Ok(())
 }
 
