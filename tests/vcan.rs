@@ -661,7 +661,7 @@ fn steering_fault_once(
         .unwrap();
     let flagged = rig
         .reader
-        .wait_for(first_bad, Duration::from_secs(1), |a| steering_flagged(a))
+        .wait_for(first_bad, Duration::from_secs(1), steering_flagged)
         .unwrap_or_else(|| {
             panic!(
                 "{fault:?}: steering never flagged:\n{}",
