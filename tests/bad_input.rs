@@ -1428,7 +1428,7 @@ fn read_only_output_folders_are_an_error_naming_them_and_nothing_is_left() {
     let run = bi::bin(&["sim", "drives/jackknife.toml", "--out", &at("drive.log")]);
     refused_with(
         &run,
-        &format!("error: {}: cannot write: {reason}", at("drive.partial")),
+        &format!("error: {}: cannot write: {reason}", at("drive.log")),
     );
 
     assert_eq!(bi::entries(&ro.path), Vec::<String>::new());
