@@ -3,7 +3,8 @@
 //! of wall time, on one tokio current-thread runtime as `run` uses: four
 //! input messages at 100 Hz (the reference car's steering, wheel speeds and
 //! hitch angle from the bundled drive, plus BRAKE_DATA, which the decoder
-//! ignores), the 50 Hz advisory cycle with its TRAILER_ADVISORY frame, and
+//! ignores), read at each cycle as `run` reads its socket queue on the
+//! timer, the 50 Hz advisory cycle with its TRAILER_ADVISORY frame, and
 //! 30 fps rendering at 800x480 RGB565 through the live display (scene,
 //! camera, full frame) into memory. CPU time and memory from /proc, as the
 //! daemon's summary line reads them. Not in it: the socket system calls and
@@ -75,7 +76,6 @@ fn main() {
     let (frames_in, cycles, rendered, usage_before, usage_after, wall) = rt.block_on(async {
         let start = Instant::now();
         let now_ns = || start.elapsed().as_nanos() as i64;
-        let mut input = tokio::time::interval(Duration::from_millis(10));
         let mut cycle = tokio::time::interval(Duration::from_millis(20));
         let mut render = tokio::time::interval(Duration::from_secs_f64(1.0 / 30.0));
         // A second to settle (first frame, camera, allocations), then measure.
@@ -85,40 +85,64 @@ fn main() {
         let mut group = 0usize;
         let mut latest = None;
         let mut before: Option<(ProcessUsage, Instant)> = None;
+        let (mut t_in, mut t_cycle, mut t_render) = (Duration::ZERO, Duration::ZERO, Duration::ZERO);
         loop {
             if before.is_none() && start.elapsed() >= warm {
                 before = Some((ProcessUsage::now(), Instant::now()));
                 (n_frames, n_cycles, n_rendered) = (0, 0, 0);
+                (t_in, t_cycle, t_render) = (Duration::ZERO, Duration::ZERO, Duration::ZERO);
             }
             if start.elapsed() >= end {
                 break;
             }
             tokio::select! {
-                _ = input.tick() => {
-                    for frame in &groups[group % groups.len()] {
-                        let timed = TimedFrame { timestamp_ns: now_ns(), frame: *frame };
-                        pipeline.ingest(&timed);
-                        n_frames += 1;
-                    }
-                    group += 1;
-                }
                 _ = cycle.tick() => {
+                    // The frames the socket queued since the last cycle, with
+                    // their arrival times (one 10 ms group each), read first,
+                    // as `run` does on its timer.
+                    let began = Instant::now();
+                    let now = now_ns();
+                    while (group as i64) * 10_000_000 <= now {
+                        for frame in &groups[group % groups.len()] {
+                            let timed = TimedFrame {
+                                timestamp_ns: group as i64 * 10_000_000,
+                                frame: *frame,
+                            };
+                            pipeline.ingest(&timed);
+                            n_frames += 1;
+                        }
+                        group += 1;
+                    }
+                    t_in += began.elapsed();
+                    let began = Instant::now();
                     let out = pipeline.cycle_on_timer(now_ns());
                     let any = out.frame.as_ref().map(socketcan::CanAnyFrame::try_from);
                     std::hint::black_box(&any);
                     let status = status_messages(&out);
                     latest = Some((out.advisory, status));
                     n_cycles += 1;
+                    t_cycle += began.elapsed();
                 }
                 _ = render.tick() => {
                     if let Some((advisory, status)) = &latest {
+                        let began = Instant::now();
                         display.render(advisory, status);
                         n_rendered += 1;
+                        t_render += began.elapsed();
                     }
                 }
             }
         }
         let (usage_before, began) = before.unwrap_or((ProcessUsage::now(), Instant::now()));
+        let wall = began.elapsed().as_secs_f64();
+        println!(
+            "in the loop, per second of wall time: ingest {:.2} ms, cycles {:.2} ms, rendering {:.2} ms \
+             (per frame {:.0} us)",
+            t_in.as_secs_f64() * 1e3 / wall,
+            t_cycle.as_secs_f64() * 1e3 / wall,
+            t_render.as_secs_f64() * 1e3 / wall,
+            t_render.as_secs_f64() * 1e6 / n_rendered.max(1) as f64
+        );
         (
             n_frames,
             n_cycles,

@@ -257,13 +257,29 @@ impl ProcessUsage {
                 .and_then(|rest| rest.trim().trim_end_matches("kB").trim().parse().ok())
         };
         Self {
-            cpu_ns: std::fs::read_to_string("/proc/self/stat")
-                .ok()
-                .and_then(|s| cpu_ns_from_stat(&s)),
+            cpu_ns: cpu_ns_from_schedstat().or_else(|| {
+                std::fs::read_to_string("/proc/self/stat")
+                    .ok()
+                    .and_then(|s| cpu_ns_from_stat(&s))
+            }),
             rss_kib: field("VmRSS:"),
             peak_rss_kib: field("VmHWM:"),
         }
     }
+}
+
+/// The process's CPU time in ns, exactly: the sum over its threads of the
+/// scheduler's run time (`/proc/self/task/*/schedstat`, first field). The
+/// tick-sampled utime/stime of `/proc/self/stat` is biased for a process
+/// that wakes on timers (it tends to be running when the tick comes), so
+/// this is read first. `None` without schedstats.
+pub fn cpu_ns_from_schedstat() -> Option<u64> {
+    let mut total = 0u64;
+    for task in std::fs::read_dir("/proc/self/task").ok()? {
+        let text = std::fs::read_to_string(task.ok()?.path().join("schedstat")).ok()?;
+        total += text.split_ascii_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(total)
 }
 
 /// utime + stime of a `/proc/PID/stat` line, in ns (`USER_HZ` is 100 on
@@ -568,6 +584,7 @@ pub async fn run(
             }
         }
         let cycle_at = at(live.pipeline.next_timer_ns(now_ns()));
+        let synced = live.pipeline.synced();
         // Not `biased`: with a slow display (or a flood of frames) one
         // always-ready branch polled first would starve the others; tokio's
         // random order gives every ready branch its turn.
@@ -685,12 +702,16 @@ pub async fn run(
                 live.stats = Stats::default();
                 live.latency = LatencyStats::default();
             }
+            // With a sync message every frame may start a cycle, so the
+            // loop wakes for each one. On the timer the frames wait in the
+            // socket queue (with their kernel receive times) and the cycle
+            // reads them: one wake-up per cycle instead of one per frame.
             ready = async {
                 match socket.as_ref() {
                     Some(s) => s.readable().await,
                     None => std::future::pending().await,
                 }
-            } => {
+            }, if synced => {
                 match ready {
                     Ok(mut guard) => match live.drain(guard.get_inner(), &now_ns) {
                         Ok((empty, gone)) => {
