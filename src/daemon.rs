@@ -341,13 +341,9 @@ impl HealthEncoder {
             config: config.source.clone(),
             reason,
         };
-        let dbc_path = match (dbc_override, &config.can) {
-            (Some(p), _) => p.to_owned(),
-            (None, Some(can)) => can
-                .dbc_path(&config.source)
-                .map_err(|e| fail(e.to_string()))?,
-            (None, None) => return Err(fail("needs a [can] section with a dbc".into())),
-        };
+        let dbc_path = crate::can::output_dbc_path(config, dbc_override)
+            .map_err(|e| fail(e.to_string()))?
+            .ok_or_else(|| fail("needs a [can] section with a dbc".into()))?;
         let dbc = crate::can::DbcFile::load(&dbc_path).map_err(|e| fail(e.to_string()))?;
         let encoder = crate::can::MessageEncoder::new(
             &dbc,

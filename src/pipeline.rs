@@ -34,22 +34,23 @@ pub enum PipelineError {
     },
 }
 
-/// The `TRAILER_ADVISORY` encoder with its signals looked up once.
+/// The `TRAILER_ADVISORY` encoder with its signals looked up once (also
+/// what the soak decodes the frames with).
 #[derive(Debug, Clone)]
-struct Output {
-    encoder: MessageEncoder,
-    heading_change: SignalId,
-    hitch: SignalId,
-    jackknife: SignalId,
-    margin: SignalId,
-    advice: SignalId,
-    warning: SignalId,
-    inputs_valid: SignalId,
-    distance: Option<SignalId>,
+pub struct Output {
+    pub encoder: MessageEncoder,
+    pub heading_change: SignalId,
+    pub hitch: SignalId,
+    pub jackknife: SignalId,
+    pub margin: SignalId,
+    pub advice: SignalId,
+    pub warning: SignalId,
+    pub inputs_valid: SignalId,
+    pub distance: Option<SignalId>,
 }
 
 impl Output {
-    fn new(encoder: MessageEncoder, source: &Path) -> Result<Self, PipelineError> {
+    pub fn new(encoder: MessageEncoder, source: &Path) -> Result<Self, PipelineError> {
         let find = |signal: &'static str| {
             encoder
                 .signal(signal)

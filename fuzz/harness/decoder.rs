@@ -181,18 +181,7 @@ fn any_frame(input: &mut Input<'_>) -> CanFrame {
         _ => CanFrame::new(id, extended, kind, payload),
     };
     // Too long for the kind: send it as CAN FD, which takes 64.
-    built.unwrap_or_else(|_| {
-        CanFrame::new(
-            id,
-            extended,
-            FrameKind::Fd {
-                brs: false,
-                esi: false,
-            },
-            payload,
-        )
-        .unwrap_or_else(|e| panic!("{e}"))
-    })
+    built.unwrap_or_else(|_| CanFrame::fd(id, extended, payload).unwrap_or_else(|e| panic!("{e}")))
 }
 
 /// A frame on one of the plan's ids, with fuzzed bytes and length.

@@ -32,26 +32,17 @@ pub use plan::{DecodePlan, Gear, PlanError, PlanErrorKind, PlanErrors, Role};
 use crate::config::Config;
 use std::path::Path;
 
-/// The encoder for the config's `[can.output]` message (`None` without
-/// one). Its DBC is `can.output.dbc`, else `dbc_override`, else `can.dbc`.
-pub fn output_encoder(
+/// The DBC the daemon's own messages come from: `can.output.dbc`, else
+/// `dbc_override`, else `can.dbc`. `None` without a `[can]` section.
+pub fn output_dbc_path(
     config: &Config,
     dbc_override: Option<&Path>,
-) -> Result<Option<MessageEncoder>, PlanErrors> {
+) -> Result<Option<std::path::PathBuf>, crate::config::ConfigError> {
     let Some(can) = &config.can else {
         return Ok(None);
     };
-    let Some(output) = &can.output else {
-        return Ok(None);
-    };
-    let fail = |kind, reason: String| {
-        PlanErrors(vec![PlanError {
-            kind,
-            location: String::new(),
-            reason,
-        }])
-    };
-    let path = match (&output.dbc, dbc_override) {
+    let output_dbc = can.output.as_ref().and_then(|o| o.dbc.as_ref());
+    match (output_dbc, dbc_override) {
         (Some(dbc), _) => {
             config::resolve_path(dbc.get_ref(), "can.output.dbc", &config.source, |v| {
                 std::env::var(v).ok()
@@ -60,8 +51,32 @@ pub fn output_encoder(
         (None, Some(p)) => Ok(p.to_owned()),
         (None, None) => can.dbc_path(&config.source),
     }
-    .map_err(|e| fail(PlanErrorKind::Config, e.to_string()))?;
-    let dbc = DbcFile::load(&path).map_err(|e| fail(PlanErrorKind::Dbc, e.to_string()))?;
+    .map(Some)
+}
+
+fn plan_error(kind: PlanErrorKind, reason: String) -> PlanErrors {
+    PlanErrors(vec![PlanError {
+        kind,
+        location: String::new(),
+        reason,
+    }])
+}
+
+/// The encoder for the config's `[can.output]` message (`None` without
+/// one), from [`output_dbc_path`]'s DBC.
+pub fn output_encoder(
+    config: &Config,
+    dbc_override: Option<&Path>,
+) -> Result<Option<MessageEncoder>, PlanErrors> {
+    let Some(output) = config.can.as_ref().and_then(|c| c.output.as_ref()) else {
+        return Ok(None);
+    };
+    let Some(path) = output_dbc_path(config, dbc_override)
+        .map_err(|e| plan_error(PlanErrorKind::Config, e.to_string()))?
+    else {
+        return Ok(None);
+    };
+    let dbc = DbcFile::load(&path).map_err(|e| plan_error(PlanErrorKind::Dbc, e.to_string()))?;
     let locator = config::ConfigLocator::new(&config.source);
     MessageEncoder::new(
         &dbc,

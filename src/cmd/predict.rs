@@ -80,30 +80,10 @@ pub fn run(args: &Args) -> Result<()> {
             "--wheelbase-m / --hitch-offset-m / --trailer-length-m give an invalid geometry",
         )?;
     }
-    let limit = config.trailer.mechanical_hitch_limit_deg;
-    let lock = config.vehicle.max_road_wheel_angle_deg;
-    let vmax = config.prediction.max_speed_mps;
-    let hitch = check_arg(
-        "--hitch-deg",
-        args.hitch_deg,
-        -limit,
-        limit,
-        "deg (trailer.mechanical_hitch_limit_deg)",
-    )?;
-    let steer = check_arg(
-        "--steer-deg",
-        args.steer_deg,
-        -lock,
-        lock,
-        "deg (vehicle.max_road_wheel_angle_deg)",
-    )?;
-    let speed = check_arg(
-        "--speed",
-        args.speed,
-        -vmax,
-        vmax,
-        "m/s (prediction.max_speed_mps)",
-    )?;
+    let state = super::StateArgs::of(&config);
+    let hitch = state.hitch_deg(args.hitch_deg)?;
+    let steer = state.steer_deg(args.steer_deg)?;
+    let speed = state.speed(args.speed)?;
     let requested = args
         .virtual_steer_deg
         .map(|v| check_arg("--virtual-steer-deg", v, -89.9, 89.9, "deg"))

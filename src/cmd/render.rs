@@ -101,34 +101,11 @@ pub fn run(args: &Args) -> Result<()> {
         .validate(&args.config)
         .context("--width / --height / --rotation give an invalid display")?;
 
-    let lock = config.vehicle.max_road_wheel_angle_deg;
-    let limit = config.trailer.mechanical_hitch_limit_deg;
-    let vmax = config.prediction.max_speed_mps;
-    let steer = check_arg(
-        "--steer-deg",
-        args.steer_deg,
-        -lock,
-        lock,
-        "deg (vehicle.max_road_wheel_angle_deg)",
-    )?;
-    let speed = check_arg(
-        "--speed",
-        args.speed,
-        -vmax,
-        vmax,
-        "m/s (prediction.max_speed_mps)",
-    )?;
+    let state = super::StateArgs::of(&config);
+    let steer = state.steer_deg(args.steer_deg)?;
+    let speed = state.speed(args.speed)?;
     let mut scene = match args.hitch_deg {
-        Some(hitch) => {
-            let hitch = check_arg(
-                "--hitch-deg",
-                hitch,
-                -limit,
-                limit,
-                "deg (trailer.mechanical_hitch_limit_deg)",
-            )?;
-            Scene::from_state(&config, hitch, steer, speed)?
-        }
+        Some(hitch) => Scene::from_state(&config, state.hitch_deg(hitch)?, steer, speed)?,
         None => {
             let mut scene = Scene::without_hitch(&config, steer, speed)?;
             scene.status.push("HITCH SENSOR LOST".into());

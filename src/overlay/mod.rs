@@ -47,6 +47,7 @@ pub use scene::{Direction, JackknifeZones, Readouts, RigOutline, RigPose, Scene,
 
 use embedded_graphics::pixelcolor::Rgb888;
 use embedded_graphics::prelude::*;
+use embedded_graphics::primitives::Rectangle;
 use hitchview::HitchView;
 use topview::TopView;
 use widgets::{StatusLine, StatusStyle};
@@ -78,6 +79,54 @@ impl<'a> Overlay<'a> {
     }
 }
 
+/// Fills what none of `panels` covers with `color`, band by band between
+/// the panels' top and bottom edges.
+fn fill_outside<D>(target: &mut D, panels: &[Rectangle], color: Rgb888) -> Result<(), D::Error>
+where
+    D: DrawTarget<Color = Rgb888>,
+{
+    let frame = target.bounding_box();
+    let (left, top) = (frame.top_left.x, frame.top_left.y);
+    let (right, bottom) = (
+        left + frame.size.width as i32,
+        top + frame.size.height as i32,
+    );
+    let mut edges = vec![top, bottom];
+    for p in panels {
+        edges.push(p.top_left.y.clamp(top, bottom));
+        edges.push((p.top_left.y + p.size.height as i32).clamp(top, bottom));
+    }
+    edges.sort_unstable();
+    edges.dedup();
+    for band in edges.windows(2) {
+        let (y0, y1) = (band[0], band[1]);
+        let mut covered: Vec<(i32, i32)> = panels
+            .iter()
+            .filter(|p| p.top_left.y <= y0 && p.top_left.y + p.size.height as i32 >= y1)
+            .map(|p| (p.top_left.x, p.top_left.x + p.size.width as i32))
+            .collect();
+        covered.sort_unstable();
+        let mut x = left;
+        let mut fill = |x0: i32, x1: i32| {
+            let area = Rectangle::new(
+                Point::new(x0, y0),
+                Size::new((x1 - x0) as u32, (y1 - y0) as u32),
+            );
+            target.fill_solid(&area, color)
+        };
+        for (a, b) in covered {
+            if a > x {
+                fill(x, a.min(right))?;
+            }
+            x = x.max(b);
+        }
+        if x < right {
+            fill(x, right)?;
+        }
+    }
+    Ok(())
+}
+
 impl Drawable for Overlay<'_> {
     type Color = Rgb888;
     type Output = ();
@@ -87,7 +136,13 @@ impl Drawable for Overlay<'_> {
         D: DrawTarget<Color = Rgb888>,
     {
         let layout = Layout::for_size(target.bounding_box().size);
-        target.clear(palette::BACKGROUND)?;
+        // Each panel fills its own area: only the rest needs the background
+        // (a whole-frame clear would write most pixels twice per frame).
+        fill_outside(
+            target,
+            &[layout.top_view, layout.hitch_view, layout.status_line],
+            palette::BACKGROUND,
+        )?;
         let camera = self
             .camera
             .unwrap_or_else(|| TopViewCamera::fit(self.scene, &layout.top_view));

@@ -7,7 +7,7 @@ use super::schedule::Expectation;
 use crate::advisor::Direction;
 use crate::advisory::WarningLevel;
 use crate::can::e2e::crc8;
-use crate::can::{DecodePlan, MessageEncoder, Role, SignalId};
+use crate::can::{DecodePlan, Role, SignalId};
 use crate::config::Config;
 use crate::pipeline::CycleOutput;
 
@@ -60,24 +60,10 @@ pub struct Compared {
     pub warning_cycles: [u64; 4],
 }
 
-/// The output signals, looked up once.
-#[derive(Debug, Clone)]
-struct OutputSignals {
-    encoder: MessageEncoder,
-    heading_change: SignalId,
-    hitch: SignalId,
-    jackknife: SignalId,
-    margin: SignalId,
-    advice: SignalId,
-    warning: SignalId,
-    inputs_valid: SignalId,
-    distance: Option<SignalId>,
-}
-
 /// Checks each cycle's output against the schedule and the truth.
 #[derive(Debug, Clone)]
 pub struct Checker {
-    output: Option<OutputSignals>,
+    output: Option<crate::pipeline::Output>,
     last_counter: Option<i64>,
     /// Half a raw step of each input on the bus, in the role's unit.
     hitch_tol_deg: f64,
@@ -100,29 +86,11 @@ impl Checker {
         plan: &DecodePlan,
         check_offset_deg: f64,
     ) -> Result<Self, SoakError> {
-        let output = match crate::can::output_encoder(config, None)
+        let output = crate::can::output_encoder(config, None)
             .map_err(|e| SoakError::Setup(e.to_string()))?
-        {
-            Some(encoder) => {
-                let find = |name: &str| {
-                    encoder.signal(name).ok_or_else(|| {
-                        SoakError::Setup(format!("output message lacks signal {name}"))
-                    })
-                };
-                Some(OutputSignals {
-                    heading_change: find("PredTrailerHeadingChange")?,
-                    hitch: find("HitchAngle")?,
-                    jackknife: find("JackknifeAngle")?,
-                    margin: find("JackknifeMargin")?,
-                    advice: find("AdviceSteeringWheelAngle")?,
-                    warning: find("WarningLevel")?,
-                    inputs_valid: find("InputsValid")?,
-                    distance: encoder.signal("DistanceToJackknife"),
-                    encoder,
-                })
-            }
-            None => None,
-        };
+            .map(|encoder| crate::pipeline::Output::new(encoder, &config.source))
+            .transpose()
+            .map_err(|e| SoakError::Setup(e.to_string()))?;
         let half_step = |role: Role| {
             plan.roles
                 .iter()
