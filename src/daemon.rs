@@ -2,8 +2,8 @@
 //!
 //! One task, one `select!`: frames from the SocketCAN socket go to the
 //! decoder; a fixed-rate timer (monotonic clock) runs the advisory cycle and
-//! sends `TRAILER_ADVISORY`; a render timer hands the latest advisory to the
-//! display; signals reload (SIGHUP), dump a frame (SIGUSR1) and stop
+//! sends `TRAILER_ADVISORY`; right after a cycle, when a frame is due
+//! ([`FramePacer`]), the display draws the advisory just made; signals reload (SIGHUP), dump a frame (SIGUSR1) and stop
 //! (SIGTERM/SIGINT). The bus is allowed to vanish: an interface that goes
 //! down or is deleted is reopened with back-off while the cycle goes on
 //! reporting the inputs as timed out.
@@ -17,7 +17,6 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime};
 use tokio::io::unix::AsyncFd;
 use tokio::signal::unix::{SignalKind, signal};
-use tokio::time::MissedTickBehavior;
 use tracing::{info, warn};
 
 /// What the daemon needs to start.
@@ -36,6 +35,45 @@ pub trait Display {
     fn request_dump(&mut self);
     /// Frames per second to call `render` at.
     fn fps(&self) -> f64;
+}
+
+/// When to draw: right after a cycle, at most `fps` frames a second. A
+/// frame then costs no wake-up of its own (on a small ECU, and more so in a
+/// VM, the wake-up costs about what a cycle does) and shows the advisory
+/// that cycle made. With cycles at 50 Hz and 30 fps, three cycles in five
+/// are drawn; with cycles slower than `fps`, every cycle is (the picture
+/// changes only when an advisory does).
+#[derive(Debug, Clone)]
+pub struct FramePacer {
+    period_ns: i64,
+    next_ns: Option<i64>,
+}
+
+impl FramePacer {
+    pub fn new(fps: f64) -> Self {
+        Self {
+            period_ns: (1e9 / fps.clamp(0.1, 240.0)).round() as i64,
+            next_ns: None,
+        }
+    }
+
+    /// Whether a frame is due at `now_ns`; if so, books the next one a
+    /// period on (from now, after a stall). A quarter period early counts
+    /// as due, so cycle timing jitter does not skip frames.
+    pub fn due(&mut self, now_ns: i64) -> bool {
+        let early = self.period_ns / 4;
+        match self.next_ns {
+            Some(next) if now_ns.saturating_add(early) < next => false,
+            Some(next) if now_ns < next.saturating_add(self.period_ns) => {
+                self.next_ns = Some(next.saturating_add(self.period_ns));
+                true
+            }
+            _ => {
+                self.next_ns = Some(now_ns.saturating_add(self.period_ns));
+                true
+            }
+        }
+    }
 }
 
 /// Why the daemon could not start (once running, it does not stop for
@@ -403,6 +441,8 @@ struct Live {
     stats: Stats,
     latency: LatencyStats,
     latest: Option<(Advisory, Vec<String>)>,
+    /// A cycle ran since the display last looked: `latest` is new.
+    cycled: bool,
     /// Kernel receive time of the newest mapped input frame not yet
     /// answered by a cycle.
     pending_input_ns: Option<i64>,
@@ -501,6 +541,7 @@ impl Live {
         }
         let status = status_messages(&out);
         self.latest = Some((out.advisory, status));
+        self.cycled = true;
         if let Some(period) = self.watchdog
             && self.last_watchdog.elapsed() >= period / 2
         {
@@ -534,9 +575,7 @@ pub async fn run(
     let tokio_start = tokio::time::Instant::now();
     let now_ns = move || start.elapsed().as_nanos() as i64;
     let at = move |ns: i64| tokio_start + Duration::from_nanos(ns.max(0) as u64);
-    let fps = display.as_ref().map_or(1.0, |d| d.fps()).clamp(0.1, 240.0);
-    let mut render = tokio::time::interval(Duration::from_secs_f64(1.0 / fps));
-    render.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut pacer = FramePacer::new(display.as_ref().map_or(1.0, |d| d.fps()));
     let mut summary =
         tokio::time::interval_at(tokio::time::Instant::now() + summary_every, summary_every);
     let mut usage_before = ProcessUsage::now();
@@ -551,6 +590,7 @@ pub async fn run(
         stats: Stats::default(),
         latency: LatencyStats::default(),
         latest: None,
+        cycled: false,
         pending_input_ns: None,
         watchdog: sd_notify::watchdog_enabled(),
         last_watchdog: Instant::now(),
@@ -633,11 +673,6 @@ pub async fn run(
                 lost_bus |= live.finish_cycle(socket.as_ref().map(|b| b.get_ref()), out, &now_ns);
                 if live.stats.cycle_ns.len() < 100_000 {
                     live.stats.cycle_ns.push(began.elapsed().as_nanos() as u64);
-                }
-            }
-            _ = render.tick(), if display.is_some() => {
-                if let (Some(d), Some((advisory, status))) = (display.as_mut(), live.latest.as_ref()) {
-                    d.render(advisory, status);
                 }
             }
             _ = summary.tick() => {
@@ -729,6 +764,13 @@ pub async fn run(
             }
             () = tokio::time::sleep_until(retry_at), if socket.is_none() => {}
         }
+        // A cycle ran in this wake-up: draw it if a frame is due.
+        if std::mem::take(&mut live.cycled)
+            && let (Some(d), Some((advisory, status))) = (display.as_mut(), live.latest.as_ref())
+            && pacer.due(now_ns())
+        {
+            d.render(advisory, status);
+        }
         if lost_bus && socket.is_some() {
             warn!(iface = %options.iface, "CAN interface gone or failing; reopening");
             socket = None;
@@ -742,4 +784,59 @@ pub async fn run(
         "stopped"
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FramePacer;
+
+    /// Cycle times from `hz` for `seconds`, each `late_ns` after its tick
+    /// (a timer wakes at or after its deadline).
+    fn frames_drawn(
+        cycle_hz: i64,
+        fps: f64,
+        seconds: i64,
+        late_ns: impl Fn(i64) -> i64,
+    ) -> Vec<i64> {
+        let mut pacer = FramePacer::new(fps);
+        let period = 1_000_000_000 / cycle_hz;
+        (0..seconds * cycle_hz)
+            .map(|k| k * period + late_ns(k))
+            .filter(|&t| pacer.due(t))
+            .collect()
+    }
+
+    #[test]
+    fn thirty_frames_a_second_from_fifty_cycles() {
+        // Late by 0 to 3 ms, pseudo-randomly.
+        let drawn = frames_drawn(50, 30.0, 10, |k| (k * 7919 % 31) * 100_000);
+        assert!(
+            (299..=301).contains(&drawn.len()),
+            "{} frames in 10 s",
+            drawn.len()
+        );
+        // Never two frames in one 20 ms cycle, never more than two cycles
+        // (40 ms plus the lateness) between frames.
+        for w in drawn.windows(2) {
+            let gap = w[1] - w[0];
+            assert!((15_000_000..=45_000_000).contains(&gap), "gap {gap} ns");
+        }
+    }
+
+    #[test]
+    fn every_cycle_when_cycles_are_slower_than_the_display() {
+        assert_eq!(frames_drawn(10, 30.0, 5, |_| 0).len(), 50);
+        assert_eq!(frames_drawn(30, 30.0, 5, |_| 0).len(), 150);
+    }
+
+    #[test]
+    fn a_stall_restarts_the_schedule_instead_of_catching_up() {
+        let mut pacer = FramePacer::new(30.0);
+        assert!(pacer.due(0));
+        // Half a second without cycles, then cycles every 20 ms again: one
+        // frame at once, then no burst of the ones missed.
+        assert!(pacer.due(500_000_000));
+        assert!(!pacer.due(520_000_000));
+        assert!(pacer.due(540_000_000));
+    }
 }

@@ -81,3 +81,61 @@ fn live_frames_of_a_standing_rig_equal_render_of_its_state() {
     let changed = moved.iter().zip(&last).filter(|(a, b)| a != b).count();
     assert!(changed > 100, "only {changed} bytes changed: not redrawn");
 }
+
+/// Every frame of a recorded reversing manoeuvre, painted tile by tile
+/// where its fills changed (`overlay::damage`), equals the same scene
+/// drawn whole into a fresh frame with the renderer's camera: no tile is
+/// left stale, in the device's rotation too.
+#[test]
+fn frames_painted_where_they_changed_equal_frames_drawn_whole() {
+    let mut config = config();
+    for rotation in [0u32, 90] {
+        config.display.rotation_deg = rotation;
+        let mut pipeline = Pipeline::new(&config, None).unwrap();
+        pipeline.place_upright();
+        let mut builder = SceneBuilder::new(&config).unwrap();
+        let mut renderer = Renderer::offscreen(&config.display).unwrap();
+        let log =
+            std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("drives/park-fig11.log"))
+                .unwrap();
+        let d = &config.display;
+        let mut fresh = Framebuffer::new(d.width, d.height, d.pixel_format, d.rotation()).unwrap();
+        let mut compared = 0;
+        let mut changed = 0;
+        let mut last: Option<Vec<u8>> = None;
+        let records: Vec<_> = trailer_advisor::candump::records(&log)
+            .map(|r| r.unwrap().timed())
+            .collect();
+        let mut cycles = 0u64;
+        let mut feed = |out: trailer_advisor::pipeline::CycleOutput| {
+            cycles += 1;
+            // Three frames in five cycles, as the daemon draws at 30 fps.
+            if cycles % 5 == 1 || cycles % 5 == 3 {
+                return;
+            }
+            builder.observe(&out.advisory);
+            let status = trailer_advisor::daemon::status_messages(&out);
+            let scene = builder.scene(&out.advisory, &status);
+            let live = renderer.render(&scene).unwrap().bytes().to_vec();
+            let camera = renderer.camera().unwrap();
+            let Ok(()) = Overlay::with_camera(&scene, camera).draw(&mut fresh);
+            assert!(
+                live == fresh.bytes(),
+                "rotation {rotation}: frame {compared} differs"
+            );
+            if last.as_ref().is_some_and(|l| *l != live) {
+                changed += 1;
+            }
+            last = Some(live);
+            compared += 1;
+        };
+        for r in &records {
+            pipeline.feed(r, &mut feed);
+        }
+        // The drive moves: most frames differ from the one before.
+        assert!(
+            compared > 300 && changed > compared / 2,
+            "{compared} frames, {changed} changed"
+        );
+    }
+}

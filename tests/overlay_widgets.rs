@@ -9,11 +9,13 @@ use embedded_graphics::mock_display::MockDisplay;
 use embedded_graphics::pixelcolor::Rgb888;
 use embedded_graphics::prelude::*;
 use embedded_graphics::primitives::Rectangle;
+use trailer_advisor::overlay::font::Font;
 use trailer_advisor::overlay::hitchview::{hint_lines, side_angle};
 use trailer_advisor::overlay::scene::SteeringHint;
 use trailer_advisor::overlay::widgets::{
     self, Px, ScaleBar, StatusLine, StatusStyle, ZoneBand, fit_text, join_fitting,
 };
+use trailer_advisor::overlay::{Framebuffer, PixelFormat, Rotation};
 
 #[test]
 fn scale_bar_is_a_bar_with_end_ticks() {
@@ -138,7 +140,7 @@ fn status_line_block_has_the_warning_colour() {
         level: "",
         messages: &[],
         quiet_text: "",
-        font: &profont::PROFONT_7_POINT,
+        font: Font::ProFont7,
         small_font: None,
         style: StatusStyle {
             background: Rgb888::BLACK,
@@ -169,7 +171,7 @@ fn status_line_text_stays_inside_its_area() {
         level: "NO ADVICE",
         messages: &messages,
         quiet_text: "",
-        font: &profont::PROFONT_7_POINT,
+        font: Font::ProFont7,
         small_font: None,
         style: StatusStyle::for_level(trailer_advisor::advisory::WarningLevel::Unavailable),
     }
@@ -181,7 +183,7 @@ fn status_line_text_stays_inside_its_area() {
 
 #[test]
 fn messages_that_do_not_fit_are_counted_not_cut() {
-    let font = &profont::PROFONT_7_POINT; // 5 px per character
+    let font = Font::ProFont7; // 5 px per character
     let m = |s: &str| s.to_owned();
     let messages = [m("HITCH SENSOR LOST"), m("NO WHEEL SPEED"), m("CRC")];
     // All three: 17 + 3 + 14 + 3 + 3 = 40 characters.
@@ -257,4 +259,132 @@ fn segments_far_off_screen_are_clipped_not_rasterised() {
     assert!(a.x.abs() < 1e-6 && (b.x - 10.0).abs() < 1e-6, "{a} {b}");
     assert!(widgets::clip_segment(Px::new(-5.0, -5.0), Px::new(-1.0, -9.0), &area, 0.0).is_none());
     assert!(widgets::clip_segment(Px::new(f64::NAN, 0.0), Px::new(1.0, 1.0), &area, 0.0).is_none());
+}
+
+/// A frame to compare fills on (MockDisplay refuses overdraw and is small).
+fn canvas() -> Framebuffer {
+    Framebuffer::new(64, 48, PixelFormat::Rgb888, Rotation::Deg0).unwrap()
+}
+
+/// A convex polygon: `n` points on an ellipse, in order, from a seed.
+fn convex(seed: u64, n: usize) -> Vec<Px> {
+    let r = |k: u64| {
+        ((seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(k * 1442695040888963407)
+            >> 33)
+            % 1000) as f64
+            / 1000.0
+    };
+    let (cx, cy) = (10.0 + 44.0 * r(1), 8.0 + 32.0 * r(2));
+    let (rx, ry) = (1.0 + 30.0 * r(3), 1.0 + 24.0 * r(4));
+    let turn = std::f64::consts::TAU * r(5);
+    (0..n)
+        .map(|i| {
+            let a = turn + std::f64::consts::TAU * i as f64 / n as f64;
+            Px::new(cx + rx * a.cos(), cy + ry * a.sin())
+        })
+        .collect()
+}
+
+#[test]
+fn convex_fill_has_the_pixels_of_the_general_polygon_fill() {
+    // Partly off the frame too (centres near the edges, radii to 30 px).
+    for seed in 0..400u64 {
+        let n = 3 + (seed % 14) as usize;
+        let points = convex(seed, n);
+        let mut fast = canvas();
+        let mut general = canvas();
+        widgets::fill_convex(&mut fast, &points, Rgb888::RED).unwrap();
+        widgets::fill_polygon(&mut general, &points, Rgb888::RED).unwrap();
+        assert!(fast == general, "seed {seed}, {n} points: {points:?}");
+    }
+}
+
+#[test]
+fn union_fill_has_the_pixels_of_its_parts_drawn_one_by_one() {
+    for seed in 0..100u64 {
+        let shapes: Vec<Vec<Px>> = (0..6)
+            .map(|k| convex(seed * 7 + k, 4 + (k % 3) as usize))
+            .collect();
+        let mut union = canvas();
+        let mut each = canvas();
+        widgets::fill_convex_union(&mut union, &shapes, Rgb888::GREEN).unwrap();
+        for s in &shapes {
+            widgets::fill_convex(&mut each, s, Rgb888::GREEN).unwrap();
+        }
+        assert!(union == each, "seed {seed}");
+    }
+}
+
+#[test]
+fn hull_of_two_boxes_is_their_outer_corners() {
+    let a = [
+        Px::new(0.0, 0.0),
+        Px::new(4.0, 0.0),
+        Px::new(4.0, 2.0),
+        Px::new(0.0, 2.0),
+    ];
+    let b = a.map(|p| p + nalgebra::Vector2::new(3.0, 3.0));
+    let hull = widgets::convex_hull(&[a, b].concat());
+    // (4, 0)-(7, 3) and (0, 2)-(3, 5) are hull edges; (4, 2) and (3, 3)
+    // are inside.
+    let mut got: Vec<(i64, i64)> = hull.iter().map(|p| (p.x as i64, p.y as i64)).collect();
+    got.sort_unstable();
+    assert_eq!(got, vec![(0, 0), (0, 2), (3, 5), (4, 0), (7, 3), (7, 5)]);
+    // In order around it: every turn the same way.
+    let n = hull.len();
+    let turns: Vec<f64> = (0..n)
+        .map(|i| {
+            let (o, p, q) = (hull[i], hull[(i + 1) % n], hull[(i + 2) % n]);
+            (p.x - o.x) * (q.y - o.y) - (p.y - o.y) * (q.x - o.x)
+        })
+        .collect();
+    assert!(
+        turns.iter().all(|&t| t > 0.0) || turns.iter().all(|&t| t < 0.0),
+        "{turns:?}"
+    );
+}
+
+#[test]
+fn a_segment_covers_its_end_pixels_and_has_its_width() {
+    let mut display: MockDisplay<Rgb888> = MockDisplay::new();
+    display.set_allow_overdraw(true);
+    // Horizontal, 3 px wide, pixel centres at integer coordinates: rows
+    // 4..=6, columns 2..=9 (both end pixels).
+    widgets::segment(
+        &mut display,
+        Px::new(2.0, 5.0),
+        Px::new(9.0, 5.0),
+        Rgb888::RED,
+        3,
+    )
+    .unwrap();
+    assert_eq!(
+        display.affected_area(),
+        Rectangle::new(Point::new(2, 4), Size::new(8, 3))
+    );
+    // A 1 px diagonal has one pixel in each row and each column it spans,
+    // with no gaps.
+    let mut display: MockDisplay<Rgb888> = MockDisplay::new();
+    widgets::segment(
+        &mut display,
+        Px::new(1.0, 1.0),
+        Px::new(20.0, 11.0),
+        Rgb888::RED,
+        1,
+    )
+    .unwrap();
+    for x in 1..=20 {
+        let in_column = (0..64)
+            .filter(|&y| display.get_pixel(Point::new(x, y)).is_some())
+            .count();
+        assert!(in_column >= 1, "column {x} empty");
+    }
+    for y in 1..=11 {
+        let in_row = (0..64)
+            .filter(|&x| display.get_pixel(Point::new(x, y)).is_some())
+            .count();
+        assert!(in_row >= 1, "row {y} empty");
+    }
 }

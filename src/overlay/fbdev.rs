@@ -443,6 +443,16 @@ impl FbSink {
 
     /// Writes a whole frame to the visible page.
     pub fn present(&self, frame: &Framebuffer) -> Result<(), FbError> {
+        self.present_rows(frame, std::slice::from_ref(&(0..frame.height())))
+    }
+
+    /// Writes the physical `rows` of a frame (ranges in order, inside the
+    /// frame) to the visible page: the rest of the page keeps what it has.
+    pub fn present_rows(
+        &self,
+        frame: &Framebuffer,
+        rows: &[std::ops::Range<u32>],
+    ) -> Result<(), FbError> {
         let m = &self.mode;
         if frame.width() != m.width
             || frame.height() != m.height
@@ -461,12 +471,22 @@ impl FbSink {
                 mode: *m,
             });
         }
-        self.file
-            .write_all_at(frame.bytes(), self.frame_offset())
-            .map_err(|source| FbError::Write {
-                device: self.device.clone(),
-                source,
-            })
+        let stride = frame.stride() as u64;
+        for r in rows {
+            let end = u64::from(r.end.min(frame.height()));
+            let start = u64::from(r.start).min(end);
+            let bytes = frame
+                .bytes()
+                .get((start * stride) as usize..(end * stride) as usize)
+                .unwrap_or_default();
+            self.file
+                .write_all_at(bytes, self.frame_offset() + start * stride)
+                .map_err(|source| FbError::Write {
+                    device: self.device.clone(),
+                    source,
+                })?;
+        }
+        Ok(())
     }
 
     /// Puts the device back in the mode it had before [`FbSink::open`]

@@ -374,9 +374,20 @@ impl DrawTarget for Framebuffer {
     }
 
     fn fill_solid(&mut self, area: &Rectangle, color: Self::Color) -> Result<(), Self::Error> {
-        let Some((x, y, w, h)) = self.clip(area) else {
+        // Clipped in integers: this runs for every span of every polygon
+        // and glyph (thousands a frame), and `Rectangle::intersection` was
+        // most of its cost.
+        let size = self.logical_size();
+        let (ax, ay) = (i64::from(area.top_left.x), i64::from(area.top_left.y));
+        let x0 = ax.max(0);
+        let y0 = ay.max(0);
+        let x1 = (ax + i64::from(area.size.width)).min(i64::from(size.width));
+        let y1 = (ay + i64::from(area.size.height)).min(i64::from(size.height));
+        if x1 <= x0 || y1 <= y0 {
             return Ok(());
-        };
+        }
+        // Inside the frame, so below MAX_SIDE_PX.
+        let (x, y, w, h) = (x0 as u32, y0 as u32, (x1 - x0) as u32, (y1 - y0) as u32);
         // A logical rectangle is a physical one in every rotation.
         let (px, py, pw, ph) = match self.rotation {
             Rotation::Deg0 => (x, y, w, h),

@@ -210,7 +210,7 @@ impl HitchView<'_> {
             Px::new(hitch.x + half_w, rear_y),
             Px::new(hitch.x - half_w, rear_y),
         ];
-        widgets::fill_polygon(target, &body, palette::VEHICLE_FILL)?;
+        widgets::fill_convex(target, &body, palette::VEHICLE_FILL)?;
         widgets::outline(target, &body, palette::VEHICLE_EDGE, 2)?;
         if rear_y < hitch.y {
             // The ball's drawbar from the bumper.
@@ -236,7 +236,7 @@ impl HitchView<'_> {
                 axis_end - across,
                 axis_end + across,
             ];
-            widgets::fill_polygon(target, &trailer_box, palette::TRAILER_FILL)?;
+            widgets::fill_convex(target, &trailer_box, palette::TRAILER_FILL)?;
             widgets::segment(target, hitch, axis_end, warn, 5)?;
             widgets::outline(target, &trailer_box, warn, 2)?;
             // The equilibrium for the current steering, over the trailer so
@@ -252,7 +252,7 @@ impl HitchView<'_> {
                 let tip = widgets::polar_down(hitch, inner - 2.0, after);
                 let l = widgets::polar_down(hitch, outer + 6.0, after - 4.0);
                 let r = widgets::polar_down(hitch, outer + 6.0, after + 4.0);
-                widgets::fill_polygon(target, &[tip, l, r], palette::HEADING)?;
+                widgets::fill_convex(target, &[tip, l, r], palette::HEADING)?;
             }
         } else {
             let text = "NO HITCH ANGLE";
@@ -411,7 +411,7 @@ impl Drawable for HitchView<'_> {
     where
         D: DrawTarget<Color = Rgb888>,
     {
-        let mut target = target.clipped(&self.panel);
+        let mut target = widgets::Clip::new(target, &self.panel);
         let target = &mut target;
         let p = self.panel;
         target.fill_solid(&p, palette::PANEL)?;

@@ -3,27 +3,23 @@
 //! which picks a scale from the rig's size and follows the rig without
 //! letting it leave the panel.
 
+use super::font::Font;
 use super::scene::{RigPose, Scene};
 use super::widgets::Px;
 use crate::model::heading_unit;
-use embedded_graphics::mono_font::MonoFont;
 use embedded_graphics::prelude::*;
 use embedded_graphics::primitives::Rectangle;
 use nalgebra::{Point2, Vector2};
-use profont::{
-    PROFONT_10_POINT, PROFONT_12_POINT, PROFONT_14_POINT, PROFONT_18_POINT, PROFONT_24_POINT,
-};
 
-/// The fonts of one layout. ProFont is a bitmap font with Latin-1, so the
-/// degree sign and the middle dot are real glyphs.
+/// The fonts of one layout.
 #[derive(Debug, Clone, Copy)]
 pub struct Fonts {
     /// The hitch angle, the largest number on screen.
-    pub big: &'static MonoFont<'static>,
+    pub big: Font,
     /// Readout values, the steering hint and the status line.
-    pub value: &'static MonoFont<'static>,
+    pub value: Font,
     /// Labels and legends.
-    pub small: &'static MonoFont<'static>,
+    pub small: Font,
 }
 
 impl Fonts {
@@ -32,21 +28,21 @@ impl Fonts {
     pub fn for_short_side(short_px: u32) -> Self {
         if short_px >= 440 {
             Self {
-                big: &PROFONT_24_POINT,
-                value: &PROFONT_18_POINT,
-                small: &PROFONT_14_POINT,
+                big: Font::ProFont24,
+                value: Font::ProFont18,
+                small: Font::ProFont14,
             }
         } else if short_px >= 300 {
             Self {
-                big: &PROFONT_18_POINT,
-                value: &PROFONT_14_POINT,
-                small: &PROFONT_12_POINT,
+                big: Font::ProFont18,
+                value: Font::ProFont14,
+                small: Font::ProFont12,
             }
         } else {
             Self {
-                big: &PROFONT_14_POINT,
-                value: &PROFONT_12_POINT,
-                small: &PROFONT_10_POINT,
+                big: Font::ProFont14,
+                value: Font::ProFont12,
+                small: Font::ProFont10,
             }
         }
     }

@@ -23,9 +23,11 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod damage;
 pub mod display;
 pub mod dump;
 pub mod fbdev;
+pub mod font;
 pub mod framebuffer;
 pub mod hitchview;
 pub mod layout;

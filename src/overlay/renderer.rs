@@ -4,6 +4,7 @@
 //! fbdev sink and PNG dumper. The caller owns the clock: it calls
 //! [`Renderer::render`] at `display.fps` with the latest [`Scene`].
 
+use super::damage::{Damage, DisplayList};
 use super::display::DisplayConfig;
 use super::dump::{DumpError, DumpStats, DumpTrigger, Dumper};
 use super::fbdev::{FbError, FbSink};
@@ -33,50 +34,57 @@ pub struct Renderer {
     /// The scene last drawn, and how many frames since showed it unchanged.
     last_scene: Option<Scene>,
     unchanged_frames: u32,
+    /// This frame's fills, and the tiles they changed.
+    list: DisplayList,
+    damage: Damage,
+    /// Frames since the whole frame was painted and presented.
+    since_whole: u32,
     frame_index: u64,
     sink: Option<FbSink>,
     dumper: Option<Dumper>,
 }
 
 impl Renderer {
-    /// An unchanged frame is presented again after this many frames.
+    /// An unchanged frame is presented again after this many frames, and
+    /// the whole frame is painted and presented at least this often (in
+    /// case something else drew on the device).
     const REPRESENT_EVERY: u32 = 30;
+
+    fn with_frame(frame: Framebuffer, sink: Option<FbSink>, dumper: Option<Dumper>) -> Self {
+        let size = frame.size();
+        Self {
+            frame,
+            camera: None,
+            framed: None,
+            last_scene: None,
+            unchanged_frames: 0,
+            list: DisplayList::new(size),
+            damage: Damage::new(size),
+            since_whole: Self::REPRESENT_EVERY,
+            frame_index: 0,
+            sink,
+            dumper,
+        }
+    }
 
     /// Draws to `display.device` (mode set as [`FbSink::open`] says) and
     /// dumps as `[display]` says.
     pub fn for_device(config: &DisplayConfig) -> Result<Self, RenderError> {
         let sink = FbSink::open(config)?;
         let frame = sink.framebuffer()?;
-        Ok(Self {
-            frame,
-            camera: None,
-            framed: None,
-            last_scene: None,
-            unchanged_frames: 0,
-            frame_index: 0,
-            sink: Some(sink),
-            dumper: Dumper::spawn(config)?,
-        })
+        Ok(Self::with_frame(frame, Some(sink), Dumper::spawn(config)?))
     }
 
     /// Draws in memory only (replay, or a head unit without a display):
     /// the configured size, format and rotation, dumps as configured.
     pub fn offscreen(config: &DisplayConfig) -> Result<Self, RenderError> {
-        Ok(Self {
-            frame: Framebuffer::new(
-                config.width,
-                config.height,
-                config.pixel_format,
-                config.rotation(),
-            )?,
-            camera: None,
-            framed: None,
-            last_scene: None,
-            unchanged_frames: 0,
-            frame_index: 0,
-            sink: None,
-            dumper: Dumper::spawn(config)?,
-        })
+        let frame = Framebuffer::new(
+            config.width,
+            config.height,
+            config.pixel_format,
+            config.rotation(),
+        )?;
+        Ok(Self::with_frame(frame, None, Dumper::spawn(config)?))
     }
 
     /// For SIGUSR1: the next frame is dumped. `None` without a dump dir.
@@ -86,6 +94,11 @@ impl Renderer {
 
     pub fn dump_stats(&self) -> Option<&DumpStats> {
         self.dumper.as_ref().map(Dumper::stats)
+    }
+
+    /// The top view's camera of the last frame drawn.
+    pub fn camera(&self) -> Option<TopViewCamera> {
+        self.camera
     }
 
     pub fn frame_index(&self) -> u64 {
@@ -103,6 +116,7 @@ impl Renderer {
         if self.last_scene.as_ref() == Some(scene) && self.unchanged_frames < Self::REPRESENT_EVERY
         {
             self.unchanged_frames += 1;
+            self.since_whole += 1;
             if let Some(dumper) = &mut self.dumper {
                 dumper.offer(self.frame_index, scene.warning, &self.frame);
             }
@@ -128,9 +142,27 @@ impl Renderer {
             }
             None => *self.camera.insert(TopViewCamera::fit(scene, &panel)),
         };
-        let Ok(()) = Overlay::with_camera(scene, camera).draw(&mut self.frame);
+        // Drawn as a list of fills; only the tiles whose fills changed are
+        // painted and presented (`damage`), the whole frame once a second.
+        self.list.clear();
+        let Ok(()) = Overlay::with_camera(scene, camera).draw(&mut self.list);
+        self.damage.update(&self.list);
+        let whole = self.since_whole >= Self::REPRESENT_EVERY;
+        if whole {
+            self.damage.mark_all();
+            self.since_whole = 0;
+        }
+        self.since_whole += 1;
+        self.damage.paint(&self.list, &mut self.frame);
         if let Some(sink) = &self.sink {
-            sink.present(&self.frame)?;
+            if whole {
+                sink.present(&self.frame)?;
+            } else {
+                sink.present_rows(
+                    &self.frame,
+                    &self.damage.physical_rows(self.frame.rotation()),
+                )?;
+            }
         }
         if let Some(dumper) = &mut self.dumper {
             dumper.offer(self.frame_index, scene.warning, &self.frame);

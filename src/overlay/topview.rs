@@ -32,7 +32,7 @@ pub struct TopView<'a> {
 /// Largest corner movement between the trailer boxes that fill the swept
 /// envelope, pixels: small against any trailer's drawn width, and the corner
 /// traces drawn over the fill hide the scallops between boxes.
-const ENVELOPE_STEP_PX: f64 = 8.0;
+const ENVELOPE_STEP_PX: f64 = 24.0;
 
 impl TopView<'_> {
     fn px(&self, world: Point2<f64>) -> Px {
@@ -83,11 +83,22 @@ impl TopView<'_> {
     fn trail<D: DrawTarget<Color = Rgb888>>(&self, target: &mut D) -> Result<(), D::Error> {
         let trail = &self.scene.trail;
         let n = trail.len();
-        for (i, pair) in trail.windows(2).enumerate() {
+        // Chords of at least `PATH_STEP_PX`, as `widgets::path` draws, each
+        // in the colour of its newer end.
+        let Some(&first) = trail.first() else {
+            return Ok(());
+        };
+        let mut from = self.px(first);
+        for (i, &point) in trail.iter().enumerate().skip(1) {
+            let to = self.px(point);
+            if (to - from).norm() < widgets::PATH_STEP_PX && i + 1 != n {
+                continue;
+            }
             // Oldest first: the newest segment is full colour.
-            let age = 1.0 - (i + 1) as f64 / (n.max(2) - 1) as f64;
+            let age = 1.0 - i as f64 / (n.max(2) - 1) as f64;
             let color = palette::mix(palette::TRAIL, palette::PANEL, 0.7 * age);
-            widgets::segment(target, self.px(pair[0]), self.px(pair[1]), color, 3)?;
+            widgets::segment(target, from, to, color, 3)?;
+            from = to;
         }
         Ok(())
     }
@@ -104,19 +115,23 @@ impl TopView<'_> {
         let Some(p) = &self.scene.prediction else {
             return Ok(());
         };
-        // Swept envelope: trailer boxes along the path, filled, then the
-        // corner traces as its edges. A box is drawn each time a corner has
-        // moved ENVELOPE_STEP_PX since the last one: consecutive boxes then
-        // overlap for any trailer, and the fill costs what the area costs,
-        // not what the number of path points costs (a 16 m box drawn every
-        // 5 cm was a third of the frame).
+        // Swept envelope: the hulls of trailer boxes along the path, each
+        // with the one before, filled as one union, then the corner traces
+        // as its edges. A box is taken each time a corner has moved
+        // ENVELOPE_STEP_PX since the last one; the hull of two boxes covers
+        // what the trailer sweeps between them (to within the sagitta of
+        // the step, under a pixel), so the step can be long and the fill
+        // costs what the area costs, not what the number of path points
+        // costs (a 16 m box drawn every 5 cm was a third of the frame).
         let traces = p
             .paths
             .trailer_corners
             .each_ref()
             .map(|c| self.path_px(pose, c));
         let samples = traces.iter().map(Vec::len).min().unwrap_or(0);
+        let footprint = |i: usize| [traces[0][i], traces[1][i], traces[3][i], traces[2][i]];
         let mut last: Option<usize> = None;
+        let mut sweeps: Vec<Vec<Px>> = Vec::new();
         for i in 0..samples {
             let due = match last {
                 None => true,
@@ -128,13 +143,15 @@ impl TopView<'_> {
                 }
             };
             if due {
-                // Corner order front-left, front-right, rear-left, rear-right:
-                // round the box it is 0, 1, 3, 2.
-                let quad = [traces[0][i], traces[1][i], traces[3][i], traces[2][i]];
-                widgets::fill_polygon(target, &quad, palette::ENVELOPE_FILL)?;
+                let mut both = footprint(i).to_vec();
+                if let Some(l) = last {
+                    both.extend(footprint(l));
+                }
+                sweeps.push(widgets::convex_hull(&both));
                 last = Some(i);
             }
         }
+        widgets::fill_convex_union(target, &sweeps, palette::ENVELOPE_FILL)?;
         for trace in &traces {
             widgets::path(target, trace, palette::ENVELOPE_EDGE, 1)?;
         }
@@ -197,7 +214,7 @@ impl TopView<'_> {
         };
         let box_px = corners.map(|c| self.px(c));
         if fill {
-            widgets::fill_polygon(target, &box_px, palette::TRAILER_FILL)?;
+            widgets::fill_convex(target, &box_px, palette::TRAILER_FILL)?;
             return Ok(());
         }
         let r = &self.scene.rig;
@@ -251,7 +268,7 @@ impl TopView<'_> {
             centre - a + b,
         ]
         .map(|c| self.px(c));
-        widgets::fill_polygon(target, &quad, palette::WHEEL)
+        widgets::fill_convex(target, &quad, palette::WHEEL)
     }
 
     fn vehicle<D: DrawTarget<Color = Rgb888>>(
@@ -262,7 +279,7 @@ impl TopView<'_> {
         let r = &self.scene.rig;
         let g = &r.geometry;
         let body = vehicle_corners(self.scene, pose).map(|c| self.px(c));
-        widgets::fill_polygon(target, &body, palette::VEHICLE_FILL)?;
+        widgets::fill_convex(target, &body, palette::VEHICLE_FILL)?;
         let e = heading_unit(pose.vehicle_yaw_rad);
         let n = Vector2::new(-e.y, e.x);
         let front_axle = pose.rear_axle + e * g.wheelbase_m;
@@ -307,7 +324,7 @@ impl Drawable for TopView<'_> {
     where
         D: DrawTarget<Color = Rgb888>,
     {
-        let mut target = target.clipped(&self.panel);
+        let mut target = widgets::Clip::new(target, &self.panel);
         let target = &mut target;
         target.fill_solid(&self.panel, palette::PANEL)?;
         let bar_max = f64::from(self.panel.size.width) * 0.28;

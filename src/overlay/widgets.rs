@@ -8,27 +8,111 @@
 //! clipped to the target first, so a path far off screen costs nothing.
 //! Filled shapes are scanline polygons drawn with `fill_solid` rows.
 
+use super::font::{Font, draw_text};
 use super::palette;
 use crate::advisory::WarningLevel;
-use embedded_graphics::mono_font::{MonoFont, MonoTextStyle};
 use embedded_graphics::pixelcolor::Rgb888;
 use embedded_graphics::prelude::*;
-use embedded_graphics::primitives::{Line, PrimitiveStyle, Rectangle};
-use embedded_graphics::text::{Alignment, Baseline, Text, TextStyleBuilder};
-use nalgebra::Point2;
+use embedded_graphics::primitives::Rectangle;
+use embedded_graphics::text::Alignment;
+use nalgebra::{Point2, Vector2};
 
 /// A point in screen pixels.
 pub type Px = Point2<f64>;
 
-/// Pixel coordinates beyond this are never rasterised (they are clipped
-/// first), which also keeps every `i32` conversion in range.
-const FAR_PX: f64 = 1.0e6;
+/// A target drawn only inside an area, as embedded-graphics' `Clipped`,
+/// but with `fill_solid` clipped in integers: it runs for every span of
+/// every polygon and glyph, and `Rectangle::intersection` there was a
+/// tenth of a frame.
+#[derive(Debug)]
+pub struct Clip<'a, D> {
+    parent: &'a mut D,
+    area: Rectangle,
+    /// `area`'s edges, right and bottom exclusive.
+    edges: [i64; 4],
+}
 
-fn to_point(p: Px) -> Point {
-    Point::new(
-        p.x.clamp(-FAR_PX, FAR_PX).round() as i32,
-        p.y.clamp(-FAR_PX, FAR_PX).round() as i32,
-    )
+impl<'a, D: DrawTarget> Clip<'a, D> {
+    pub fn new(parent: &'a mut D, area: &Rectangle) -> Self {
+        let area = area.intersection(&parent.bounding_box());
+        let (x, y) = (i64::from(area.top_left.x), i64::from(area.top_left.y));
+        let edges = [
+            x,
+            y,
+            x + i64::from(area.size.width),
+            y + i64::from(area.size.height),
+        ];
+        Self {
+            parent,
+            area,
+            edges,
+        }
+    }
+
+    fn contains(&self, p: Point) -> bool {
+        let [x0, y0, x1, y1] = self.edges;
+        let (x, y) = (i64::from(p.x), i64::from(p.y));
+        x >= x0 && x < x1 && y >= y0 && y < y1
+    }
+}
+
+impl<D: DrawTarget> Dimensions for Clip<'_, D> {
+    fn bounding_box(&self) -> Rectangle {
+        self.area
+    }
+}
+
+impl<D: DrawTarget> DrawTarget for Clip<'_, D> {
+    type Color = D::Color;
+    type Error = D::Error;
+
+    fn draw_iter<I>(&mut self, pixels: I) -> Result<(), Self::Error>
+    where
+        I: IntoIterator<Item = Pixel<Self::Color>>,
+    {
+        let edges = self.edges;
+        let inside = move |p: &Pixel<Self::Color>| {
+            let [x0, y0, x1, y1] = edges;
+            let (x, y) = (i64::from(p.0.x), i64::from(p.0.y));
+            x >= x0 && x < x1 && y >= y0 && y < y1
+        };
+        self.parent.draw_iter(pixels.into_iter().filter(inside))
+    }
+
+    fn fill_contiguous<I>(&mut self, area: &Rectangle, colors: I) -> Result<(), Self::Error>
+    where
+        I: IntoIterator<Item = Self::Color>,
+    {
+        let inside = area.is_zero_sized()
+            || (self.contains(area.top_left)
+                && area.bottom_right().is_some_and(|p| self.contains(p)));
+        if inside {
+            self.parent.fill_contiguous(area, colors)
+        } else {
+            let pixels = area.points().zip(colors).map(|(p, c)| Pixel(p, c));
+            self.draw_iter(pixels)
+        }
+    }
+
+    fn fill_solid(&mut self, area: &Rectangle, color: Self::Color) -> Result<(), Self::Error> {
+        let [cx0, cy0, cx1, cy1] = self.edges;
+        let (x, y) = (i64::from(area.top_left.x), i64::from(area.top_left.y));
+        let x0 = x.max(cx0);
+        let y0 = y.max(cy0);
+        let x1 = (x + i64::from(area.size.width)).min(cx1);
+        let y1 = (y + i64::from(area.size.height)).min(cy1);
+        if x1 <= x0 || y1 <= y0 {
+            return Ok(());
+        }
+        // Inside `area`, which is inside the parent: in range of i32.
+        self.parent.fill_solid(
+            &Rectangle::new(
+                Point::new(x0 as i32, y0 as i32),
+                Size::new((x1 - x0) as u32, (y1 - y0) as u32),
+            ),
+            color,
+        )
+    }
 }
 
 /// Clips segment `a`-`b` to `rect` grown by `margin` (Liang-Barsky); `None`
@@ -71,7 +155,12 @@ pub fn clip_segment(a: Px, b: Px, rect: &Rectangle, margin: f64) -> Option<(Px, 
     })
 }
 
-/// One straight segment of `width` pixels.
+/// One straight segment `width` pixels wide: the band around `a`-`b`,
+/// half a pixel longer at each end so both end pixels are in it, filled by
+/// scanlines as [`fill_convex`] fills (a pixel whose centre is inside).
+/// Here, unlike for fills, a pixel's centre is its integer coordinate (as
+/// rounding a point to a pixel has it). An axis-aligned segment (the grid)
+/// is one rectangle.
 pub fn segment<D>(target: &mut D, a: Px, b: Px, color: Rgb888, width: u32) -> Result<(), D::Error>
 where
     D: DrawTarget<Color = Rgb888>,
@@ -80,13 +169,44 @@ where
     let Some((a, b)) = clip_segment(a, b, &area, f64::from(width) + 2.0) else {
         return Ok(());
     };
-    Line::new(to_point(a), to_point(b))
-        .into_styled(PrimitiveStyle::with_stroke(color, width))
-        .draw(target)
+    let centre = Vector2::new(0.5, 0.5);
+    let (a, b) = (a + centre, b + centre);
+    let half_width = f64::from(width.max(1)) / 2.0;
+    let d = b - a;
+    let length = d.norm();
+    let along = if length > 1e-9 {
+        d / length * 0.5
+    } else {
+        Vector2::new(0.5, 0.0)
+    };
+    let across = Vector2::new(-along.y, along.x) * (2.0 * half_width);
+    let (a, b) = (a - along, b + along);
+    if d.x == 0.0 || d.y == 0.0 || length <= 1e-9 {
+        let (x0, x1) = (a.x.min(b.x) - across.x.abs(), a.x.max(b.x) + across.x.abs());
+        let (y0, y1) = (a.y.min(b.y) - across.y.abs(), a.y.max(b.y) + across.y.abs());
+        let (x0, x1) = (ceil_fast(x0 - 0.5), ceil_fast(x1 - 0.5));
+        let (y0, y1) = (ceil_fast(y0 - 0.5), ceil_fast(y1 - 0.5));
+        if x1 > x0 && y1 > y0 {
+            target.fill_solid(
+                &Rectangle::new(
+                    Point::new(x0 as i32, y0 as i32),
+                    Size::new((x1 - x0) as u32, (y1 - y0) as u32),
+                ),
+                color,
+            )?;
+        }
+        return Ok(());
+    }
+    fill_convex(
+        target,
+        &[a + across, b + across, b - across, a - across],
+        color,
+    )
 }
 
-/// A path as consecutive segments. Points closer than half a pixel to the
-/// last drawn one are skipped: the predicted paths have a point every 5 cm.
+/// A path as consecutive segments. Points closer than [`PATH_STEP_PX`] to
+/// the last drawn one are skipped: the predicted paths have a point every
+/// 5 cm, and shorter chords of a smooth curve look the same.
 pub fn path<D>(target: &mut D, points: &[Px], color: Rgb888, width: u32) -> Result<(), D::Error>
 where
     D: DrawTarget<Color = Rgb888>,
@@ -97,7 +217,7 @@ where
     let mut from = first;
     let last = rest.len().saturating_sub(1);
     for (i, &p) in rest.iter().enumerate() {
-        if (p - from).norm() < 1.5 && i != last {
+        if (p - from).norm() < PATH_STEP_PX && i != last {
             continue;
         }
         segment(target, from, p, color, width)?;
@@ -105,6 +225,9 @@ where
     }
     Ok(())
 }
+
+/// The shortest chord [`path`] draws, pixels.
+pub const PATH_STEP_PX: f64 = 3.0;
 
 /// A dashed segment: `dash` pixels drawn, `gap` pixels left out.
 pub fn dashed<D>(
@@ -229,6 +352,166 @@ where
     Ok(())
 }
 
+/// Fills a convex polygon of at most [`CONVEX_MAX_POINTS`] points with the
+/// pixels [`fill_polygon`] would fill, without its edge lists: each row
+/// spans from the leftmost to the rightmost edge crossing. A longer polygon
+/// goes to [`fill_polygon`].
+pub fn fill_convex<D>(target: &mut D, points: &[Px], color: Rgb888) -> Result<(), D::Error>
+where
+    D: DrawTarget<Color = Rgb888>,
+{
+    if points.len() > CONVEX_MAX_POINTS {
+        return fill_polygon(target, points, color);
+    }
+    let area = target.bounding_box();
+    let mut result = Ok(());
+    convex_spans(points, &area, |row, x0, x1| {
+        if result.is_ok() {
+            result = target.fill_solid(
+                &Rectangle::new(Point::new(x0, row), Size::new((x1 - x0) as u32, 1)),
+                color,
+            );
+        }
+    });
+    result
+}
+
+/// Fills the union of convex polygons in one colour: the pixels of
+/// [`fill_convex`] for each, but each row's overlapping spans merged first,
+/// so a pixel covered by many (the envelope's trailer footprints overlap
+/// one another most of their length) is written once.
+pub fn fill_convex_union<D, S>(target: &mut D, shapes: &[S], color: Rgb888) -> Result<(), D::Error>
+where
+    D: DrawTarget<Color = Rgb888>,
+    S: AsRef<[Px]>,
+{
+    let area = target.bounding_box();
+    let mut spans: Vec<(i32, i32, i32)> = Vec::with_capacity(shapes.len() * 64);
+    for shape in shapes {
+        convex_spans(shape.as_ref(), &area, |row, x0, x1| {
+            spans.push((row, x0, x1))
+        });
+    }
+    spans.sort_unstable();
+    let mut spans = spans.into_iter();
+    let Some(mut open) = spans.next() else {
+        return Ok(());
+    };
+    let mut fill = |(row, x0, x1): (i32, i32, i32)| {
+        target.fill_solid(
+            &Rectangle::new(Point::new(x0, row), Size::new((x1 - x0) as u32, 1)),
+            color,
+        )
+    };
+    for span in spans {
+        if span.0 == open.0 && span.1 <= open.2 {
+            open.2 = open.2.max(span.2);
+        } else {
+            fill(open)?;
+            open = span;
+        }
+    }
+    fill(open)
+}
+
+/// The pixel spans `(row, first x, end x)` of a convex polygon of at most
+/// [`CONVEX_MAX_POINTS`] points inside `area`, top to bottom: the pixels
+/// whose centres are inside, as [`fill_polygon`] decides.
+fn convex_spans(points: &[Px], area: &Rectangle, mut emit: impl FnMut(i32, i32, i32)) {
+    if points.len() < 3
+        || points.len() > CONVEX_MAX_POINTS
+        || points.iter().any(|p| !p.x.is_finite() || !p.y.is_finite())
+    {
+        return;
+    }
+    let mut edges = [Edge {
+        y_top: 0.0,
+        y_bottom: 0.0,
+        x_top: 0.0,
+        dx_dy: 0.0,
+    }; CONVEX_MAX_POINTS];
+    let mut n = 0;
+    let (mut ymin, mut ymax) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (a, b) in points.iter().zip(points.iter().cycle().skip(1)) {
+        if a.y == b.y {
+            continue;
+        }
+        let (t, u) = if a.y < b.y { (a, b) } else { (b, a) };
+        edges[n] = Edge {
+            y_top: t.y,
+            y_bottom: u.y,
+            x_top: t.x,
+            dx_dy: (u.x - t.x) / (u.y - t.y),
+        };
+        n += 1;
+        ymin = ymin.min(t.y);
+        ymax = ymax.max(u.y);
+    }
+    let edges = &edges[..n];
+    if edges.is_empty() {
+        return;
+    }
+    let top = f64::from(area.top_left.y);
+    let bottom = top + f64::from(area.size.height);
+    let left = f64::from(area.top_left.x);
+    let right = left + f64::from(area.size.width);
+    let row_from = (ymin - 0.5).ceil().max(top) as i32;
+    let row_to = ((ymax - 0.5).floor().min(bottom - 1.0)) as i32;
+    for row in row_from..=row_to {
+        let y = f64::from(row) + 0.5;
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for e in edges {
+            if e.y_top <= y && y < e.y_bottom {
+                let x = e.x_top + (y - e.y_top) * e.dx_dy;
+                lo = lo.min(x);
+                hi = hi.max(x);
+            }
+        }
+        if lo < hi {
+            let x0 = ceil_fast(lo.max(left - 1.0) - 0.5).max(left);
+            let x1 = ceil_fast(hi.min(right + 1.0) - 0.5).min(right);
+            if x1 > x0 {
+                emit(row, x0 as i32, x1 as i32);
+            }
+        }
+    }
+}
+
+/// The convex hull of `points` (Andrew's monotone chain), its corners in
+/// order around it; points that are not finite are left out.
+pub fn convex_hull(points: &[Px]) -> Vec<Px> {
+    let mut sorted: Vec<Px> = points
+        .iter()
+        .copied()
+        .filter(|p| p.x.is_finite() && p.y.is_finite())
+        .collect();
+    sorted.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    sorted.dedup();
+    if sorted.len() < 3 {
+        return sorted;
+    }
+    let cross = |o: Px, a: Px, b: Px| (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x);
+    // The lower chain left to right, then the upper one back; each ends
+    // where the other starts, so that point is dropped from both.
+    let mut hull: Vec<Px> = Vec::with_capacity(sorted.len() + 1);
+    for chain in [sorted.clone(), sorted.iter().rev().copied().collect()] {
+        let start = hull.len();
+        for p in chain {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// The most points [`fill_convex`] fills itself.
+pub const CONVEX_MAX_POINTS: usize = 16;
+
 /// A closed outline through `points`.
 pub fn outline<D>(target: &mut D, points: &[Px], color: Rgb888, width: u32) -> Result<(), D::Error>
 where
@@ -245,14 +528,11 @@ pub fn disc<D>(target: &mut D, c: Px, r: f64, color: Rgb888) -> Result<(), D::Er
 where
     D: DrawTarget<Color = Rgb888>,
 {
-    let n = 16;
-    let pts: Vec<Px> = (0..n)
-        .map(|i| {
-            let a = std::f64::consts::TAU * f64::from(i) / f64::from(n);
-            Px::new(c.x + r * a.cos(), c.y + r * a.sin())
-        })
-        .collect();
-    fill_polygon(target, &pts, color)
+    let pts: [Px; 16] = std::array::from_fn(|i| {
+        let a = std::f64::consts::TAU * i as f64 / 16.0;
+        Px::new(c.x + r * a.cos(), c.y + r * a.sin())
+    });
+    fill_convex(target, &pts, color)
 }
 
 /// The point at `radius` from `centre` in the direction of hitch-view angle
@@ -314,7 +594,7 @@ pub struct ScaleBar<'a> {
     /// Tick height above the bar.
     pub tick_px: u32,
     pub color: Rgb888,
-    pub label: Option<(&'a str, &'a MonoFont<'a>)>,
+    pub label: Option<(&'a str, Font)>,
 }
 
 impl ScaleBar<'_> {
@@ -361,14 +641,16 @@ impl Drawable for ScaleBar<'_> {
             )?;
         }
         if let Some((text, font)) = self.label {
-            let style = MonoTextStyle::new(font, self.color);
-            Text::with_baseline(
+            // Its bottom row on the bar's bottom row plus one.
+            let top = self.origin.y + 1 - (font.character_size.height as i32 - 1);
+            label(
+                target,
                 text,
-                Point::new(self.origin.x + self.length_px as i32 + 8, self.origin.y + 1),
-                style,
-                Baseline::Bottom,
-            )
-            .draw(target)?;
+                Point::new(self.origin.x + self.length_px as i32 + 8, top),
+                font,
+                self.color,
+                Alignment::Left,
+            )?;
         }
         Ok(())
     }
@@ -376,7 +658,7 @@ impl Drawable for ScaleBar<'_> {
 
 /// Text that fits `max_px` in a monospace font: cut with ".." if it is
 /// longer.
-pub fn fit_text(text: &str, font: &MonoFont<'_>, max_px: u32) -> String {
+pub fn fit_text(text: &str, font: Font, max_px: u32) -> String {
     let advance = font.character_size.width + font.character_spacing;
     let max_chars = (max_px / advance.max(1)) as usize;
     let count = text.chars().count();
@@ -392,30 +674,24 @@ pub fn fit_text(text: &str, font: &MonoFont<'_>, max_px: u32) -> String {
 }
 
 /// Width of `text` in pixels in a monospace font.
-pub fn text_width(text: &str, font: &MonoFont<'_>) -> u32 {
+pub fn text_width(text: &str, font: Font) -> u32 {
     let n = text.chars().count() as u32;
     n * (font.character_size.width + font.character_spacing)
 }
 
-/// Draws text with its top at `top_left.y`, aligned about `top_left.x`.
+/// Draws text with its top at `anchor.y`, aligned about `anchor.x`.
 pub fn label<D>(
     target: &mut D,
     text: &str,
     anchor: Point,
-    font: &MonoFont<'_>,
+    font: Font,
     color: Rgb888,
     alignment: Alignment,
 ) -> Result<(), D::Error>
 where
     D: DrawTarget<Color = Rgb888>,
 {
-    let style = MonoTextStyle::new(font, color);
-    let text_style = TextStyleBuilder::new()
-        .alignment(alignment)
-        .baseline(Baseline::Top)
-        .build();
-    Text::with_text_style(text, anchor, style, text_style).draw(target)?;
-    Ok(())
+    draw_text(target, text, anchor, font, color, alignment)
 }
 
 /// Colours of the status line.
@@ -461,9 +737,9 @@ pub struct StatusLine<'a> {
     pub level: &'a str,
     pub messages: &'a [String],
     pub quiet_text: &'a str,
-    pub font: &'a MonoFont<'a>,
+    pub font: Font,
     /// Used for text too long for `font`.
-    pub small_font: Option<&'a MonoFont<'a>>,
+    pub small_font: Option<Font>,
     pub style: StatusStyle,
 }
 
@@ -533,7 +809,7 @@ impl Drawable for StatusLine<'_> {
 /// As many whole messages as fit `room` pixels, joined with " · ", then
 /// " +N" for the ones left out; the first message is cut if even it does
 /// not fit.
-pub fn join_fitting(messages: &[String], font: &MonoFont<'_>, room: u32) -> String {
+pub fn join_fitting(messages: &[String], font: Font, room: u32) -> String {
     const SEP: &str = " \u{b7} ";
     let more = |left: usize| {
         if left > 0 {
