@@ -109,16 +109,19 @@ fn main() {
         loop {
             cycle.tick().await;
             let elapsed = start.elapsed();
+            // /proc is read once a second, not every cycle: reading it
+            // costs about what a cycle does.
             if elapsed >= warm {
-                let now = (ProcessUsage::now(), Instant::now());
                 match &window {
                     None => {
+                        let now = (ProcessUsage::now(), Instant::now());
                         first = Some((now.0, now.1, machine_steal_ticks()));
                         run = Run::default();
                         window = Some(now);
                     }
                     Some((usage, at)) if at.elapsed() >= Duration::from_secs(1) => {
-                        if let Some(c) = cpu_percent(usage, &now.0, at.elapsed()) {
+                        let now = (ProcessUsage::now(), Instant::now());
+                        if let Some(c) = cpu_percent(usage, &now.0, now.1 - *at) {
                             run.windows.push(c);
                         }
                         window = Some(now);
