@@ -3,20 +3,27 @@
 //! of wall time, on one tokio current-thread runtime as `run` uses: four
 //! input messages at 100 Hz (the reference car's steering, wheel speeds and
 //! hitch angle from the bundled drive, plus BRAKE_DATA, which the decoder
-//! ignores), read at each cycle as `run` reads its socket queue on the
-//! timer, the 50 Hz advisory cycle with its TRAILER_ADVISORY frame, and
-//! 30 fps rendering at 800x480 RGB565 through the live display (scene,
-//! camera, full frame) into memory. CPU time and memory from /proc, as the
-//! daemon's summary line reads them. Not in it: the socket system calls and
-//! the copy to /dev/fb0 (this host has neither CAN nor a framebuffer; the
-//! vcan harness reports the daemon's own CPU and RSS under QEMU).
+//! ignores), the 50 Hz advisory cycle with its TRAILER_ADVISORY frame, and
+//! 30 fps rendering at 800x480 RGB565 as `run` draws (after a cycle, tiles
+//! that changed). This host has neither CAN nor a framebuffer, so the I/O
+//! is the nearest the kernel offers: a child process (its CPU not counted)
+//! sends the frames as datagrams on a Unix socket at their real pace, read
+//! at each cycle as `run` reads its CAN socket queue, TRAILER_ADVISORY goes
+//! back the same way, and each frame's changed rows are written with
+//! `pwrite` to a file as `run` writes them to /dev/fb0. CPU time and memory
+//! from /proc, as the daemon's summary line reads them. Before it, the same
+//! 50 Hz timer loop doing nothing gives the floor: what a timer wake-up
+//! costs on this machine.
 
-use std::path::Path;
+use std::os::unix::fs::FileExt;
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use trailer_advisor::can::{CanFrame, FrameKind, TimedFrame};
 use trailer_advisor::config::Config;
-use trailer_advisor::daemon::{Display, FramePacer, ProcessUsage, cpu_percent, status_messages};
-use trailer_advisor::overlay::live::LiveDisplay;
+use trailer_advisor::daemon::{FramePacer, ProcessUsage, cpu_percent, status_messages};
+use trailer_advisor::overlay::live::SceneBuilder;
+use trailer_advisor::overlay::renderer::Renderer;
 use trailer_advisor::pipeline::Pipeline;
 
 fn main() {
@@ -29,9 +36,10 @@ fn main() {
         eprintln!("live budget: cannot load firmware-config/default.toml");
         std::process::exit(1);
     };
-    let (Ok(mut pipeline), Ok(mut display), Ok(log)) = (
+    let (Ok(mut pipeline), Ok(mut builder), Ok(mut renderer), Ok(log)) = (
         Pipeline::new(&config, None),
-        LiveDisplay::offscreen(&config),
+        SceneBuilder::new(&config),
+        Renderer::offscreen(&config.display),
         std::fs::read(root.join("drives/park-fig11.log")),
     ) else {
         eprintln!("live budget: cannot build the pipeline, the display or read the drive");
@@ -66,6 +74,30 @@ fn main() {
         g.push(brake);
     }
 
+    if let Some(dir) = std::env::var_os(BUS_ENV) {
+        bus_child(&PathBuf::from(dir), &groups, seconds);
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("ta-live-budget-{}", std::process::id()));
+    let (Ok(()), Ok(exe)) = (std::fs::create_dir_all(&dir), std::env::current_exe()) else {
+        eprintln!("live budget: cannot make {}", dir.display());
+        std::process::exit(1);
+    };
+    let (Ok(rx), Ok(device)) = (
+        UnixDatagram::bind(dir.join("daemon.sock")),
+        std::fs::File::create(dir.join("fb0")),
+    ) else {
+        eprintln!(
+            "live budget: cannot bind {}/daemon.sock or make fb0",
+            dir.display()
+        );
+        std::process::exit(1);
+    };
+    if rx.set_nonblocking(true).is_err() {
+        std::process::exit(1);
+    }
+    let bus_addr = dir.join("bus.sock");
+
     let Ok(rt) = tokio::runtime::Builder::new_current_thread()
         .enable_time()
         .build()
@@ -94,6 +126,15 @@ fn main() {
         }
         windows
     });
+    // The bus starts after the floor, so no backlog waits for the loop.
+    let Ok(mut child) = std::process::Command::new(exe)
+        .env(BUS_ENV, &dir)
+        .env("TA_BUDGET_SECONDS", seconds.to_string())
+        .spawn()
+    else {
+        eprintln!("live budget: cannot start the bus process");
+        std::process::exit(1);
+    };
     let run = rt.block_on(async {
         let start = Instant::now();
         let now_ns = || start.elapsed().as_nanos() as i64;
@@ -103,7 +144,6 @@ fn main() {
         let warm = Duration::from_secs(1);
         let end = warm + Duration::from_secs(seconds);
         let mut run = Run::default();
-        let mut group = 0usize;
         let mut window: Option<(ProcessUsage, Instant)> = None;
         let mut first: Option<(ProcessUsage, Instant, u64)> = None;
         loop {
@@ -132,34 +172,44 @@ fn main() {
             if elapsed >= end {
                 break;
             }
-            // The frames the socket queued since the last cycle, with their
-            // arrival times (one 10 ms group each), read first, as `run`
-            // does on its timer.
+            // The frames the socket queued since the last cycle, read
+            // first, as `run` does on its timer.
             let began = Instant::now();
-            let now = now_ns();
-            while (group as i64) * 10_000_000 <= now {
-                for frame in &groups[group % groups.len()] {
-                    let timed = TimedFrame {
-                        timestamp_ns: group as i64 * 10_000_000,
-                        frame: *frame,
-                    };
+            let mut record = [0u8; RECORD_BYTES];
+            while let Ok(n) = rx.recv(&mut record) {
+                if let Some(timed) = decode_record(&record[..n]) {
                     pipeline.ingest(&timed);
                     run.frames += 1;
                 }
-                group += 1;
             }
             run.t_in += began.elapsed();
             let began = Instant::now();
             let out = pipeline.cycle_on_timer(now_ns());
-            let any = out.frame.as_ref().map(socketcan::CanAnyFrame::try_from);
-            std::hint::black_box(&any);
+            if let Some(frame) = &out.frame {
+                let timed = TimedFrame {
+                    timestamp_ns: 0,
+                    frame: *frame,
+                };
+                let _ = rx.send_to(&encode_record(&timed), &bus_addr);
+            }
             let status = status_messages(&out);
             run.cycles += 1;
             run.t_cycle += began.elapsed();
-            // As `run` draws: right after the cycle, when a frame is due.
+            // As `run` draws: right after the cycle, when a frame is due,
+            // and the rows that changed written to the device.
             if pacer.due(now_ns()) {
                 let began = Instant::now();
-                display.render(&out.advisory, &status);
+                builder.observe(&out.advisory);
+                let scene = builder.scene(&out.advisory, &status);
+                if renderer.render(&scene).is_ok() {
+                    let frame = renderer.frame();
+                    let stride = frame.stride();
+                    for rows in renderer.presented_rows() {
+                        run.rows_presented += u64::from(rows.end - rows.start);
+                        let (a, b) = (rows.start as usize * stride, rows.end as usize * stride);
+                        let _ = device.write_all_at(&frame.bytes()[a..b], a as u64);
+                    }
+                }
                 run.rendered += 1;
                 run.t_render += began.elapsed();
             }
@@ -171,15 +221,20 @@ fn main() {
         }
         run
     });
+    let _ = child.kill();
+    let _ = child.wait();
+    let _ = std::fs::remove_dir_all(&dir);
     let secs = run.wall.as_secs_f64().max(1e-9);
     let per_s = |d: Duration| d.as_secs_f64() * 1e3 / secs;
     println!(
-        "in the loop, per second of wall time: ingest {:.2} ms, cycles {:.2} ms, rendering {:.2} ms \
-         (per frame {:.0} us)",
+        "in the loop, per second of wall time: reading frames {:.2} ms, cycles {:.2} ms, rendering \
+         and presenting {:.2} ms (per frame {:.0} us, {:.0} of {} rows presented)",
         per_s(run.t_in),
         per_s(run.t_cycle),
         per_s(run.t_render),
-        run.t_render.as_secs_f64() * 1e6 / run.rendered.max(1) as f64
+        run.t_render.as_secs_f64() * 1e6 / run.rendered.max(1) as f64,
+        run.rows_presented as f64 / run.rendered.max(1) as f64,
+        config.display.height
     );
     let quantile = |windows: &[f64], q: f64| {
         let mut sorted = windows.to_vec();
@@ -227,6 +282,7 @@ struct Run {
     frames: u64,
     cycles: u64,
     rendered: u64,
+    rows_presented: u64,
     t_in: Duration,
     t_cycle: Duration,
     t_render: Duration,
@@ -248,4 +304,88 @@ fn machine_steal_ticks() -> u64 {
                 .and_then(|v| v.parse().ok())
         })
         .unwrap_or(0)
+}
+
+/// Names the folder of the sockets, for the bus process.
+const BUS_ENV: &str = "TA_BUDGET_BUS";
+
+/// One frame on the socket: group (its 10 ms slot), id, extended, FD,
+/// length, 64 data bytes.
+const RECORD_BYTES: usize = 8 + 4 + 3 + 64;
+
+fn encode_record(timed: &TimedFrame) -> [u8; RECORD_BYTES] {
+    let f = &timed.frame;
+    let mut r = [0u8; RECORD_BYTES];
+    r[..8].copy_from_slice(&timed.timestamp_ns.to_le_bytes());
+    r[8..12].copy_from_slice(&f.id.to_le_bytes());
+    r[12] = u8::from(f.extended);
+    r[13] = u8::from(matches!(f.kind, FrameKind::Fd { .. }));
+    r[14] = f.len;
+    r[15..].copy_from_slice(&f.data);
+    r
+}
+
+fn decode_record(r: &[u8]) -> Option<TimedFrame> {
+    let r: &[u8; RECORD_BYTES] = r.try_into().ok()?;
+    let mut data = [0u8; 64];
+    data.copy_from_slice(&r[15..]);
+    Some(TimedFrame {
+        timestamp_ns: i64::from_le_bytes(r[..8].try_into().ok()?),
+        frame: CanFrame {
+            id: u32::from_le_bytes(r[8..12].try_into().ok()?),
+            extended: r[12] != 0,
+            kind: if r[13] != 0 {
+                FrameKind::Fd {
+                    brs: false,
+                    esi: false,
+                }
+            } else {
+                FrameKind::Classical
+            },
+            len: r[14],
+            data,
+        },
+    })
+}
+
+/// The bus: sends each 10 ms group of frames at its time (stamped as the
+/// kernel would, on the daemon's clock: the group's slot), and reads what
+/// the daemon sends back, until the daemon is gone.
+fn bus_child(dir: &Path, groups: &[Vec<CanFrame>], seconds: u64) {
+    let (Ok(socket), daemon) = (
+        UnixDatagram::bind(dir.join("bus.sock")),
+        dir.join("daemon.sock"),
+    ) else {
+        return;
+    };
+    if socket.set_nonblocking(true).is_err() {
+        return;
+    }
+    let start = Instant::now();
+    let mut sink = [0u8; RECORD_BYTES];
+    // The daemon's clock starts when it enters its loop, a little after
+    // this one: slots are relative, so only the spacing matters.
+    for group in 0usize.. {
+        let due = start + Duration::from_millis(10 * group as u64);
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        for frame in &groups[group % groups.len()] {
+            let timed = TimedFrame {
+                timestamp_ns: group as i64 * 10_000_000,
+                frame: *frame,
+            };
+            // A full queue drops the frame, as a CAN socket's does; the
+            // daemon gone ends the bus.
+            if let Err(e) = socket.send_to(&encode_record(&timed), &daemon)
+                && e.kind() != std::io::ErrorKind::WouldBlock
+            {
+                return;
+            }
+        }
+        while socket.recv(&mut sink).is_ok() {}
+        if start.elapsed() > Duration::from_secs(2 * seconds + 30) {
+            return;
+        }
+    }
 }

@@ -39,6 +39,8 @@ pub struct Renderer {
     damage: Damage,
     /// Frames since the whole frame was painted and presented.
     since_whole: u32,
+    /// The physical rows the last frame changed (and presented).
+    presented: Vec<std::ops::Range<u32>>,
     frame_index: u64,
     sink: Option<FbSink>,
     dumper: Option<Dumper>,
@@ -61,6 +63,7 @@ impl Renderer {
             list: DisplayList::new(size),
             damage: Damage::new(size),
             since_whole: Self::REPRESENT_EVERY,
+            presented: Vec::new(),
             frame_index: 0,
             sink,
             dumper,
@@ -96,6 +99,18 @@ impl Renderer {
         self.dumper.as_ref().map(Dumper::stats)
     }
 
+    /// The physical rows the last [`Renderer::render`] presented (or would
+    /// have, without a device): all of them for a whole frame, none for an
+    /// unchanged one.
+    pub fn presented_rows(&self) -> &[std::ops::Range<u32>] {
+        &self.presented
+    }
+
+    /// The frame as last drawn.
+    pub fn frame(&self) -> &Framebuffer {
+        &self.frame
+    }
+
     /// The top view's camera of the last frame drawn.
     pub fn camera(&self) -> Option<TopViewCamera> {
         self.camera
@@ -117,6 +132,7 @@ impl Renderer {
         {
             self.unchanged_frames += 1;
             self.since_whole += 1;
+            self.presented.clear();
             if let Some(dumper) = &mut self.dumper {
                 dumper.offer(self.frame_index, scene.warning, &self.frame);
             }
@@ -154,15 +170,13 @@ impl Renderer {
         }
         self.since_whole += 1;
         self.damage.paint(&self.list, &mut self.frame);
+        self.presented = if whole {
+            std::iter::once(0..self.frame.height()).collect()
+        } else {
+            self.damage.physical_rows(self.frame.rotation())
+        };
         if let Some(sink) = &self.sink {
-            if whole {
-                sink.present(&self.frame)?;
-            } else {
-                sink.present_rows(
-                    &self.frame,
-                    &self.damage.physical_rows(self.frame.rotation()),
-                )?;
-            }
+            sink.present_rows(&self.frame, &self.presented)?;
         }
         if let Some(dumper) = &mut self.dumper {
             dumper.offer(self.frame_index, scene.warning, &self.frame);
