@@ -75,7 +75,11 @@ fn main() {
     }
 
     if let Some(dir) = std::env::var_os(BUS_ENV) {
-        bus_child(&PathBuf::from(dir), &groups, seconds);
+        let epoch_ns = std::env::var(EPOCH_ENV)
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(unix_ns);
+        bus_child(&PathBuf::from(dir), &groups, seconds, epoch_ns);
         return;
     }
     let dir = std::env::temp_dir().join(format!("ta-live-budget-{}", std::process::id()));
@@ -127,8 +131,15 @@ fn main() {
         windows
     });
     // The bus starts after the floor, so no backlog waits for the loop.
+    // Both sides share one clock, the daemon's: it starts here, and the bus
+    // stamps each frame with the time since then when it sends it, as the
+    // kernel stamps a frame when it arrives (the wall clock carries the
+    // origin across the processes; over a minute it does not drift).
+    let start = Instant::now();
+    let epoch_ns = unix_ns();
     let Ok(mut child) = std::process::Command::new(exe)
         .env(BUS_ENV, &dir)
+        .env(EPOCH_ENV, epoch_ns.to_string())
         .env("TA_BUDGET_SECONDS", seconds.to_string())
         .spawn()
     else {
@@ -136,7 +147,6 @@ fn main() {
         std::process::exit(1);
     };
     let run = rt.block_on(async {
-        let start = Instant::now();
         let now_ns = || start.elapsed().as_nanos() as i64;
         let mut cycle = tokio::time::interval(Duration::from_millis(20));
         let mut pacer = FramePacer::new(30.0);
@@ -194,6 +204,9 @@ fn main() {
             }
             let status = status_messages(&out);
             run.cycles += 1;
+            if out.inputs.invalid_roles().is_empty() {
+                run.valid_cycles += 1;
+            }
             run.t_cycle += began.elapsed();
             // As `run` draws: right after the cycle, when a frame is due,
             // and the rows that changed written to the device.
@@ -274,6 +287,23 @@ fn main() {
         show(quantile(&floor, 0.0)),
         show(quantile(&floor, 1.0)),
     );
+    // A bus that fell behind (or a clock off) would leave the inputs timed
+    // out and the loop on its cheap path: then the figure is not the budget.
+    let valid_share = run.valid_cycles as f64 / run.cycles.max(1) as f64;
+    println!(
+        "cycles with every input valid: {} of {} ({:.1} %)",
+        run.valid_cycles,
+        run.cycles,
+        valid_share * 100.0
+    );
+    if valid_share < 0.95 {
+        eprintln!(
+            "live budget: only {:.1} % of the cycles had every input valid (expected >= 95 %): \
+             the bus did not keep pace, so the figure above is not the live budget",
+            valid_share * 100.0
+        );
+        std::process::exit(1);
+    }
 }
 
 /// What one run measured.
@@ -281,6 +311,8 @@ fn main() {
 struct Run {
     frames: u64,
     cycles: u64,
+    /// Cycles with every mapped input valid: the bus kept pace.
+    valid_cycles: u64,
     rendered: u64,
     rows_presented: u64,
     t_in: Duration,
@@ -308,8 +340,16 @@ fn machine_steal_ticks() -> u64 {
 
 /// Names the folder of the sockets, for the bus process.
 const BUS_ENV: &str = "TA_BUDGET_BUS";
+/// The daemon's start, nanoseconds since the Unix epoch, for the bus process.
+const EPOCH_ENV: &str = "TA_BUDGET_EPOCH_NS";
 
-/// One frame on the socket: group (its 10 ms slot), id, extended, FD,
+fn unix_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i64)
+}
+
+/// One frame on the socket: timestamp, id, extended, FD,
 /// length, 64 data bytes.
 const RECORD_BYTES: usize = 8 + 4 + 3 + 64;
 
@@ -348,10 +388,11 @@ fn decode_record(r: &[u8]) -> Option<TimedFrame> {
     })
 }
 
-/// The bus: sends each 10 ms group of frames at its time (stamped as the
-/// kernel would, on the daemon's clock: the group's slot), and reads what
+/// The bus: sends each 10 ms group of frames at its time, each stamped as
+/// the kernel would, on the daemon's clock (nanoseconds since `epoch_ns`,
+/// the daemon's start on the wall clock) when it is sent, and reads what
 /// the daemon sends back, until the daemon is gone.
-fn bus_child(dir: &Path, groups: &[Vec<CanFrame>], seconds: u64) {
+fn bus_child(dir: &Path, groups: &[Vec<CanFrame>], seconds: u64, epoch_ns: i64) {
     let (Ok(socket), daemon) = (
         UnixDatagram::bind(dir.join("bus.sock")),
         dir.join("daemon.sock"),
@@ -363,16 +404,15 @@ fn bus_child(dir: &Path, groups: &[Vec<CanFrame>], seconds: u64) {
     }
     let start = Instant::now();
     let mut sink = [0u8; RECORD_BYTES];
-    // The daemon's clock starts when it enters its loop, a little after
-    // this one: slots are relative, so only the spacing matters.
     for group in 0usize.. {
         let due = start + Duration::from_millis(10 * group as u64);
         if let Some(wait) = due.checked_duration_since(Instant::now()) {
             std::thread::sleep(wait);
         }
+        let timestamp_ns = unix_ns() - epoch_ns;
         for frame in &groups[group % groups.len()] {
             let timed = TimedFrame {
-                timestamp_ns: group as i64 * 10_000_000,
+                timestamp_ns,
                 frame: *frame,
             };
             // A full queue drops the frame, as a CAN socket's does; the

@@ -295,7 +295,7 @@ impl ProcessUsage {
                 .and_then(|rest| rest.trim().trim_end_matches("kB").trim().parse().ok())
         };
         Self {
-            cpu_ns: cpu_ns_from_schedstat().or_else(|| {
+            cpu_ns: process_cpu_ns().or_else(|| {
                 std::fs::read_to_string("/proc/self/stat")
                     .ok()
                     .and_then(|s| cpu_ns_from_stat(&s))
@@ -306,18 +306,18 @@ impl ProcessUsage {
     }
 }
 
-/// The process's CPU time in ns, exactly: the sum over its threads of the
-/// scheduler's run time (`/proc/self/task/*/schedstat`, first field). The
+/// The process's CPU time in ns, exactly: the scheduler's run time of all
+/// its threads, those that have ended too (`CLOCK_PROCESS_CPUTIME_ID`). The
 /// tick-sampled utime/stime of `/proc/self/stat` is biased for a process
 /// that wakes on timers (it tends to be running when the tick comes), so
-/// this is read first. `None` without schedstats.
-pub fn cpu_ns_from_schedstat() -> Option<u64> {
-    let mut total = 0u64;
-    for task in std::fs::read_dir("/proc/self/task").ok()? {
-        let text = std::fs::read_to_string(task.ok()?.path().join("schedstat")).ok()?;
-        total += text.split_ascii_whitespace().next()?.parse::<u64>().ok()?;
-    }
-    Some(total)
+/// this is read first.
+pub fn process_cpu_ns() -> Option<u64> {
+    let t = nix::time::clock_gettime(nix::time::ClockId::CLOCK_PROCESS_CPUTIME_ID).ok()?;
+    let (s, ns) = (
+        u64::try_from(t.tv_sec()).ok()?,
+        u64::try_from(t.tv_nsec()).ok()?,
+    );
+    s.checked_mul(1_000_000_000)?.checked_add(ns)
 }
 
 /// utime + stime of a `/proc/PID/stat` line, in ns (`USER_HZ` is 100 on

@@ -149,18 +149,44 @@ fn cpu_time_comes_from_the_fields_after_the_command_name() {
 
 #[test]
 fn process_usage_sees_cpu_spent_and_memory_held() {
+    // This thread spins until its own clock (CLOCK_THREAD_CPUTIME_ID, not
+    // the process clock read by the code under test) has run 300 ms: a
+    // count of CPU given, however busy the machine (other tests run beside).
+    let thread_ns = || {
+        let t = nix::time::clock_gettime(nix::time::ClockId::CLOCK_THREAD_CPUTIME_ID)
+            .expect("thread CPU clock");
+        t.tv_sec() as u64 * 1_000_000_000 + t.tv_nsec() as u64
+    };
+    let stat_ns = || {
+        std::fs::read_to_string("/proc/self/stat")
+            .ok()
+            .and_then(|s| cpu_ns_from_stat(&s))
+            .expect("/proc/self/stat")
+    };
     let before = ProcessUsage::now();
+    let (thread_before, stat_before) = (thread_ns(), stat_ns());
     let began = std::time::Instant::now();
     let mut x = 0u64;
-    while began.elapsed() < std::time::Duration::from_millis(300) {
-        x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+    while thread_ns() - thread_before < 300_000_000 {
+        assert!(
+            began.elapsed() < std::time::Duration::from_secs(60),
+            "300 ms of CPU not given in 60 s"
+        );
+        for _ in 0..10_000 {
+            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+        }
     }
+    let thread_spent = thread_ns() - thread_before;
     let block = vec![1u8; 32 << 20];
     let after = ProcessUsage::now();
+    let stat_spent = stat_ns() - stat_before;
     std::hint::black_box(&block);
     let spent = after.cpu_ns.unwrap() - before.cpu_ns.unwrap();
-    // 300 ms of spinning, counted in 10 ms ticks.
-    assert!(spent >= 250_000_000, "{spent} ns");
+    // The process ran at least what this thread did, exactly.
+    assert!(spent >= thread_spent, "{spent} ns < {thread_spent} ns");
+    // The kernel's tick-sampled count of the same (10 ms ticks, a few
+    // either way) agrees: the fallback reads the same CPU.
+    assert!(stat_spent >= 250_000_000, "stat {stat_spent} ns");
     assert!(after.rss_kib.unwrap() >= 32 * 1024, "{after:?}");
     assert!(
         after.peak_rss_kib.unwrap() >= after.rss_kib.unwrap(),

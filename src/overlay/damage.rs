@@ -147,6 +147,8 @@ pub struct Damage {
     previous: Vec<u64>,
     /// Whether `previous` holds a frame yet.
     primed: bool,
+    /// How many fills the list [`Damage::update`] last saw had.
+    fills_seen: usize,
     dirty: Vec<bool>,
     dirty_count: usize,
     /// Per tile row, the fills that touch it (indices into the list), so
@@ -173,6 +175,7 @@ impl Damage {
             hashes: vec![0; tiles],
             previous: vec![0; tiles],
             primed: false,
+            fills_seen: 0,
             dirty: vec![true; tiles],
             dirty_count: tiles,
             by_row: vec![Vec::new(); rows as usize],
@@ -182,6 +185,11 @@ impl Damage {
     /// Hashes the tiles of `list` and marks the ones that differ from the
     /// last frame's (all of them on the first frame).
     pub fn update(&mut self, list: &DisplayList) -> usize {
+        if list.size != self.size {
+            // Another frame size: nothing of the last frame carries over.
+            *self = Self::new(list.size);
+        }
+        self.fills_seen = list.fills.len();
         std::mem::swap(&mut self.hashes, &mut self.previous);
         let hashes = &mut self.hashes;
         hashes.fill(0x9E37_79B9_7F4A_7C15);
@@ -200,7 +208,7 @@ impl Damage {
                 for column in c0..=c1 {
                     let (tx0, tx1) = (column * TILE_PX, column * TILE_PX + TILE_PX);
                     let (x0, x1) = (f.x.max(tx0), (f.x + f.w).min(tx1));
-                    // The part inside this tile, relative to it: 4 bits each.
+                    // The part inside this tile, relative to it: 0..=16, 5 bits each.
                     let shape = u64::from(x0 - tx0)
                         | u64::from(x1 - tx0) << 5
                         | u64::from(y0 - ty0) << 10
@@ -235,12 +243,14 @@ impl Damage {
     }
 
     /// Paints the fills of `list` into `frame`, inside the dirty tiles only
-    /// (the list [`Damage::update`] was last given).
+    /// (the list [`Damage::update`] was last given; any other list is
+    /// painted whole).
     pub fn paint(&self, list: &DisplayList, frame: &mut Framebuffer) {
         let rect = |x: u32, y: u32, w: u32, h: u32| {
             Rectangle::new(Point::new(x as i32, y as i32), Size::new(w, h))
         };
-        if self.dirty_count == self.dirty.len() {
+        let same_list = list.size == self.size && list.fills.len() == self.fills_seen;
+        if !same_list || self.dirty_count == self.dirty.len() {
             for f in &list.fills {
                 let f = f.wide();
                 let Ok(()) = frame.fill_solid(&rect(f.x, f.y, f.w, f.h), f.color);
@@ -431,6 +441,36 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_list_other_than_the_one_seen_is_painted_whole() {
+        let size = Size::new(64, 48);
+        let mut frame = Framebuffer::new(64, 48, PixelFormat::Rgb565, Rotation::Deg0).unwrap();
+        let mut damage = Damage::new(size);
+        let mut list = DisplayList::new(size);
+        fills(&mut list, &[(0, 0, 64, 48, Rgb888::BLACK)]);
+        damage.update(&list);
+        damage.update(&list);
+        assert_eq!(damage.dirty_count(), 0);
+        // Not the list `update` saw (one fill more): painted whole, not
+        // indexed by the old list's rows.
+        fills(
+            &mut list,
+            &[(0, 0, 64, 48, Rgb888::BLACK), (40, 30, 3, 3, Rgb888::WHITE)],
+        );
+        damage.paint(&list, &mut frame);
+        let mut whole = Framebuffer::new(64, 48, PixelFormat::Rgb565, Rotation::Deg0).unwrap();
+        let Ok(()) = whole.fill_solid(
+            &Rectangle::new(Point::new(40, 30), Size::new(3, 3)),
+            Rgb888::WHITE,
+        );
+        assert!(frame == whole);
+        // A list of another size: the tracker starts afresh at that size.
+        let mut large = DisplayList::new(Size::new(100, 100));
+        fills(&mut large, &[(90, 90, 10, 10, Rgb888::RED)]);
+        assert_eq!(damage.update(&large), 49);
+        assert_eq!(damage.tile_count(), 49);
     }
 
     #[test]

@@ -159,7 +159,8 @@ impl Renderer {
             None => *self.camera.insert(TopViewCamera::fit(scene, &panel)),
         };
         // Drawn as a list of fills; only the tiles whose fills changed are
-        // painted and presented (`damage`), the whole frame once a second.
+        // painted and presented (`damage`), the whole frame every
+        // `REPRESENT_EVERY` frames (once a second at 30 fps).
         self.list.clear();
         let Ok(()) = Overlay::with_camera(scene, camera).draw(&mut self.list);
         self.damage.update(&self.list);
@@ -175,8 +176,13 @@ impl Renderer {
         } else {
             self.damage.physical_rows(self.frame.rotation())
         };
-        if let Some(sink) = &self.sink {
-            sink.present_rows(&self.frame, &self.presented)?;
+        if let Some(sink) = &self.sink
+            && let Err(e) = sink.present_rows(&self.frame, &self.presented)
+        {
+            // The device may hold any part of this frame: present the next
+            // one whole, or its unchanged tiles would stay wrong.
+            self.since_whole = Self::REPRESENT_EVERY;
+            return Err(e.into());
         }
         if let Some(dumper) = &mut self.dumper {
             dumper.offer(self.frame_index, scene.warning, &self.frame);

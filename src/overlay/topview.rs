@@ -30,8 +30,10 @@ pub struct TopView<'a> {
 }
 
 /// Largest corner movement between the trailer boxes that fill the swept
-/// envelope, pixels: small against any trailer's drawn width, and the corner
-/// traces drawn over the fill hide the scallops between boxes.
+/// envelope, pixels. The hull of two boxes misses what a corner sweeps
+/// outside its chord, the sagitta `step^2 / 8R`: under a pixel for a corner
+/// path of radius 72 px or more, and the corner traces (drawn in 3 px chords
+/// along the path) cover the sliver of a tighter turn's outer edge.
 const ENVELOPE_STEP_PX: f64 = 24.0;
 
 impl TopView<'_> {
@@ -120,7 +122,7 @@ impl TopView<'_> {
         // as its edges. A box is taken each time a corner has moved
         // ENVELOPE_STEP_PX since the last one; the hull of two boxes covers
         // what the trailer sweeps between them (to within the sagitta of
-        // the step, under a pixel), so the step can be long and the fill
+        // the step, see ENVELOPE_STEP_PX), so the step can be long and the fill
         // costs what the area costs, not what the number of path points
         // costs (a 16 m box drawn every 5 cm was a third of the frame).
         let traces = p
