@@ -3,8 +3,8 @@
 //! One task, one `select!`: frames from the SocketCAN socket go to the
 //! decoder; a fixed-rate timer (monotonic clock) runs the advisory cycle and
 //! sends `TRAILER_ADVISORY`; right after a cycle, when a frame is due
-//! ([`FramePacer`]), the display draws the advisory just made; signals reload (SIGHUP), dump a frame (SIGUSR1) and stop
-//! (SIGTERM/SIGINT). The bus is allowed to vanish: an interface that goes
+//! ([`FramePacer`]), the display draws the advisory just made; signals
+//! reload (SIGHUP), dump a frame (SIGUSR1) and stop (SIGTERM/SIGINT). The bus is allowed to vanish: an interface that goes
 //! down or is deleted is reopened with back-off while the cycle goes on
 //! reporting the inputs as timed out.
 

@@ -13,7 +13,7 @@
 //! README's live budget). Reversing at walking pace changes a fraction of
 //! the tiles from one frame to the next.
 
-use super::framebuffer::{Framebuffer, Rotation};
+use super::framebuffer::{Framebuffer, Rotation, clip_edges};
 use embedded_graphics::Pixel;
 use embedded_graphics::pixelcolor::Rgb888;
 use embedded_graphics::prelude::*;
@@ -90,12 +90,13 @@ impl DisplayList {
     }
 
     fn push(&mut self, area: &Rectangle, color: Rgb888) {
-        let (ax, ay) = (i64::from(area.top_left.x), i64::from(area.top_left.y));
-        let x0 = ax.max(0);
-        let y0 = ay.max(0);
-        let x1 = (ax + i64::from(area.size.width)).min(i64::from(self.size.width));
-        let y1 = (ay + i64::from(area.size.height)).min(i64::from(self.size.height));
-        if x1 > x0 && y1 > y0 {
+        let frame = [
+            0,
+            0,
+            i64::from(self.size.width),
+            i64::from(self.size.height),
+        ];
+        if let Some([x0, y0, x1, y1]) = clip_edges(area, frame) {
             // Inside the frame: non-negative and below its size.
             self.fills.push(Fill {
                 x: x0 as u16,

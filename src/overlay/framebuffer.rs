@@ -213,18 +213,13 @@ impl Framebuffer {
 
     /// The logical area clipped to the frame, as `(x, y, w, h)` in logical
     /// pixels; `None` when nothing is left.
+    #[inline]
     fn clip(&self, area: &Rectangle) -> Option<(u32, u32, u32, u32)> {
-        let clipped = area.intersection(&self.bounding_box());
-        if clipped.is_zero_sized() {
-            return None;
-        }
-        // Inside the bounding box, so non-negative and below MAX_SIDE_PX.
-        Some((
-            clipped.top_left.x as u32,
-            clipped.top_left.y as u32,
-            clipped.size.width,
-            clipped.size.height,
-        ))
+        let size = self.logical_size();
+        let [x0, y0, x1, y1] =
+            clip_edges(area, [0, 0, i64::from(size.width), i64::from(size.height)])?;
+        // Inside the frame, so non-negative and below MAX_SIDE_PX.
+        Some((x0 as u32, y0 as u32, (x1 - x0) as u32, (y1 - y0) as u32))
     }
 
     /// Fills a physical rectangle with one colour, row by row.
@@ -316,6 +311,24 @@ const BLOCK_PIXELS: usize = 32;
 /// Fills `dst` (a whole number of pixels) with copies of `pixel`: a plain
 /// `memset` when all its bytes are equal, else fixed-size stores, in blocks
 /// for long rows.
+/// `area` clipped to the box with edges `[left, top, right, bottom]`
+/// (right and bottom exclusive), in `i64` so that no coordinate or size
+/// overflows: the clipped edges, or `None` when nothing is left. Every fill
+/// goes through it (thousands a frame), so it stays in integers
+/// (`Rectangle::intersection` was most of a fill's cost).
+#[inline]
+pub(crate) fn clip_edges(
+    area: &Rectangle,
+    [left, top, right, bottom]: [i64; 4],
+) -> Option<[i64; 4]> {
+    let (x, y) = (i64::from(area.top_left.x), i64::from(area.top_left.y));
+    let x0 = x.max(left);
+    let y0 = y.max(top);
+    let x1 = (x + i64::from(area.size.width)).min(right);
+    let y1 = (y + i64::from(area.size.height)).min(bottom);
+    (x1 > x0 && y1 > y0).then_some([x0, y0, x1, y1])
+}
+
 fn fill_pattern<const N: usize>(dst: &mut [u8], pixel: [u8; N]) {
     if pixel.iter().all(|&b| b == pixel[0]) {
         dst.fill(pixel[0]);
@@ -374,20 +387,9 @@ impl DrawTarget for Framebuffer {
     }
 
     fn fill_solid(&mut self, area: &Rectangle, color: Self::Color) -> Result<(), Self::Error> {
-        // Clipped in integers: this runs for every span of every polygon
-        // and glyph (thousands a frame), and `Rectangle::intersection` was
-        // most of its cost.
-        let size = self.logical_size();
-        let (ax, ay) = (i64::from(area.top_left.x), i64::from(area.top_left.y));
-        let x0 = ax.max(0);
-        let y0 = ay.max(0);
-        let x1 = (ax + i64::from(area.size.width)).min(i64::from(size.width));
-        let y1 = (ay + i64::from(area.size.height)).min(i64::from(size.height));
-        if x1 <= x0 || y1 <= y0 {
+        let Some((x, y, w, h)) = self.clip(area) else {
             return Ok(());
-        }
-        // Inside the frame, so below MAX_SIDE_PX.
-        let (x, y, w, h) = (x0 as u32, y0 as u32, (x1 - x0) as u32, (y1 - y0) as u32);
+        };
         // A logical rectangle is a physical one in every rotation.
         let (px, py, pw, ph) = match self.rotation {
             Rotation::Deg0 => (x, y, w, h),

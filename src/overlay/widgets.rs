@@ -8,7 +8,8 @@
 //! clipped to the target first, so a path far off screen costs nothing.
 //! Filled shapes are scanline polygons drawn with `fill_solid` rows.
 
-use super::font::{Font, draw_text};
+use super::font::Font;
+use super::framebuffer::clip_edges;
 use super::palette;
 use crate::advisory::WarningLevel;
 use embedded_graphics::pixelcolor::Rgb888;
@@ -50,10 +51,16 @@ impl<'a, D: DrawTarget> Clip<'a, D> {
     }
 
     fn contains(&self, p: Point) -> bool {
-        let [x0, y0, x1, y1] = self.edges;
-        let (x, y) = (i64::from(p.x), i64::from(p.y));
-        x >= x0 && x < x1 && y >= y0 && y < y1
+        inside_edges(self.edges, p)
     }
+}
+
+/// Whether `p` is inside the box with edges `[left, top, right, bottom]`
+/// (right and bottom exclusive).
+#[inline]
+fn inside_edges([x0, y0, x1, y1]: [i64; 4], p: Point) -> bool {
+    let (x, y) = (i64::from(p.x), i64::from(p.y));
+    x >= x0 && x < x1 && y >= y0 && y < y1
 }
 
 impl<D: DrawTarget> Dimensions for Clip<'_, D> {
@@ -71,12 +78,8 @@ impl<D: DrawTarget> DrawTarget for Clip<'_, D> {
         I: IntoIterator<Item = Pixel<Self::Color>>,
     {
         let edges = self.edges;
-        let inside = move |p: &Pixel<Self::Color>| {
-            let [x0, y0, x1, y1] = edges;
-            let (x, y) = (i64::from(p.0.x), i64::from(p.0.y));
-            x >= x0 && x < x1 && y >= y0 && y < y1
-        };
-        self.parent.draw_iter(pixels.into_iter().filter(inside))
+        self.parent
+            .draw_iter(pixels.into_iter().filter(move |p| inside_edges(edges, p.0)))
     }
 
     fn fill_contiguous<I>(&mut self, area: &Rectangle, colors: I) -> Result<(), Self::Error>
@@ -95,15 +98,9 @@ impl<D: DrawTarget> DrawTarget for Clip<'_, D> {
     }
 
     fn fill_solid(&mut self, area: &Rectangle, color: Self::Color) -> Result<(), Self::Error> {
-        let [cx0, cy0, cx1, cy1] = self.edges;
-        let (x, y) = (i64::from(area.top_left.x), i64::from(area.top_left.y));
-        let x0 = x.max(cx0);
-        let y0 = y.max(cy0);
-        let x1 = (x + i64::from(area.size.width)).min(cx1);
-        let y1 = (y + i64::from(area.size.height)).min(cy1);
-        if x1 <= x0 || y1 <= y0 {
+        let Some([x0, y0, x1, y1]) = clip_edges(area, self.edges) else {
             return Ok(());
-        }
+        };
         // Inside `area`, which is inside the parent: in range of i32.
         self.parent.fill_solid(
             &Rectangle::new(
@@ -367,10 +364,7 @@ where
     let mut result = Ok(());
     convex_spans(points, &area, |row, x0, x1| {
         if result.is_ok() {
-            result = target.fill_solid(
-                &Rectangle::new(Point::new(x0, row), Size::new((x1 - x0) as u32, 1)),
-                color,
-            );
+            result = target.fill_solid(&span(row, x0, x1), color);
         }
     });
     result
@@ -397,12 +391,7 @@ where
     let Some(mut open) = spans.next() else {
         return Ok(());
     };
-    let mut fill = |(row, x0, x1): (i32, i32, i32)| {
-        target.fill_solid(
-            &Rectangle::new(Point::new(x0, row), Size::new((x1 - x0) as u32, 1)),
-            color,
-        )
-    };
+    let mut fill = |(row, x0, x1): (i32, i32, i32)| target.fill_solid(&span(row, x0, x1), color);
     for span in spans {
         if span.0 == open.0 && span.1 <= open.2 {
             open.2 = open.2.max(span.2);
@@ -412,6 +401,11 @@ where
         }
     }
     fill(open)
+}
+
+/// Row `row` from `x0` to `x1` (exclusive) as a rectangle.
+fn span(row: i32, x0: i32, x1: i32) -> Rectangle {
+    Rectangle::new(Point::new(x0, row), Size::new((x1 - x0) as u32, 1))
 }
 
 /// The pixel spans `(row, first x, end x)` of a convex polygon of at most
@@ -675,24 +669,11 @@ pub fn fit_text(text: &str, font: Font, max_px: u32) -> String {
 
 /// Width of `text` in pixels in a monospace font.
 pub fn text_width(text: &str, font: Font) -> u32 {
-    let n = text.chars().count() as u32;
-    n * (font.character_size.width + font.character_spacing)
+    text.chars().count() as u32 * font.advance()
 }
 
 /// Draws text with its top at `anchor.y`, aligned about `anchor.x`.
-pub fn label<D>(
-    target: &mut D,
-    text: &str,
-    anchor: Point,
-    font: Font,
-    color: Rgb888,
-    alignment: Alignment,
-) -> Result<(), D::Error>
-where
-    D: DrawTarget<Color = Rgb888>,
-{
-    draw_text(target, text, anchor, font, color, alignment)
-}
+pub use super::font::draw_text as label;
 
 /// Colours of the status line.
 #[derive(Debug, Clone, Copy, PartialEq)]
