@@ -9,8 +9,8 @@ use std::path::Path;
 use trailer_advisor::can::{
     CanFrame, DbcFile, DecodePlan, Decoder, E2eKind, IngestOutcome, MessageEncoder, TimedFrame,
 };
-use trailer_advisor::candump;
 use trailer_advisor::config::Config;
+use trailer_advisor::logs::candump;
 
 /// 150 cycles (a multiple of the counters' 15) of the three input messages.
 fn frames() -> Option<(Decoder, Vec<CanFrame>)> {

@@ -14,8 +14,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 use trailer_advisor::can::TimedFrame;
 use trailer_advisor::config::Config;
+use trailer_advisor::core::pipeline::Pipeline;
 use trailer_advisor::daemon::LatencyStats;
-use trailer_advisor::pipeline::Pipeline;
 
 struct Bus {
     pipeline: Pipeline,
@@ -44,7 +44,7 @@ impl Bus {
         let mut pipeline = Pipeline::new(&config, None).ok()?;
         pipeline.place_upright();
         let log = std::fs::read(root.join("drives/park-fig11.log")).ok()?;
-        let frames: Vec<TimedFrame> = trailer_advisor::candump::records(&log)
+        let frames: Vec<TimedFrame> = trailer_advisor::logs::candump::records(&log)
             .filter_map(Result::ok)
             .map(|r| r.timed())
             .collect();

@@ -21,10 +21,11 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use trailer_advisor::can::{CanFrame, FrameKind, TimedFrame};
 use trailer_advisor::config::Config;
-use trailer_advisor::daemon::{FramePacer, ProcessUsage, cpu_percent, status_messages};
-use trailer_advisor::overlay::live::SceneBuilder;
-use trailer_advisor::overlay::renderer::Renderer;
-use trailer_advisor::pipeline::Pipeline;
+use trailer_advisor::core::pipeline::Pipeline;
+use trailer_advisor::daemon::{FramePacer, ProcessUsage, cpu_percent};
+use trailer_advisor::overlay::scene_builder::SceneBuilder;
+use trailer_advisor::overlay::status::status_messages;
+use trailer_advisor::sink::renderer::Renderer;
 
 fn main() {
     let seconds: u64 = std::env::var("TA_BUDGET_SECONDS")
@@ -47,7 +48,7 @@ fn main() {
     };
     pipeline.place_upright();
     // The drive's frames in 10 ms groups, each with a BRAKE_DATA frame.
-    let frames: Vec<TimedFrame> = trailer_advisor::candump::records(&log)
+    let frames: Vec<TimedFrame> = trailer_advisor::logs::candump::records(&log)
         .filter_map(Result::ok)
         .map(|r| r.timed())
         .collect();

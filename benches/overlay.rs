@@ -9,7 +9,10 @@ use embedded_graphics::prelude::DrawTarget;
 use std::hint::black_box;
 use std::path::Path;
 use trailer_advisor::config::Config;
-use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation, Scene, palette, png};
+use trailer_advisor::{
+    overlay::Framebuffer, overlay::Overlay, overlay::PixelFormat, overlay::Rotation,
+    overlay::Scene, overlay::palette, sink::png,
+};
 
 fn scene(name: &str, hitch_deg: f64, steer_deg: f64) -> Option<Scene> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("firmware-config/{name}.toml"));

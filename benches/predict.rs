@@ -5,7 +5,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::path::Path;
 use trailer_advisor::config::Config;
-use trailer_advisor::predict::PredictionInput;
+use trailer_advisor::core::predict::PredictionInput;
 
 fn bench(c: &mut Criterion) {
     for name in ["default", "semi-tractor"] {

@@ -1,22 +1,29 @@
 //! trailer-advisor: a trailer-reversing advisory service for a head-unit ECU.
 //!
-//! The library is a pure core (model, prediction, configuration) with thin
-//! shells around it; the `trailer-advisor` binary wires them to the command
-//! line.
+//! The folders are the layers (README, "Module map"); a module may import
+//! only from the layers below it, and `scripts/check-layers` enforces it:
+//!
+//! 1. [`files`]: capped reads and atomic writes, used by every layer.
+//! 2. [`can`]: frames, DBC signals, the decoding plan and the decoder.
+//! 3. [`core`]: the kinematic model, the prediction, the steering table,
+//!    the advisor, the warning rules and the pipeline. Plain values and
+//!    parameter structs, no clock, no I/O.
+//! 4. [`overlay`]: drawing only, a `Drawable` tree from a scene.
+//! 5. [`config`]: the only reader of TOML; builds every parameter struct.
+//! 6. Shells: [`bus`] (SocketCAN), [`sink`] (framebuffer device, PNG,
+//!    dumps), [`logs`] (recorded drives), [`replay`], [`review`],
+//!    [`daemon`], [`sim`], [`soak`].
 
-pub mod advisor;
-pub mod advisory;
+pub mod bus;
 pub mod can;
-pub mod candump;
 pub mod config;
+pub mod core;
 pub mod daemon;
 pub mod files;
-pub mod model;
+pub mod logs;
 pub mod overlay;
-pub mod pipeline;
-pub mod plots;
-pub mod predict;
 pub mod replay;
 pub mod review;
 pub mod sim;
-pub mod steering;
+pub mod sink;
+pub mod soak;

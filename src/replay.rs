@@ -7,8 +7,8 @@
 //! [`ReplaySink`]; the `replay` command's sink writes the review folder.
 
 use crate::can::IngestOutcome;
-use crate::candump;
-use crate::pipeline::{CycleOutput, Pipeline};
+use crate::core::pipeline::{CycleOutput, Pipeline};
+use crate::logs::candump;
 use std::collections::BTreeMap;
 
 /// Receives every cycle of a replay, in order.

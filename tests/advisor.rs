@@ -3,9 +3,9 @@
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
 use std::path::Path;
-use trailer_advisor::advisor::{AdviceKind, Advisor, CycleInputs, Direction, valid_bits};
-use trailer_advisor::advisory::WarningLevel;
 use trailer_advisor::config::Config;
+use trailer_advisor::core::advisor::{AdviceKind, Advisor, CycleInputs, Direction, valid_bits};
+use trailer_advisor::core::warning::WarningLevel;
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
 

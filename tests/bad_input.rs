@@ -20,15 +20,15 @@ use bad_input_support as bi;
 use can_support::*;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use trailer_advisor::advisor::{Advisor, CycleInputs, Direction};
-use trailer_advisor::advisory::WarningLevel;
-use trailer_advisor::can::health::{BadFrame, IgnoreReason};
+use trailer_advisor::can::decoder::{BadFrame, IgnoreReason};
 use trailer_advisor::can::{
     CanFrame, DbcFile, DecodePlan, Decoder, IngestOutcome, InvalidReason, MessageEncoder, Role,
     TimedFrame,
 };
-use trailer_advisor::candump::{LogError, ReadError, Reader, parse_line, records};
 use trailer_advisor::config::Config;
+use trailer_advisor::core::advisor::{Advisor, CycleInputs, Direction};
+use trailer_advisor::core::warning::WarningLevel;
+use trailer_advisor::logs::candump::{LogError, ReadError, Reader, parse_line, records};
 
 // ---------------------------------------------------------------- log lines
 
@@ -1643,19 +1643,19 @@ fn full_disk_sim_drive_leaves_no_partial_log() {
 }
 
 /// A renderer dumping every frame into `dir`.
-fn dumping_renderer(dir: &Path) -> (Config, trailer_advisor::overlay::Renderer) {
+fn dumping_renderer(dir: &Path) -> (Config, trailer_advisor::sink::Renderer) {
     let config = config("default.toml");
-    let display = trailer_advisor::overlay::DisplayConfig {
+    let display = trailer_advisor::config::display::DisplayConfig {
         dump_dir: Some(dir.to_owned()),
         dump_every_n_frames: 1,
         dump_on_warning_change: false,
         ..config.display.clone()
     };
-    let renderer = trailer_advisor::overlay::Renderer::offscreen(&display).unwrap();
+    let renderer = trailer_advisor::sink::Renderer::offscreen(&display).unwrap();
     (config, renderer)
 }
 
-fn dump_count(renderer: &trailer_advisor::overlay::Renderer) -> (u64, u64, u64) {
+fn dump_count(renderer: &trailer_advisor::sink::Renderer) -> (u64, u64, u64) {
     use std::sync::atomic::Ordering::Relaxed;
     let s = renderer.dump_stats().unwrap();
     (
@@ -1734,7 +1734,7 @@ fn dumps_onto_a_full_disk_are_counted_logged_and_resume_when_there_is_room() {
     }
     // How many fit: the tmpfs counts whole 4 KiB pages; under the file-size
     // limit none does (a dump is larger than 16 KiB).
-    let png_len = trailer_advisor::overlay::png::encode_rgb8(800, 480, &rgb)
+    let png_len = trailer_advisor::sink::png::encode_rgb8(800, 480, &rgb)
         .unwrap()
         .len() as u64;
     assert!(png_len > 16 << 10, "{png_len}");

@@ -7,11 +7,11 @@
 
 use proptest::prelude::*;
 use trailer_advisor::can::{CanFrame, FrameKind};
-use trailer_advisor::candump::{
+use trailer_advisor::logs::candump::{
     Direction, ReadError, Reader, format_frame, parse_line, records, write_line,
 };
 
-fn one(line: &str) -> trailer_advisor::candump::LogRecord<'_> {
+fn one(line: &str) -> trailer_advisor::logs::candump::LogRecord<'_> {
     parse_line(line.as_bytes())
         .unwrap_or_else(|e| panic!("{line:?}: {e}"))
         .unwrap_or_else(|| panic!("{line:?}: blank"))

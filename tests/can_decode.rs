@@ -9,13 +9,13 @@ mod can_support;
 
 use can_support::*;
 use std::path::Path;
-use trailer_advisor::can::config::ConfigLocator;
-use trailer_advisor::can::health::{BadFrame, IgnoreReason};
+use trailer_advisor::can::decoder::{BadFrame, IgnoreReason};
 use trailer_advisor::can::{
     CanFrame, DbcFile, DecodePlan, Decoder, E2eKind, FrameKind, Gear, IngestOutcome, InvalidReason,
     MessageEncoder, Role,
 };
 use trailer_advisor::config::Config;
+use trailer_advisor::config::can::ConfigLocator;
 
 const SAS: u32 = 0x110;
 const WHEELS: u32 = 0x1A0;

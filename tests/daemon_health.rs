@@ -6,8 +6,8 @@
 use std::path::{Path, PathBuf};
 use trailer_advisor::can::TimedFrame;
 use trailer_advisor::config::Config;
+use trailer_advisor::core::pipeline::Pipeline;
 use trailer_advisor::daemon::{LATENCY_EDGES_US, LatencyStats, ProcessUsage, cpu_ns_from_stat};
-use trailer_advisor::pipeline::Pipeline;
 
 fn manifest(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
@@ -29,7 +29,7 @@ fn config_with(daemon: &str) -> Config {
 
 fn drive_frames() -> Vec<TimedFrame> {
     let log = std::fs::read(manifest("drives/park-fig11.log")).unwrap();
-    trailer_advisor::candump::records(&log)
+    trailer_advisor::logs::candump::records(&log)
         .map(|r| r.unwrap().timed())
         .collect()
 }

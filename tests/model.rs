@@ -6,8 +6,8 @@ mod common;
 
 use common::reference::{self, Rig, State};
 use proptest::prelude::*;
-use trailer_advisor::model::{Geometry, Inputs, RigState, actual_virtual_steer_angle};
-use trailer_advisor::predict::{Horizon, Outline, PredictionInput, Predictor, SteerAdvice};
+use trailer_advisor::core::model::{Geometry, Inputs, RigState, actual_virtual_steer_angle};
+use trailer_advisor::core::predict::{Horizon, Outline, PredictionInput, Predictor, SteerAdvice};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
 

@@ -6,7 +6,7 @@
 
 use std::path::{Path, PathBuf};
 use trailer_advisor::config::{Config, ConfigError};
-use trailer_advisor::overlay::{DisplayConfig, PixelFormat, Rotation};
+use trailer_advisor::{config::display::DisplayConfig, overlay::PixelFormat, overlay::Rotation};
 
 fn base() -> String {
     std::fs::read_to_string(

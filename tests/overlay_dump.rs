@@ -8,10 +8,10 @@ use embedded_graphics::Drawable;
 use std::path::Path;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
-use trailer_advisor::advisory::WarningLevel;
 use trailer_advisor::config::Config;
-use trailer_advisor::overlay::dump::{DumpReason, DumpSchedule, DumpStore, Dumper};
+use trailer_advisor::core::warning::WarningLevel;
 use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation, Scene};
+use trailer_advisor::sink::dump::{DumpReason, DumpSchedule, DumpStore, Dumper};
 
 #[test]
 fn schedule_picks_requested_periodic_and_warning_change_frames() {
@@ -151,7 +151,7 @@ fn dumper_keeps_the_newest_within_the_count_and_writes_whole_pngs() {
 #[test]
 fn byte_budget_removes_the_oldest_and_refuses_a_png_larger_than_it() {
     let fb = frame();
-    let size = trailer_advisor::overlay::png::encode(&fb).unwrap().len() as u64;
+    let size = trailer_advisor::sink::png::encode(&fb).unwrap().len() as u64;
     let dir = tempfile::tempdir().unwrap();
     // Room for two and a half frames: two are kept.
     let store = DumpStore {
@@ -221,11 +221,11 @@ fn renderer_dumps_on_warning_change_and_on_request() {
     let config =
         Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware-config/default.toml"))
             .unwrap();
-    let display = trailer_advisor::overlay::DisplayConfig {
+    let display = trailer_advisor::config::display::DisplayConfig {
         dump_dir: Some(dir.path().to_owned()),
         ..config.display.clone()
     };
-    let mut renderer = trailer_advisor::overlay::Renderer::offscreen(&display).unwrap();
+    let mut renderer = trailer_advisor::sink::Renderer::offscreen(&display).unwrap();
     let calm = Scene::from_state(&config, 5.0, 0.0, -1.0).unwrap();
     let close = Scene::from_state(&config, 44.0, 10.0, -1.0).unwrap();
     assert_eq!(calm.warning, WarningLevel::None);

@@ -13,12 +13,15 @@
 use embedded_graphics::Drawable;
 use nalgebra::Point2;
 use std::path::{Path, PathBuf};
-use trailer_advisor::advisory::warning_level;
 use trailer_advisor::config::Config;
-use trailer_advisor::model::{Inputs, RigState};
+use trailer_advisor::core::model::{Inputs, RigState};
+use trailer_advisor::core::predict::PredictionInput;
+use trailer_advisor::core::warning::warning_level;
 use trailer_advisor::overlay::scene::{Direction, RigPose};
-use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation, Scene, png};
-use trailer_advisor::predict::PredictionInput;
+use trailer_advisor::{
+    overlay::Framebuffer, overlay::Overlay, overlay::PixelFormat, overlay::Rotation,
+    overlay::Scene, sink::png,
+};
 
 fn manifest() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -107,7 +110,7 @@ fn near_jackknife() {
     let scene = Scene::from_state(&config("default.toml"), 44.0, 10.0, -1.0).unwrap();
     assert_eq!(
         scene.warning,
-        trailer_advisor::advisory::WarningLevel::JackknifeImminent
+        trailer_advisor::core::warning::WarningLevel::JackknifeImminent
     );
     check_golden(
         "near_jackknife",
@@ -195,7 +198,7 @@ fn parking_scene() -> Scene {
     // A 2.6 m x 4 m slot from 2 m behind the trailer axle, turned
     // 10 degrees from the trailer's heading.
     let axle = geometry.key_points(&state).trailer_axle;
-    let e = trailer_advisor::model::heading_unit(state.trailer_yaw_rad() + 0.17);
+    let e = trailer_advisor::core::model::heading_unit(state.trailer_yaw_rad() + 0.17);
     let n = nalgebra::Vector2::new(-e.y, e.x);
     let near = axle - e * 2.0;
     let far = near - e * 4.0;

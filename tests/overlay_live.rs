@@ -6,12 +6,12 @@
 
 use embedded_graphics::Drawable;
 use std::path::Path;
-use trailer_advisor::advisor::{CycleInputs, Direction};
 use trailer_advisor::config::Config;
-use trailer_advisor::overlay::live::SceneBuilder;
-use trailer_advisor::overlay::renderer::Renderer;
+use trailer_advisor::core::advisor::{CycleInputs, Direction};
+use trailer_advisor::core::pipeline::Pipeline;
+use trailer_advisor::overlay::scene_builder::SceneBuilder;
 use trailer_advisor::overlay::{Framebuffer, Overlay, Scene};
-use trailer_advisor::pipeline::Pipeline;
+use trailer_advisor::sink::renderer::Renderer;
 
 fn config() -> Config {
     Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware-config/default.toml"))
@@ -103,18 +103,18 @@ fn frames_painted_where_they_changed_equal_frames_drawn_whole() {
         let mut compared = 0;
         let mut changed = 0;
         let mut last: Option<Vec<u8>> = None;
-        let records: Vec<_> = trailer_advisor::candump::records(&log)
+        let records: Vec<_> = trailer_advisor::logs::candump::records(&log)
             .map(|r| r.unwrap().timed())
             .collect();
         let mut cycles = 0u64;
-        let mut feed = |out: trailer_advisor::pipeline::CycleOutput| {
+        let mut feed = |out: trailer_advisor::core::pipeline::CycleOutput| {
             cycles += 1;
             // Three frames in five cycles, as the daemon draws at 30 fps.
             if cycles % 5 == 1 || cycles % 5 == 3 {
                 return;
             }
             builder.observe(&out.advisory);
-            let status = trailer_advisor::daemon::status_messages(&out);
+            let status = trailer_advisor::overlay::status::status_messages(&out);
             let scene = builder.scene(&out.advisory, &status);
             let live = renderer.render(&scene).unwrap().bytes().to_vec();
             let camera = renderer.camera().unwrap();

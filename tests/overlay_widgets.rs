@@ -173,7 +173,7 @@ fn status_line_text_stays_inside_its_area() {
         quiet_text: "",
         font: Font::ProFont7,
         small_font: None,
-        style: StatusStyle::for_level(trailer_advisor::advisory::WarningLevel::Unavailable),
+        style: StatusStyle::for_level(trailer_advisor::core::warning::WarningLevel::Unavailable),
     }
     .draw(&mut display)
     .unwrap();

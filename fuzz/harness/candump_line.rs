@@ -12,7 +12,9 @@
 //!   same frame on the same interface at the same microsecond.
 
 use trailer_advisor::can::{CanFrame, FrameKind};
-use trailer_advisor::candump::{LogRecord, ReadError, Reader, parse_line, records, write_line};
+use trailer_advisor::logs::candump::{
+    LogRecord, ReadError, Reader, parse_line, records, write_line,
+};
 
 pub fn check(data: &[u8]) {
     // The whole input as one line, newlines and all.

@@ -21,13 +21,13 @@
 use super::input::Input;
 use std::borrow::Cow;
 use std::path::Path;
-use trailer_advisor::advisor::Advisor;
-use trailer_advisor::can::config::ConfigLocator;
 use trailer_advisor::can::dbc::layout_of;
 use trailer_advisor::can::{
     CanFrame, DbcFile, DecodePlan, Decoder, FrameKind, MessageEncoder, SignalId, TimedFrame,
 };
 use trailer_advisor::config::Config;
+use trailer_advisor::config::can::ConfigLocator;
+use trailer_advisor::core::advisor::Advisor;
 
 const DBC_PATH: &str = "fuzz.dbc";
 const TOML_PATH: &str = "fuzz.toml";

@@ -23,13 +23,13 @@
 use super::input::Input;
 use std::path::Path;
 use std::sync::OnceLock;
-use trailer_advisor::can::config::ConfigLocator;
-use trailer_advisor::can::health::MessageCounters;
+use trailer_advisor::can::decoder::MessageCounters;
 use trailer_advisor::can::{
     CanFrame, DbcFile, DecodePlan, Decoder, FrameKind, IngestOutcome, Inputs, MessageEncoder, Role,
     SignalId, TimedFrame, Validity,
 };
 use trailer_advisor::config::Config;
+use trailer_advisor::config::can::ConfigLocator;
 
 struct Setup {
     decoder: Decoder,

@@ -24,10 +24,10 @@
 use super::input::Input;
 use std::path::Path;
 use std::sync::OnceLock;
-use trailer_advisor::advisor::{Advisor, Advisory, CycleInputs, Direction};
-use trailer_advisor::advisory::WarningLevel;
 use trailer_advisor::config::Config;
-use trailer_advisor::predict::{Prediction, PredictionInput, SteerAdvice};
+use trailer_advisor::core::advisor::{Advisor, Advisory, CycleInputs, Direction};
+use trailer_advisor::core::predict::{Prediction, PredictionInput, SteerAdvice};
+use trailer_advisor::core::warning::WarningLevel;
 
 fn shipped() -> &'static [Config] {
     static CONFIGS: OnceLock<Vec<Config>> = OnceLock::new();

@@ -11,22 +11,19 @@
 //! - [`encode`]: frames out ([`MessageEncoder`]), counter and CRC filled.
 //! - [`e2e`]: the CRC-8 and counter conventions.
 
-pub mod config;
 pub mod dbc;
+pub mod decoder;
 pub mod e2e;
 pub mod encode;
 pub mod frame;
-pub mod health;
 pub mod plan;
 pub mod signal;
-pub mod socket;
 
-pub use config::CanConfig;
 pub use dbc::DbcFile;
+pub use decoder::{Decoder, IngestOutcome, Inputs, InvalidReason, Reading, Validity};
 pub use e2e::E2eKind;
 pub use encode::{MessageEncoder, SignalId};
 pub use frame::{CanFrame, FrameKind, TimedFrame};
-pub use health::{Decoder, IngestOutcome, Inputs, InvalidReason, Reading, Validity};
 pub use plan::{DecodePlan, Gear, PlanError, PlanErrorKind, PlanErrors, Role};
 
 use crate::config::Config;
@@ -44,7 +41,7 @@ pub fn output_dbc_path(
     let output_dbc = can.output.as_ref().and_then(|o| o.dbc.as_ref());
     match (output_dbc, dbc_override) {
         (Some(dbc), _) => {
-            config::resolve_path(dbc.get_ref(), "can.output.dbc", &config.source, |v| {
+            crate::config::can::resolve_path(dbc.get_ref(), "can.output.dbc", &config.source, |v| {
                 std::env::var(v).ok()
             })
         }
@@ -77,7 +74,7 @@ pub fn output_encoder(
         return Ok(None);
     };
     let dbc = DbcFile::load(&path).map_err(|e| plan_error(PlanErrorKind::Dbc, e.to_string()))?;
-    let locator = config::ConfigLocator::new(&config.source);
+    let locator = crate::config::can::ConfigLocator::new(&config.source);
     MessageEncoder::new(
         &dbc,
         output.message.get_ref(),

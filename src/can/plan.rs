@@ -8,13 +8,13 @@
 //! signal, overlapping bits, a signal too wide for its message, a role left
 //! unmapped, multiplexed or float signals, unusable counter/CRC signals.
 
-use super::config::{
-    CanConfig, ConfigLocator, DirectionSignal, MessageConfig, RoleSignal, StatusSignal,
-};
 use super::dbc::{DbcFile, dbc_range, is_sna_description, key_of, layout_of};
 use super::e2e::E2eKind;
 use super::signal::{ByteOrder, SignalLayout};
 use crate::config::Config;
+use crate::config::can::{
+    CanConfig, ConfigLocator, DirectionSignal, MessageConfig, RoleSignal, StatusSignal,
+};
 use can_dbc::{Message, MultiplexIndicator};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -362,8 +362,13 @@ impl DecodePlan {
         }];
         for extra in &can.extra_dbc {
             paths.push(
-                super::config::resolve_path(extra.get_ref(), "can.extra_dbc", &config.source, env)
-                    .map_err(config_error)?,
+                crate::config::can::resolve_path(
+                    extra.get_ref(),
+                    "can.extra_dbc",
+                    &config.source,
+                    env,
+                )
+                .map_err(config_error)?,
             );
         }
         let dbcs = paths

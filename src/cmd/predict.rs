@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 use trailer_advisor::config::Config;
-use trailer_advisor::predict::{PredictionInput, SteerAdvice};
+use trailer_advisor::core::predict::{PredictionInput, SteerAdvice};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

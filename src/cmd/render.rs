@@ -8,9 +8,12 @@ use anyhow::{Context, Result, bail};
 use embedded_graphics::Drawable;
 use std::path::PathBuf;
 use trailer_advisor::config::Config;
-use trailer_advisor::overlay::display::{MAX_SIDE_PX, MIN_SHORT_SIDE_PX};
-use trailer_advisor::overlay::fbdev::FbSink;
-use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation, Scene, png};
+use trailer_advisor::config::display::{MAX_SIDE_PX, MIN_SHORT_SIDE_PX};
+use trailer_advisor::sink::fbdev::FbSink;
+use trailer_advisor::{
+    overlay::Framebuffer, overlay::Overlay, overlay::PixelFormat, overlay::Rotation,
+    overlay::Scene, sink::png,
+};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -6,18 +6,18 @@ use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use trailer_advisor::advisory::WarningLevel;
 use trailer_advisor::config::Config;
+use trailer_advisor::core::pipeline::{CycleOutput, Pipeline};
+use trailer_advisor::core::warning::WarningLevel;
 use trailer_advisor::files::{MAX_LOG_BYTES, error_chain, read_capped, read_capped_to_string};
-use trailer_advisor::overlay::live::SceneBuilder;
-use trailer_advisor::overlay::png;
-use trailer_advisor::overlay::renderer::Renderer;
-use trailer_advisor::pipeline::{CycleOutput, Pipeline};
+use trailer_advisor::overlay::scene_builder::SceneBuilder;
 use trailer_advisor::replay::{ReplaySink, ReplayStats, replay};
 use trailer_advisor::review::{
     self, CSV_HEADER, EventTracker, PlotExtras, PlotRow, ReviewCycle, StagedDir, io_error,
 };
 use trailer_advisor::sim::scenario::Scenario;
+use trailer_advisor::sink::png;
+use trailer_advisor::sink::renderer::Renderer;
 
 /// The drive replayed when no log is given.
 pub const BUNDLED_DRIVE: &str = "drives/park-fig11.log";
@@ -61,7 +61,7 @@ const ANIMATION_EVERY: usize = 20;
 struct FrameWriter {
     renderer: Renderer,
     builder: SceneBuilder,
-    predictor: trailer_advisor::predict::Predictor,
+    predictor: trailer_advisor::core::predict::Predictor,
     dir: PathBuf,
     every: usize,
     written: usize,
@@ -74,7 +74,7 @@ struct FrameWriter {
 }
 
 impl FrameWriter {
-    fn cycle(&mut self, advisory: &trailer_advisor::advisor::Advisory, status: &[String]) {
+    fn cycle(&mut self, advisory: &trailer_advisor::core::advisor::Advisory, status: &[String]) {
         if self.error.is_some() {
             // The review fails at the end anyway (a full disk, say): do
             // not draw and fail again every cycle.
@@ -94,7 +94,7 @@ impl FrameWriter {
             (advisory.inputs.hitch_angle_rad, advisory.road_wheel_rad)
         {
             advisory.prediction = Some(self.predictor.predict(
-                &trailer_advisor::predict::PredictionInput {
+                &trailer_advisor::core::predict::PredictionInput {
                     hitch_angle_rad: hitch,
                     road_wheel_angle_rad: delta,
                     speed_mps: advisory.speed_mps.unwrap_or(0.0),
@@ -274,7 +274,7 @@ impl ReplaySink for ReviewSink {
             self.trailer_length_m,
         ));
         if let Some(frames) = &mut self.frames {
-            frames.cycle(a, &trailer_advisor::daemon::status_messages(out));
+            frames.cycle(a, &trailer_advisor::overlay::status::status_messages(out));
         }
         if self.io_error.is_some() {
             return;
@@ -283,7 +283,7 @@ impl ReplaySink for ReviewSink {
             self.io_error = Some((self.csv_path.clone(), e));
         } else if let Some(frame) = &out.frame
             && let Err(e) =
-                trailer_advisor::candump::write_line(&mut self.log, a.time_ns, "can0", frame)
+                trailer_advisor::logs::candump::write_line(&mut self.log, a.time_ns, "can0", frame)
         {
             self.io_error = Some((self.log_path.clone(), e));
         }

@@ -3,7 +3,7 @@
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 use trailer_advisor::daemon::{self, RunOptions};
-use trailer_advisor::overlay::live::LiveDisplay;
+use trailer_advisor::sink::screen::LiveDisplay;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -31,7 +31,8 @@ pub fn run(args: &Args) -> Result<()> {
         iface: args.iface.clone(),
         dbc_override: args.dbc.clone(),
     };
-    let display: Option<Box<dyn daemon::Display + Send>> = if args.no_display {
+    let display: Option<Box<dyn trailer_advisor::sink::screen::Display + Send>> = if args.no_display
+    {
         None
     } else {
         let config = trailer_advisor::config::Config::load(&args.config)?;

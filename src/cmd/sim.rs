@@ -4,7 +4,7 @@ use anyhow::{Context, Result};
 use plotters::style::RGBColor;
 use std::path::{Path, PathBuf};
 use trailer_advisor::config::Config;
-use trailer_advisor::plots::{Panel, Series, figure};
+use trailer_advisor::review::plots::{Panel, Series, figure};
 use trailer_advisor::sim::{scenario, study};
 
 #[derive(Debug, clap::Args)]
@@ -195,7 +195,7 @@ fn virtual_steer(behind: &Path, in_front: &Path, out: &Path) -> Result<()> {
 }
 
 fn soak(args: &SoakArgs) -> Result<()> {
-    use trailer_advisor::sim::soak::{SoakOptions, run};
+    use trailer_advisor::soak::{SoakOptions, run};
     let options = SoakOptions {
         hours: super::check_arg("--hours", args.hours, 1e-3, 24.0, "h")?,
         seed: args.seed,
@@ -261,7 +261,7 @@ fn drive(path: &Path, out: Option<&Path>, to: Option<&str>) -> Result<()> {
     };
     let mut log = Vec::with_capacity(frames.len() * 40);
     for f in &frames {
-        trailer_advisor::candump::write_line(&mut log, f.timestamp_ns, "can0", &f.frame)?;
+        trailer_advisor::logs::candump::write_line(&mut log, f.timestamp_ns, "can0", &f.frame)?;
     }
     write_whole(out, &log)?;
     let truth_path = out.with_extension("truth.csv");
@@ -323,7 +323,7 @@ fn interactive(args: &Args) -> Result<()> {
         }
         None => (
             Config::load(&args.config)?,
-            trailer_advisor::model::RigState::at_origin(0.0),
+            trailer_advisor::core::model::RigState::at_origin(0.0),
             std::path::absolute(&args.config)?,
         ),
     };
@@ -338,7 +338,7 @@ fn interactive(args: &Args) -> Result<()> {
     let mut output = std::io::stdout();
     let mut display = config.display.clone();
     display.dump_dir = None;
-    let mut renderer = trailer_advisor::overlay::renderer::Renderer::offscreen(&display)?;
+    let mut renderer = trailer_advisor::sink::renderer::Renderer::offscreen(&display)?;
     let geometry = config.geometry();
     let mut trail = Vec::new();
     let mut step_no = 0usize;
@@ -362,7 +362,7 @@ fn interactive(args: &Args) -> Result<()> {
             scene.trail = trail.clone();
             let frame = renderer.render(&scene).map_err(|e| to_io(e.to_string()))?;
             let path = out.join(format!("step-{step_no:03}.png"));
-            trailer_advisor::overlay::png::save(frame, &path).map_err(|e| to_io(e.to_string()))?;
+            trailer_advisor::sink::png::save(frame, &path).map_err(|e| to_io(e.to_string()))?;
             println!("  overlay: {}", path.display());
             step_no += 1;
             Ok(())

@@ -6,7 +6,7 @@
 use super::font::Font;
 use super::scene::{RigPose, Scene};
 use super::widgets::Px;
-use crate::model::heading_unit;
+use crate::core::model::heading_unit;
 use embedded_graphics::prelude::*;
 use embedded_graphics::primitives::Rectangle;
 use nalgebra::{Point2, Vector2};

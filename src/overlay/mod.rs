@@ -24,27 +24,21 @@
 //! ```
 
 pub mod damage;
-pub mod display;
-pub mod dump;
-pub mod fbdev;
 pub mod font;
 pub mod framebuffer;
 pub mod hitchview;
 pub mod layout;
-pub mod live;
 pub mod palette;
 pub mod pixel;
-pub mod png;
-pub mod renderer;
 pub mod scene;
+pub mod scene_builder;
+pub mod status;
 pub mod topview;
 pub mod widgets;
 
-pub use display::DisplayConfig;
 pub use framebuffer::{Framebuffer, FramebufferError, Rotation};
 pub use layout::{Layout, TopViewCamera};
 pub use pixel::PixelFormat;
-pub use renderer::Renderer;
 pub use scene::{Direction, JackknifeZones, Readouts, RigOutline, RigPose, Scene, SteeringHint};
 
 use embedded_graphics::pixelcolor::Rgb888;

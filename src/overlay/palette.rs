@@ -2,7 +2,7 @@
 //! light outlines, and the green / yellow / red of the jackknife zones kept
 //! for warnings only. Every colour survives RGB565 quantisation distinctly.
 
-use crate::advisory::WarningLevel;
+use crate::core::warning::WarningLevel;
 use embedded_graphics::pixelcolor::Rgb888;
 
 pub const BACKGROUND: Rgb888 = Rgb888::new(10, 12, 16);

@@ -8,11 +8,11 @@
 //! Every input is an `Option`: what is not valid is `None`, and the overlay
 //! draws nothing for it rather than a stale or made-up value.
 
-use crate::advisory::{WarningLevel, warning_level};
 use crate::config::{Config, ConfigError, HitchType};
-use crate::model::{Geometry, JackknifeLimit, RigState};
-use crate::predict::{Prediction, PredictionInput, SteerAdvice};
-use crate::steering::SteeringTable;
+use crate::core::model::{Geometry, JackknifeLimit, RigState};
+use crate::core::predict::{Prediction, PredictionInput, SteerAdvice};
+use crate::core::steering::SteeringTable;
+use crate::core::warning::{WarningLevel, warning_level};
 use nalgebra::Point2;
 use std::f64::consts::FRAC_PI_2;
 

@@ -12,8 +12,8 @@ use super::layout::{
 use super::palette;
 use super::scene::{RigPose, Scene};
 use super::widgets::{self, Px, ScaleBar};
-use crate::advisory::WarningLevel;
-use crate::model::heading_unit;
+use crate::core::model::heading_unit;
+use crate::core::warning::WarningLevel;
 use embedded_graphics::pixelcolor::Rgb888;
 use embedded_graphics::prelude::*;
 use embedded_graphics::primitives::Rectangle;

@@ -11,7 +11,7 @@
 use super::font::Font;
 use super::framebuffer::clip_edges;
 use super::palette;
-use crate::advisory::WarningLevel;
+use crate::core::warning::WarningLevel;
 use embedded_graphics::pixelcolor::Rgb888;
 use embedded_graphics::prelude::*;
 use embedded_graphics::primitives::Rectangle;

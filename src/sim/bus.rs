@@ -5,8 +5,8 @@
 
 use crate::can::{CanFrame, DbcFile, DecodePlan, MessageEncoder, PlanErrors, SignalId, TimedFrame};
 use crate::config::Config;
+use crate::core::steering::SteeringTable;
 use crate::sim::scenario::{FaultKind, Noise, Scenario, TruthSample};
-use crate::steering::SteeringTable;
 
 /// What a signal carries.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,7 +97,7 @@ impl BusEncoder {
             .iter()
             .map(|p| DbcFile::load(p).map_err(|e| BusError::Other(e.to_string())))
             .collect::<Result<Vec<_>, _>>()?;
-        let t = |r: &crate::can::config::RoleSignal| Transform {
+        let t = |r: &crate::config::can::RoleSignal| Transform {
             invert: r.invert,
             scale: r.scale,
             offset: r.offset,

@@ -7,8 +7,8 @@
 //! tests alike; `on_step` lets the command write an overlay PNG per step.
 
 use crate::config::Config;
-use crate::model::{Inputs, RigState};
-use crate::predict::{Prediction, PredictionInput};
+use crate::core::model::{Inputs, RigState};
+use crate::core::predict::{Prediction, PredictionInput};
 use crate::sim::scenario::Segment;
 use std::io::{BufRead, Write};
 

@@ -4,7 +4,6 @@
 pub mod bus;
 pub mod interactive;
 pub mod scenario;
-pub mod soak;
 pub mod study;
 
 use crate::can::TimedFrame;

@@ -5,7 +5,7 @@
 //! for the bus frames.
 
 use crate::config::{Config, ConfigError};
-use crate::model::{Inputs, RigState};
+use crate::core::model::{Inputs, RigState};
 use nalgebra::Point2;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};

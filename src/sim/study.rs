@@ -3,7 +3,7 @@
 //! road-wheel angle (clamped to the lock), which drives the model; eq. 13 on
 //! the simulated hitch motion gives the actual virtual steer angle back.
 
-use crate::model::{Geometry, Inputs, RigState, actual_virtual_steer_angle};
+use crate::core::model::{Geometry, Inputs, RigState, actual_virtual_steer_angle};
 use nalgebra::Vector2;
 
 /// One sample of the study.
@@ -43,7 +43,7 @@ pub fn run(
     desired_deg: impl Fn(f64) -> f64,
 ) -> Vec<StudySample> {
     let mut state = RigState::at_origin(0.0);
-    let steps = crate::model::step_count(duration_s, dt_s);
+    let steps = crate::core::model::step_count(duration_s, dt_s);
     let mut samples = Vec::with_capacity(steps);
     for i in 0..steps {
         let t = i as f64 * dt_s;

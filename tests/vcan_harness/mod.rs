@@ -23,8 +23,8 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime};
 use trailer_advisor::can::{CanFrame, DbcFile, MessageEncoder, SignalId};
-use trailer_advisor::candump;
 use trailer_advisor::config::Config;
+use trailer_advisor::logs::candump;
 
 /// `TRAILER_ADVISORY`'s id (dbc/reference.dbc).
 pub const ADVISORY_ID: u32 = 0x3C0;

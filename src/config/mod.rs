@@ -7,9 +7,12 @@
 //! checks every value against its allowed range. Every error names the file
 //! and the key.
 
-use crate::model::Geometry;
-use crate::predict::{Horizon, Outline, Predictor};
-use crate::steering::{SteeringTable, SteeringTableError};
+pub mod can;
+pub mod display;
+
+use crate::core::model::Geometry;
+use crate::core::predict::{Horizon, Outline, Predictor};
+use crate::core::steering::{SteeringTable, SteeringTableError};
 use serde::Deserialize;
 use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
@@ -188,10 +191,10 @@ pub struct Config {
     pub daemon: DaemonConfig,
     /// CAN input and output (`[can]`): absent for model-only use.
     #[serde(default)]
-    pub can: Option<crate::can::CanConfig>,
+    pub can: Option<can::CanConfig>,
     /// The overlay's panel, pixel format, frame rate and PNG dumps.
     #[serde(default)]
-    pub display: crate::overlay::DisplayConfig,
+    pub display: display::DisplayConfig,
     /// Where the file came from, for error messages.
     #[serde(skip)]
     pub source: PathBuf,

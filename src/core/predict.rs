@@ -6,7 +6,7 @@
 //! origin, vehicle facing +x). Pure: the daemon, the replay and the `predict`
 //! command all call [`Predictor::predict`].
 
-use crate::model::{Geometry, Inputs, JackknifeLimit, RigState, heading_unit, step_count};
+use crate::core::model::{Geometry, Inputs, JackknifeLimit, RigState, heading_unit, step_count};
 use nalgebra::{Point2, Vector2};
 
 /// Most RK4 steps of the heading preview: `Config` validation keeps

@@ -2,7 +2,7 @@
 //! for the daemon's socket shell. Nothing else in the library touches
 //! socketcan types.
 
-use super::frame::{CanFrame, FrameKind, MAX_EXTENDED_ID};
+use crate::can::frame::{CanFrame, FrameKind, MAX_EXTENDED_ID};
 use socketcan::frame::{CanAnyFrame, CanDataFrame, CanErrorFrame, CanFdFrame, CanRemoteFrame};
 use socketcan::{EmbeddedFrame, ExtendedId, Frame, Id, StandardId};
 

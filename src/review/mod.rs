@@ -6,9 +6,11 @@
 //! The folder is built under a temporary name beside the target and renamed
 //! into place only when complete: a reader never sees a half-written review.
 
-use crate::advisor::{Advisory, Direction};
-use crate::advisory::WarningLevel;
-use crate::plots::{Panel, PlotError, Series, figure};
+pub mod plots;
+
+use crate::core::advisor::{Advisory, Direction};
+use crate::core::warning::WarningLevel;
+use crate::review::plots::{Panel, PlotError, Series, figure};
 use nalgebra::Point2;
 use plotters::style::RGBColor;
 use std::fmt::Write as _;
@@ -39,8 +41,8 @@ pub struct PlotRow {
 impl PlotRow {
     pub fn of(advisory: &Advisory, hitch_offset_m: f64, trailer_length_m: f64) -> Self {
         let p = advisory.pose;
-        let e1 = crate::model::heading_unit(p.vehicle_yaw_rad());
-        let e2 = crate::model::heading_unit(p.trailer_yaw_rad());
+        let e1 = crate::core::model::heading_unit(p.vehicle_yaw_rad());
+        let e2 = crate::core::model::heading_unit(p.trailer_yaw_rad());
         let axle = p.rear_axle() - e1 * hitch_offset_m - e2 * trailer_length_m;
         let prediction = advisory.prediction.as_ref();
         Self {
@@ -230,8 +232,8 @@ pub fn csv_row(cycle: &ReviewCycle<'_>) -> String {
     r.push(char::from(b'0' + a.warning.code()));
     r.push(',');
     r.push_str(advice.map_or("", |x| match x.kind {
-        crate::advisor::AdviceKind::StraightBack => "straight_back",
-        crate::advisor::AdviceKind::Hold => "hold",
+        crate::core::advisor::AdviceKind::StraightBack => "straight_back",
+        crate::core::advisor::AdviceKind::Hold => "hold",
     }));
     r.push(',');
     deg(r, advice.map(|x| x.road_wheel_rad));

@@ -14,9 +14,9 @@
 //! (same format, stride and rotation) and written with one `pwrite` per
 //! frame at the visible page's offset; the device is never read or mapped.
 
-use super::display::DisplayConfig;
-use super::framebuffer::{Framebuffer, FramebufferError};
-use super::pixel::{ChannelBits, PixelFormat};
+use crate::config::display::DisplayConfig;
+use crate::overlay::framebuffer::{Framebuffer, FramebufferError};
+use crate::overlay::pixel::{ChannelBits, PixelFormat};
 use std::fs::{File, OpenOptions};
 use std::os::fd::AsRawFd;
 use std::os::unix::fs::FileExt;

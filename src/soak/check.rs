@@ -4,12 +4,12 @@
 use super::SoakError;
 use super::drive::TruthView;
 use super::schedule::Expectation;
-use crate::advisor::Direction;
-use crate::advisory::WarningLevel;
 use crate::can::e2e::crc8;
 use crate::can::{DecodePlan, Role, SignalId};
 use crate::config::Config;
-use crate::pipeline::CycleOutput;
+use crate::core::advisor::Direction;
+use crate::core::pipeline::CycleOutput;
+use crate::core::warning::WarningLevel;
 
 /// Mismatches by what disagreed.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
@@ -63,7 +63,7 @@ pub struct Compared {
 /// Checks each cycle's output against the schedule and the truth.
 #[derive(Debug, Clone)]
 pub struct Checker {
-    output: Option<crate::pipeline::Output>,
+    output: Option<crate::core::pipeline::Output>,
     last_counter: Option<i64>,
     /// Half a raw step of each input on the bus, in the role's unit.
     hitch_tol_deg: f64,
@@ -88,7 +88,7 @@ impl Checker {
     ) -> Result<Self, SoakError> {
         let output = crate::can::output_encoder(config, None)
             .map_err(|e| SoakError::Setup(e.to_string()))?
-            .map(|encoder| crate::pipeline::Output::new(encoder, &config.source))
+            .map(|encoder| crate::core::pipeline::Output::new(encoder, &config.source))
             .transpose()
             .map_err(|e| SoakError::Setup(e.to_string()))?;
         let half_step = |role: Role| {

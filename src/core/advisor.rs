@@ -6,11 +6,11 @@
 //! Inputs arrive already judged (value or `None` when invalid or stale), so
 //! nothing here can use a stale value.
 
-use crate::advisory::{WarningLevel, jackknife_margin_rad, margin_warning, warning_level};
 use crate::config::{Config, WarningConfig};
-use crate::model::{Inputs, RigState};
-use crate::predict::{Prediction, PredictionInput, Predictor, SteerAdvice};
-use crate::steering::SteeringTable;
+use crate::core::model::{Inputs, RigState};
+use crate::core::predict::{Prediction, PredictionInput, Predictor, SteerAdvice};
+use crate::core::steering::SteeringTable;
+use crate::core::warning::{WarningLevel, jackknife_margin_rad, margin_warning, warning_level};
 use nalgebra::Point2;
 
 /// Bits of `TRAILER_ADVISORY.InputsValid`, one per input role.

@@ -23,7 +23,7 @@ fn err(path: &Path, e: impl std::fmt::Display) -> PlotError {
 /// DejaVu Sans, shipped with the project (assets/fonts, its licence beside
 /// it): plots look the same on every machine, and the binary needs no
 /// fontconfig at run time (the head unit has none).
-static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
 fn register_font() -> Result<(), String> {
     static REGISTERED: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
@@ -90,7 +90,7 @@ pub fn figure(
     register_font().map_err(|e| err(path, e))?;
     let mut rgb = vec![0u8; width as usize * height as usize * 3];
     draw(&mut rgb, path, width, height, columns, panels)?;
-    let bytes = crate::overlay::png::encode_rgb8(width, height, &rgb).map_err(|e| err(path, e))?;
+    let bytes = crate::sink::png::encode_rgb8(width, height, &rgb).map_err(|e| err(path, e))?;
     crate::files::write_atomically(path, &bytes).map_err(|e| PlotError {
         path: path.display().to_string(),
         message: format!("cannot write: {}", e.source),

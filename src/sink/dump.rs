@@ -17,10 +17,10 @@
 //! once there is room again. An unusable directory at start is logged, not
 //! fatal: the overlay matters more than its dumps.
 
-use super::display::DisplayConfig;
-use super::framebuffer::Framebuffer;
 use super::png;
-use crate::advisory::WarningLevel;
+use crate::config::display::DisplayConfig;
+use crate::core::warning::WarningLevel;
+use crate::overlay::framebuffer::Framebuffer;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};

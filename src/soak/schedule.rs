@@ -34,7 +34,7 @@ pub struct Timing {
 
 impl ScheduledFault {
     /// The windows, from the decoder's documented rules (module doc of
-    /// [`crate::can::health`]) and the bus layout: fault edges lie between
+    /// [`crate::can::decoder`]) and the bus layout: fault edges lie between
     /// samples, and a frame sampled at `s` is on the bus by `s + p` (`p`
     /// the sample period), so the first frame a fault touches is read by
     /// `start + 2p` and the first one after it by `end + 2p`.

@@ -7,12 +7,12 @@
 //! due on the recorded clock before each frame. No clock of its own, so the
 //! same frames at the same times give the same advisories live and offline.
 
-use crate::advisor::{Advisor, CycleInputs, Direction};
 use crate::can::{
     CanFrame, DecodePlan, Decoder, FrameKind, Gear, IngestOutcome, Inputs, MessageEncoder,
     PlanErrors, SignalId, TimedFrame,
 };
 use crate::config::{Config, ConfigError};
+use crate::core::advisor::{Advisor, CycleInputs, Direction};
 use std::path::Path;
 
 /// Why a pipeline could not be built.
@@ -72,7 +72,7 @@ impl Output {
         })
     }
 
-    fn encode(&mut self, cycle: &crate::advisor::Advisory, valid_mask: u16) -> CanFrame {
+    fn encode(&mut self, cycle: &crate::core::advisor::Advisory, valid_mask: u16) -> CanFrame {
         let p = cycle.prediction.as_ref();
         let deg = |v: Option<f64>| v.map_or(f64::NAN, f64::to_degrees);
         // A value out of the signal's range saturates; the advisory is still
@@ -107,7 +107,7 @@ impl Output {
 /// What one cycle produced.
 #[derive(Debug, Clone)]
 pub struct CycleOutput {
-    pub advisory: crate::advisor::Advisory,
+    pub advisory: crate::core::advisor::Advisory,
     /// Every role's reading and health at the cycle time.
     pub inputs: Inputs,
     /// The `TRAILER_ADVISORY` frame to send (when the config has an output).

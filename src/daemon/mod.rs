@@ -8,10 +8,12 @@
 //! down or is deleted is reopened with back-off while the cycle goes on
 //! reporting the inputs as timed out.
 
-use crate::advisor::Advisory;
 use crate::can::{CanFrame, IngestOutcome, TimedFrame};
 use crate::config::Config;
-use crate::pipeline::{CycleOutput, Pipeline};
+use crate::core::advisor::Advisory;
+use crate::core::pipeline::{CycleOutput, Pipeline};
+use crate::overlay::status::status_messages;
+use crate::sink::screen::Display;
 use socketcan::{CanFilter, Socket, SocketOptions};
 use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime};
@@ -25,16 +27,6 @@ pub struct RunOptions {
     pub config_path: PathBuf,
     pub iface: String,
     pub dbc_override: Option<PathBuf>,
-}
-
-/// Receives the latest advisory for drawing, at the display rate.
-pub trait Display {
-    /// Draw the advisory (the renderer keeps its own state).
-    fn render(&mut self, latest: &Advisory, status: &[String]);
-    /// Write the next frame as a PNG dump (SIGUSR1).
-    fn request_dump(&mut self);
-    /// Frames per second to call `render` at.
-    fn fps(&self) -> f64;
 }
 
 /// When to draw: right after a cycle, at most `fps` frames a second. A
@@ -83,7 +75,7 @@ pub enum DaemonError {
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
     #[error(transparent)]
-    Pipeline(#[from] crate::pipeline::PipelineError),
+    Pipeline(#[from] crate::core::pipeline::PipelineError),
     #[error("cannot install signal handlers: {0}")]
     Signals(std::io::Error),
     #[error("{}: daemon.health_message: {reason}", config.display())]
@@ -172,41 +164,6 @@ fn monotonic_receive_ns(received: SystemTime, now_ns: &impl Fn() -> i64) -> i64 
         }
     }
     best.map_or_else(now_ns, |(_, time)| time)
-}
-
-/// Status-line texts for what is missing or invalid.
-pub fn status_messages(output: &CycleOutput) -> Vec<String> {
-    use crate::can::{InvalidReason, Role};
-    let mut messages = Vec::new();
-    for (role, why) in output.inputs.invalid_roles() {
-        let what = match role {
-            Role::HitchAngle | Role::HitchStatus => "HITCH SENSOR",
-            Role::SteeringWheelAngle | Role::SteeringWheelRate => "STEERING",
-            Role::Direction => "GEAR",
-            _ => "WHEEL SPEED",
-        };
-        let text = match why {
-            InvalidReason::NeverReceived | InvalidReason::Timeout => match role {
-                Role::HitchAngle | Role::HitchStatus => "HITCH SENSOR LOST".to_owned(),
-                Role::SteeringWheelAngle | Role::SteeringWheelRate => {
-                    "NO STEERING ANGLE".to_owned()
-                }
-                Role::Direction => "NO GEAR".to_owned(),
-                _ => "NO WHEEL SPEED".to_owned(),
-            },
-            InvalidReason::CrcMismatch { .. } => format!("CRC ERRORS: {what}"),
-            InvalidReason::CounterJump { .. } => format!("COUNTER ERRORS: {what}"),
-            InvalidReason::Sna { .. } => format!("{what} NOT AVAILABLE"),
-            InvalidReason::StatusNotOk { .. } => format!("{what} FAULT"),
-            InvalidReason::OutOfRange { .. } => format!("{what} OUT OF RANGE"),
-            InvalidReason::ImplausibleRate { .. } => format!("{what} IMPLAUSIBLE"),
-            InvalidReason::BadFrame(_) => format!("BAD FRAMES: {what}"),
-        };
-        if !messages.contains(&text) {
-            messages.push(text);
-        }
-    }
-    messages
 }
 
 fn percentile(sorted: &[u64], p: f64) -> u64 {

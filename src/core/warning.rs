@@ -2,7 +2,7 @@
 //! replay: the warning level and how it follows from a prediction.
 
 use crate::config::WarningConfig;
-use crate::predict::Prediction;
+use crate::core::predict::Prediction;
 
 /// `TRAILER_ADVISORY.WarningLevel`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]

@@ -3,9 +3,9 @@
 //! dumps of the overlay are written. Every key has a default, so a file
 //! without the section drives an 800x480 RGB565 panel on `/dev/fb0`.
 
-use super::framebuffer::Rotation;
-use super::pixel::PixelFormat;
 use crate::config::ConfigError;
+use crate::overlay::framebuffer::Rotation;
+use crate::overlay::pixel::PixelFormat;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -64,7 +64,7 @@ impl Default for DisplayConfig {
 /// Smallest panel the layout is designed for: 320x240 either way round.
 pub const MIN_SHORT_SIDE_PX: u32 = 240;
 pub const MIN_LONG_SIDE_PX: u32 = 320;
-pub const MAX_SIDE_PX: u32 = super::framebuffer::MAX_SIDE_PX;
+pub const MAX_SIDE_PX: u32 = crate::overlay::framebuffer::MAX_SIDE_PX;
 
 impl DisplayConfig {
     /// The rotation; validation has checked the degrees.

@@ -37,11 +37,11 @@ pub use schedule::{Expectation, FaultSchedule, ScheduledFault, Timing};
 pub use traffic::{BITRATE_BPS, FD_DATA_RATIO, FrameCounts, frame_bits};
 
 use crate::config::Config;
-use crate::overlay::live::SceneBuilder;
-use crate::overlay::renderer::Renderer;
-use crate::pipeline::{CycleOutput, Pipeline};
+use crate::core::pipeline::{CycleOutput, Pipeline};
+use crate::core::steering::SteeringTable;
+use crate::overlay::scene_builder::SceneBuilder;
 use crate::sim::scenario::FaultKind;
-use crate::steering::SteeringTable;
+use crate::sink::renderer::Renderer;
 use drive::Driver;
 use schedule::Messages;
 use std::time::Instant;
@@ -86,13 +86,13 @@ impl Default for SoakOptions {
 #[derive(Debug, thiserror::Error)]
 pub enum SoakError {
     #[error(transparent)]
-    Pipeline(#[from] crate::pipeline::PipelineError),
+    Pipeline(#[from] crate::core::pipeline::PipelineError),
     #[error(transparent)]
     Bus(#[from] crate::sim::bus::BusError),
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
     #[error(transparent)]
-    Render(#[from] crate::overlay::renderer::RenderError),
+    Render(#[from] crate::sink::renderer::RenderError),
     #[error("{0}")]
     Setup(String),
 }
@@ -426,7 +426,7 @@ impl SoakDisplay {
         self.next_ns += self.period_ns;
         // As the daemon's display does it each frame.
         self.builder.observe(&out.advisory);
-        let status = crate::daemon::status_messages(out);
+        let status = crate::overlay::status::status_messages(out);
         let scene = self.builder.scene(&out.advisory, &status);
         match self.renderer.render(&scene) {
             Ok(_) => self.frames += 1,
@@ -780,7 +780,7 @@ pub fn run(config: &Config, options: &SoakOptions) -> Result<SoakReport, SoakErr
 mod tests {
     use super::*;
     use crate::can::{CanFrame, Role};
-    use crate::model::{Inputs, RigState};
+    use crate::core::model::{Inputs, RigState};
     use crate::sim::scenario::TruthSample;
 
     fn config() -> Config {

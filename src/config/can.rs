@@ -8,7 +8,7 @@
 //! DBC is checked when the plan is compiled ([`super::plan::DecodePlan`]),
 //! which needs the DBC file.
 
-use super::e2e::E2eKind;
+use crate::can::e2e::E2eKind;
 use crate::config::ConfigError;
 use serde::Deserialize;
 use std::collections::BTreeMap;

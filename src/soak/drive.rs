@@ -4,9 +4,9 @@
 
 use super::Rng;
 use crate::config::Config;
-use crate::model::{Geometry, Inputs, RigState};
+use crate::core::model::{Geometry, Inputs, RigState};
+use crate::core::steering::SteeringTable;
 use crate::sim::scenario::TruthSample;
-use crate::steering::SteeringTable;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Phase {

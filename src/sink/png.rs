@@ -8,7 +8,7 @@
 //! directory, synced, then renamed, so a reader never sees a truncated PNG;
 //! a failed write removes the temporary file.
 
-use super::framebuffer::Framebuffer;
+use crate::overlay::framebuffer::Framebuffer;
 use std::path::{Path, PathBuf};
 
 /// A PNG could not be made or written.

@@ -4,13 +4,13 @@
 //! fbdev sink and PNG dumper. The caller owns the clock: it calls
 //! [`Renderer::render`] at `display.fps` with the latest [`Scene`].
 
-use super::damage::{Damage, DisplayList};
-use super::display::DisplayConfig;
 use super::dump::{DumpError, DumpStats, DumpTrigger, Dumper};
 use super::fbdev::{FbError, FbSink};
-use super::framebuffer::{Framebuffer, FramebufferError};
-use super::layout::{Layout, TopViewCamera};
-use super::{Overlay, Scene};
+use crate::config::display::DisplayConfig;
+use crate::overlay::damage::{Damage, DisplayList};
+use crate::overlay::framebuffer::{Framebuffer, FramebufferError};
+use crate::overlay::layout::{Layout, TopViewCamera};
+use crate::overlay::{Overlay, Scene};
 use embedded_graphics::Drawable;
 use embedded_graphics::prelude::OriginDimensions;
 use std::sync::Arc;

@@ -1,0 +1,12 @@
+//! The core: the kinematic vehicle-trailer model (paper eqs. 1-13), the
+//! preview, the steering table, the advisor with its warning rules, and
+//! the pipeline from timestamped frames to one advisory per cycle. Every
+//! type here is a plain value built from parameter structs; the clock is
+//! passed in, and nothing here reads a file or a socket.
+
+pub mod advisor;
+pub mod model;
+pub mod pipeline;
+pub mod predict;
+pub mod steering;
+pub mod warning;
