@@ -7,7 +7,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::path::Path;
 use trailer_advisor::can::{
-    CanFrame, DbcFile, DecodePlan, Decoder, E2eKind, IngestOutcome, MessageEncoder, TimedFrame,
+    CanFrame, DbcFile, Decoder, E2eKind, IngestOutcome, MessageEncoder, TimedFrame,
 };
 use trailer_advisor::config::Config;
 use trailer_advisor::logs::candump;
@@ -16,7 +16,7 @@ use trailer_advisor::logs::candump;
 fn frames() -> Option<(Decoder, Vec<CanFrame>)> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let config = Config::load(&root.join("firmware-config/default.toml")).ok()?;
-    let plan = DecodePlan::load(&config, None).ok()?;
+    let plan = config.decode_plan(None).ok()?;
     let dbc = DbcFile::load(&root.join("dbc/reference.dbc")).ok()?;
     let mut encoders = Vec::new();
     for m in &plan.messages {

@@ -9,6 +9,7 @@ use embedded_graphics::prelude::DrawTarget;
 use std::hint::black_box;
 use std::path::Path;
 use trailer_advisor::config::Config;
+use trailer_advisor::overlay::StillState;
 use trailer_advisor::{
     overlay::Framebuffer, overlay::Overlay, overlay::PixelFormat, overlay::Rotation,
     overlay::Scene, overlay::palette, sink::png,
@@ -17,7 +18,8 @@ use trailer_advisor::{
 fn scene(name: &str, hitch_deg: f64, steer_deg: f64) -> Option<Scene> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("firmware-config/{name}.toml"));
     let config = Config::load(&path).inspect_err(|e| eprintln!("{e}")).ok()?;
-    Scene::from_state(&config, hitch_deg, steer_deg, -1.0)
+    config
+        .still_scene(StillState::new(Some(hitch_deg), steer_deg, -1.0))
         .inspect_err(|e| eprintln!("{e}"))
         .ok()
 }

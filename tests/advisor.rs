@@ -14,7 +14,7 @@ fn advisor(name: &str) -> Advisor {
         .join("firmware-config")
         .join(name);
     let config = Config::load(&path).expect("shipped config");
-    Advisor::new(&config).expect("steering table")
+    config.advisor().expect("steering table")
 }
 
 fn inputs(hitch_deg: Option<f64>, swa_deg: f64, speed: f64) -> CycleInputs {

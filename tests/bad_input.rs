@@ -16,6 +16,7 @@ mod bad_input_support;
 mod can_support;
 
 use bad_input_support as bi;
+use trailer_advisor::overlay::StillState;
 
 use can_support::*;
 use std::path::{Path, PathBuf};
@@ -457,7 +458,7 @@ fn plan_with_dbc(dbc: Option<&[u8]>) -> (tempfile::TempDir, Result<DecodePlan, S
         std::fs::write(dir.path().join("bad.dbc"), bytes).unwrap();
     }
     let config = Config::load(&config_path).unwrap();
-    let plan = DecodePlan::load(&config, None).map_err(|e| e.to_string());
+    let plan = config.decode_plan(None).map_err(|e| e.to_string());
     (dir, plan)
 }
 
@@ -555,7 +556,7 @@ fn dbc_truncated_and_unknown_message() {
     let config_path = dir.path().join("typo.toml");
     std::fs::write(&config_path, &config_text).unwrap();
     let config = Config::load(&config_path).unwrap();
-    let e = DecodePlan::load(&config, None).unwrap_err().to_string();
+    let e = config.decode_plan(None).unwrap_err().to_string();
     println!("unknown message: {e}");
     let line = config_text
         .lines()
@@ -790,7 +791,7 @@ fn check_command_exits_2_naming_the_file() {
 #[test]
 fn advisor_non_finite_and_huge_inputs_count_as_missing() {
     let config = config("default.toml");
-    let mut advisor = Advisor::new(&config).unwrap();
+    let mut advisor = config.advisor().unwrap();
     let good = CycleInputs {
         steering_wheel_rad: Some(0.2),
         speed_abs_mps: Some(1.0),
@@ -1677,7 +1678,9 @@ fn dumps_into_a_read_only_folder_are_counted_logged_and_rendering_goes_on() {
     let dumps = ro.path.join("dumps");
     // Before this work the renderer (so the daemon's display) did not start.
     let (config, mut renderer) = dumping_renderer(&dumps);
-    let scene = trailer_advisor::overlay::Scene::from_state(&config, 10.0, 3.0, -1.0).unwrap();
+    let scene = config
+        .still_scene(StillState::new(Some(10.0), 3.0, -1.0))
+        .unwrap();
     for i in 1..=9u64 {
         renderer.render(&scene).unwrap();
         // One at a time: none is dropped for a busy thread.
@@ -1722,7 +1725,9 @@ fn dumps_onto_a_full_disk_are_counted_logged_and_resume_when_there_is_room() {
     bi::capture_log();
     let dumps = disk.path.join("dumps");
     let (config, mut renderer) = dumping_renderer(&dumps);
-    let scene = trailer_advisor::overlay::Scene::from_state(&config, 10.0, 3.0, -1.0).unwrap();
+    let scene = config
+        .still_scene(StillState::new(Some(10.0), 3.0, -1.0))
+        .unwrap();
     let mut rgb = Vec::new();
     for i in 1..=7u64 {
         let frame = renderer.render(&scene).unwrap();

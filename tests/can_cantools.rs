@@ -269,7 +269,8 @@ fn reference_dbc_matches_cantools() {
     // The advisory frames the encoder builds carry the CRC cantools'
     // companion computes.
     let dbc_file = DbcFile::load(&dbc).unwrap();
-    let mut enc = trailer_advisor::can::output_encoder(&config("default.toml"), None)
+    let mut enc = config("default.toml")
+        .output_encoder(None)
         .unwrap()
         .unwrap();
     let mut rng = Lcg(3);

@@ -11,7 +11,7 @@ use can_support::*;
 use std::path::Path;
 use trailer_advisor::can::decoder::{BadFrame, IgnoreReason};
 use trailer_advisor::can::{
-    CanFrame, DbcFile, DecodePlan, Decoder, E2eKind, FrameKind, Gear, IngestOutcome, InvalidReason,
+    CanFrame, DbcFile, Decoder, E2eKind, FrameKind, Gear, IngestOutcome, InvalidReason,
     MessageEncoder, Role,
 };
 use trailer_advisor::config::Config;
@@ -228,7 +228,7 @@ signal = "HitchI"
     );
     std::fs::write(&config_path, &text).unwrap();
     let config = Config::load(&config_path).unwrap_or_else(|e| panic!("{e}"));
-    let plan = DecodePlan::load(&config, None).unwrap_or_else(|e| panic!("{e}"));
+    let plan = config.decode_plan(None).unwrap_or_else(|e| panic!("{e}"));
     let mut d = Decoder::new(plan);
     d.ingest(&at(
         0.0,

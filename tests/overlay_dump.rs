@@ -10,7 +10,8 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 use trailer_advisor::config::Config;
 use trailer_advisor::core::warning::WarningLevel;
-use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation, Scene};
+use trailer_advisor::overlay::StillState;
+use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation};
 use trailer_advisor::sink::dump::{DumpReason, DumpSchedule, DumpStore, Dumper};
 
 #[test]
@@ -61,7 +62,9 @@ fn frame() -> Framebuffer {
     let config =
         Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware-config/default.toml"))
             .unwrap();
-    let scene = Scene::from_state(&config, 10.0, 3.0, -1.0).unwrap();
+    let scene = config
+        .still_scene(StillState::new(Some(10.0), 3.0, -1.0))
+        .unwrap();
     let mut fb = Framebuffer::new(800, 480, PixelFormat::Rgb565, Rotation::Deg0).unwrap();
     let Ok(()) = Overlay::new(&scene).draw(&mut fb);
     fb
@@ -226,8 +229,12 @@ fn renderer_dumps_on_warning_change_and_on_request() {
         ..config.display.clone()
     };
     let mut renderer = trailer_advisor::sink::Renderer::offscreen(&display).unwrap();
-    let calm = Scene::from_state(&config, 5.0, 0.0, -1.0).unwrap();
-    let close = Scene::from_state(&config, 44.0, 10.0, -1.0).unwrap();
+    let calm = config
+        .still_scene(StillState::new(Some(5.0), 0.0, -1.0))
+        .unwrap();
+    let close = config
+        .still_scene(StillState::new(Some(44.0), 10.0, -1.0))
+        .unwrap();
     assert_eq!(calm.warning, WarningLevel::None);
     assert_eq!(close.warning, WarningLevel::JackknifeImminent);
     for scene in [&calm, &calm, &close, &close] {

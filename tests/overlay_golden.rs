@@ -17,6 +17,7 @@ use trailer_advisor::config::Config;
 use trailer_advisor::core::model::{Inputs, RigState};
 use trailer_advisor::core::predict::PredictionInput;
 use trailer_advisor::core::warning::warning_level;
+use trailer_advisor::overlay::StillState;
 use trailer_advisor::overlay::scene::{Direction, RigPose};
 use trailer_advisor::{
     overlay::Framebuffer, overlay::Overlay, overlay::PixelFormat, overlay::Rotation,
@@ -85,12 +86,16 @@ fn check_golden(name: &str, fb: &Framebuffer) {
 }
 
 fn hitch20() -> Scene {
-    Scene::from_state(&config("default.toml"), 20.0, 5.0, -1.0).unwrap()
+    config("default.toml")
+        .still_scene(StillState::new(Some(20.0), 5.0, -1.0))
+        .unwrap()
 }
 
 #[test]
 fn straight() {
-    let scene = Scene::from_state(&config("default.toml"), 0.0, 0.0, -1.0).unwrap();
+    let scene = config("default.toml")
+        .still_scene(StillState::new(Some(0.0), 0.0, -1.0))
+        .unwrap();
     check_golden(
         "straight",
         &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
@@ -107,7 +112,9 @@ fn hitch_20_degrees() {
 
 #[test]
 fn near_jackknife() {
-    let scene = Scene::from_state(&config("default.toml"), 44.0, 10.0, -1.0).unwrap();
+    let scene = config("default.toml")
+        .still_scene(StillState::new(Some(44.0), 10.0, -1.0))
+        .unwrap();
     assert_eq!(
         scene.warning,
         trailer_advisor::core::warning::WarningLevel::JackknifeImminent
@@ -120,7 +127,9 @@ fn near_jackknife() {
 
 #[test]
 fn sensor_lost() {
-    let mut scene = Scene::without_hitch(&config("default.toml"), 5.0, -0.5).unwrap();
+    let mut scene = config("default.toml")
+        .still_scene(StillState::new(None, 5.0, -0.5))
+        .unwrap();
     scene.status.push("HITCH SENSOR LOST".into());
     assert!(scene.prediction.is_none());
     check_golden(
@@ -131,7 +140,9 @@ fn sensor_lost() {
 
 #[test]
 fn semi_tractor() {
-    let scene = Scene::from_state(&config("semi-tractor.toml"), 25.0, -10.0, -1.0).unwrap();
+    let scene = config("semi-tractor.toml")
+        .still_scene(StillState::new(Some(25.0), -10.0, -1.0))
+        .unwrap();
     check_golden(
         "semi_tractor",
         &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
@@ -142,7 +153,9 @@ fn semi_tractor() {
 fn degraded_inputs() {
     // A valid hitch angle but no wheel speed and bad steering CRCs: the
     // prediction runs at the nominal preview speed, the speed reads "--".
-    let mut scene = Scene::from_state(&config("default.toml"), -12.0, -4.0, 0.0).unwrap();
+    let mut scene = config("default.toml")
+        .still_scene(StillState::new(Some(-12.0), -4.0, 0.0))
+        .unwrap();
     scene.readouts.speed_mps = None;
     scene.readouts.direction = None;
     scene.status = vec!["NO WHEEL SPEED".into(), "CRC ERRORS: STEERING".into()];
@@ -157,7 +170,9 @@ fn hitch_on_axle() {
     let mut config = config("default.toml");
     config.vehicle.hitch_offset_m = 0.0;
     config.validate().unwrap();
-    let scene = Scene::from_state(&config, 15.0, 5.0, -1.0).unwrap();
+    let scene = config
+        .still_scene(StillState::new(Some(15.0), 5.0, -1.0))
+        .unwrap();
     check_golden(
         "hitch_on_axle",
         &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
@@ -187,8 +202,13 @@ fn parking_scene() -> Scene {
     trail.push(geometry.key_points(&state).trailer_axle);
     let steer = 3f64.to_radians();
     let hitch = state.hitch_angle_rad();
-    let mut scene =
-        Scene::from_state(&config, hitch.to_degrees(), steer.to_degrees(), -1.0).unwrap();
+    let mut scene = config
+        .still_scene(StillState::new(
+            Some(hitch.to_degrees()),
+            steer.to_degrees(),
+            -1.0,
+        ))
+        .unwrap();
     scene.pose = Some(RigPose {
         rear_axle: state.rear_axle(),
         vehicle_yaw_rad: state.vehicle_yaw_rad(),
@@ -212,7 +232,7 @@ fn parking_scene() -> Scene {
     });
     assert_eq!(
         scene.warning,
-        warning_level(&p, hitch, -1.0, &config.warning)
+        warning_level(&p, hitch, -1.0, &config.warning_thresholds())
     );
     assert_eq!(scene.readouts.direction, Some(Direction::Reverse));
     scene

@@ -8,9 +8,8 @@ use embedded_graphics::Drawable;
 use std::path::Path;
 use trailer_advisor::config::Config;
 use trailer_advisor::core::advisor::{CycleInputs, Direction};
-use trailer_advisor::core::pipeline::Pipeline;
-use trailer_advisor::overlay::scene_builder::SceneBuilder;
-use trailer_advisor::overlay::{Framebuffer, Overlay, Scene};
+use trailer_advisor::overlay::StillState;
+use trailer_advisor::overlay::{Framebuffer, Overlay};
 use trailer_advisor::sink::renderer::Renderer;
 
 fn config() -> Config {
@@ -19,7 +18,9 @@ fn config() -> Config {
 }
 
 fn still_frame(config: &Config, hitch_deg: f64) -> Vec<u8> {
-    let scene = Scene::from_state(config, hitch_deg, 0.0, 0.0).unwrap();
+    let scene = config
+        .still_scene(StillState::new(Some(hitch_deg), 0.0, 0.0))
+        .unwrap();
     let d = &config.display;
     let mut frame = Framebuffer::new(d.width, d.height, d.pixel_format, d.rotation()).unwrap();
     let Ok(()) = Overlay::new(&scene).draw(&mut frame);
@@ -29,9 +30,9 @@ fn still_frame(config: &Config, hitch_deg: f64) -> Vec<u8> {
 #[test]
 fn live_frames_of_a_standing_rig_equal_render_of_its_state() {
     let config = config();
-    let mut pipeline = Pipeline::new(&config, None).unwrap();
+    let mut pipeline = config.pipeline(None).unwrap();
     pipeline.place_upright();
-    let mut builder = SceneBuilder::new(&config).unwrap();
+    let mut builder = config.scene_builder().unwrap();
     let mut renderer = Renderer::offscreen(&config.display).unwrap();
     let hitch_deg: f64 = 12.5;
     let mut last = Vec::new();
@@ -91,9 +92,9 @@ fn frames_painted_where_they_changed_equal_frames_drawn_whole() {
     let mut config = config();
     for rotation in [0u32, 90] {
         config.display.rotation_deg = rotation;
-        let mut pipeline = Pipeline::new(&config, None).unwrap();
+        let mut pipeline = config.pipeline(None).unwrap();
         pipeline.place_upright();
-        let mut builder = SceneBuilder::new(&config).unwrap();
+        let mut builder = config.scene_builder().unwrap();
         let mut renderer = Renderer::offscreen(&config.display).unwrap();
         let log =
             std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("drives/park-fig11.log"))

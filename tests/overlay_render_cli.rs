@@ -9,7 +9,8 @@ use embedded_graphics::Drawable;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use trailer_advisor::config::Config;
-use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation, Scene};
+use trailer_advisor::overlay::StillState;
+use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation};
 
 fn render(args: &[&str]) -> (i32, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_trailer-advisor"))
@@ -72,7 +73,9 @@ fn raw_holds_the_framebuffer_bytes_in_the_asked_format() {
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware-config/semi-tractor.toml"),
     )
     .unwrap();
-    let scene = Scene::from_state(&config, -30.0, 12.0, 0.0).unwrap();
+    let scene = config
+        .still_scene(StillState::new(Some(-30.0), 12.0, 0.0))
+        .unwrap();
     for (format, w, h) in [
         (PixelFormat::Xrgb8888, 640, 480),
         (PixelFormat::Bgr565, 800, 480),

@@ -11,6 +11,7 @@ use nalgebra::Point2;
 use std::path::Path;
 use trailer_advisor::config::Config;
 use trailer_advisor::core::warning::WarningLevel;
+use trailer_advisor::overlay::StillState;
 use trailer_advisor::overlay::layout::{RIG_FILL, world_extent};
 use trailer_advisor::overlay::scene::{Direction, RigPose};
 use trailer_advisor::overlay::{Layout, Scene, TopViewCamera};
@@ -26,7 +27,9 @@ fn config(name: &str) -> Config {
 
 #[test]
 fn from_state_fills_readouts_hint_and_warning() {
-    let scene = Scene::from_state(&config("default.toml"), 20.0, 5.0, -1.0).unwrap();
+    let scene = config("default.toml")
+        .still_scene(StillState::new(Some(20.0), 5.0, -1.0))
+        .unwrap();
     let r = scene.readouts;
     assert_eq!(r.hitch_angle_deg, Some(20.0));
     assert_eq!(r.road_wheel_deg, Some(5.0));
@@ -52,7 +55,9 @@ fn from_state_fills_readouts_hint_and_warning() {
     let t = pose.trailer_yaw_rad.unwrap();
     assert!((pose.vehicle_yaw_rad - t - 20f64.to_radians()).abs() < 1e-12);
 
-    let lost = Scene::without_hitch(&config("default.toml"), 5.0, 0.0).unwrap();
+    let lost = config("default.toml")
+        .still_scene(StillState::new(None, 5.0, 0.0))
+        .unwrap();
     assert!(lost.prediction.is_none() && lost.steering_hint.is_none());
     assert_eq!(lost.warning, WarningLevel::Unavailable);
     assert_eq!(lost.readouts.direction, Some(Direction::Stopped));
@@ -76,7 +81,9 @@ fn scale_fits_the_rig_whatever_its_size() {
     let panel = Layout::for_size(Size::new(800, 480)).top_view;
     for (name, hitch) in [("default.toml", 20.0), ("semi-tractor.toml", 40.0)] {
         let c = config(name);
-        let scene = Scene::from_state(&c, hitch, 0.0, -1.0).unwrap();
+        let scene = c
+            .still_scene(StillState::new(Some(hitch), 0.0, -1.0))
+            .unwrap();
         let camera = TopViewCamera::fit(&scene, &panel);
         // Front bumper to trailer rear plus the predicted path.
         let length = c.vehicle.front_overhang_m
@@ -96,7 +103,9 @@ fn scale_fits_the_rig_whatever_its_size() {
 #[test]
 fn camera_holds_still_while_the_rig_moves_inside_and_recentres_near_an_edge() {
     let panel = Layout::for_size(Size::new(800, 480)).top_view;
-    let mut scene = Scene::from_state(&config("default.toml"), 10.0, 3.0, -1.0).unwrap();
+    let mut scene = config("default.toml")
+        .still_scene(StillState::new(Some(10.0), 3.0, -1.0))
+        .unwrap();
     let mut camera = TopViewCamera::fit(&scene, &panel);
     let start = camera;
     // Reversing down the screen 0.5 m at a time.

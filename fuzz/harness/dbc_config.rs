@@ -23,11 +23,10 @@ use std::borrow::Cow;
 use std::path::Path;
 use trailer_advisor::can::dbc::layout_of;
 use trailer_advisor::can::{
-    CanFrame, DbcFile, DecodePlan, Decoder, FrameKind, MessageEncoder, SignalId, TimedFrame,
+    CanFrame, DbcFile, Decoder, FrameKind, MessageEncoder, SignalId, TimedFrame,
 };
 use trailer_advisor::config::Config;
 use trailer_advisor::config::can::ConfigLocator;
-use trailer_advisor::core::advisor::Advisor;
 
 const DBC_PATH: &str = "fuzz.dbc";
 const TOML_PATH: &str = "fuzz.toml";
@@ -129,7 +128,7 @@ fn config(text: &str) -> Option<Config> {
     if let Err(e) = config.validate() {
         panic!("a loaded config fails validation again: {e}");
     }
-    if let Err(e) = Advisor::new(&config) {
+    if let Err(e) = config.advisor() {
         panic!("a validated config builds no advisor: {e}");
     }
     Some(config)
@@ -140,23 +139,24 @@ fn plan(dbc: &DbcFile, config: &Config, toml_text: &str) {
         return;
     };
     let locator = ConfigLocator::from_text(Path::new(TOML_PATH), toml_text);
-    let plan = match DecodePlan::compile(can, std::slice::from_ref(dbc), &locator) {
-        Ok(plan) => plan,
-        Err(errors) => {
-            assert!(!errors.0.is_empty(), "compile failed with no error");
-            for e in &errors.0 {
-                let message = e.to_string();
-                assert!(!e.reason.is_empty(), "{e:?}");
-                assert!(
-                    e.location.is_empty()
-                        || e.location.starts_with(TOML_PATH)
-                        || e.location.starts_with(DBC_PATH),
-                    "{message}"
-                );
+    let plan =
+        match trailer_advisor::config::plan::compile(can, std::slice::from_ref(dbc), &locator) {
+            Ok(plan) => plan,
+            Err(errors) => {
+                assert!(!errors.0.is_empty(), "compile failed with no error");
+                for e in &errors.0 {
+                    let message = e.to_string();
+                    assert!(!e.reason.is_empty(), "{e:?}");
+                    assert!(
+                        e.location.is_empty()
+                            || e.location.starts_with(TOML_PATH)
+                            || e.location.starts_with(DBC_PATH),
+                        "{message}"
+                    );
+                }
+                return;
             }
-            return;
-        }
-    };
+        };
     assert!(
         plan.messages.windows(2).all(|w| w[0].key < w[1].key),
         "messages not sorted"

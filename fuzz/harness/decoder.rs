@@ -25,8 +25,8 @@ use std::path::Path;
 use std::sync::OnceLock;
 use trailer_advisor::can::decoder::MessageCounters;
 use trailer_advisor::can::{
-    CanFrame, DbcFile, DecodePlan, Decoder, FrameKind, IngestOutcome, Inputs, MessageEncoder, Role,
-    SignalId, TimedFrame, Validity,
+    CanFrame, DbcFile, Decoder, FrameKind, IngestOutcome, Inputs, MessageEncoder, Role, SignalId,
+    TimedFrame, Validity,
 };
 use trailer_advisor::config::Config;
 use trailer_advisor::config::can::ConfigLocator;
@@ -48,8 +48,9 @@ fn setup() -> &'static Setup {
             panic!("shipped config has no [can]")
         };
         let locator = ConfigLocator::from_text(config_path, super::DEFAULT_TOML);
-        let plan = DecodePlan::compile(can, std::slice::from_ref(&dbc), &locator)
-            .unwrap_or_else(|e| panic!("shipped plan: {e}"));
+        let plan =
+            trailer_advisor::config::plan::compile(can, std::slice::from_ref(&dbc), &locator)
+                .unwrap_or_else(|e| panic!("shipped plan: {e}"));
         let encoders = plan
             .messages
             .iter()

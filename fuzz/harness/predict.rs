@@ -87,7 +87,7 @@ pub fn check(data: &[u8]) {
     if config.validate().is_err() {
         return;
     }
-    let mut advisor = match Advisor::new(&config) {
+    let mut advisor = match config.advisor() {
         Ok(a) => a,
         Err(e) => panic!("a validated config builds no advisor: {e}"),
     };

@@ -5,7 +5,7 @@
 use anyhow::{Result, anyhow};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use trailer_advisor::can::{DecodePlan, output_encoder};
+
 use trailer_advisor::config::{Config, ConfigError};
 
 #[derive(Debug, clap::Args)]
@@ -49,10 +49,13 @@ fn load_config(path: &Path) -> Result<Config> {
 
 pub fn run(args: &Args) -> Result<()> {
     let config = load_config(&args.config)?;
-    let plan = DecodePlan::load(&config, args.dbc.as_deref()).map_err(|e| anyhow!("{e}"))?;
+    let plan = config
+        .decode_plan(args.dbc.as_deref())
+        .map_err(|e| anyhow!("{e}"))?;
     let mut out = plan.describe();
-    if let Some(encoder) =
-        output_encoder(&config, args.dbc.as_deref()).map_err(|e| anyhow!("{e}"))?
+    if let Some(encoder) = config
+        .output_encoder(args.dbc.as_deref())
+        .map_err(|e| anyhow!("{e}"))?
     {
         let e2e = encoder.e2e();
         let _ = writeln!(

@@ -9,10 +9,10 @@ use embedded_graphics::Drawable;
 use std::path::PathBuf;
 use trailer_advisor::config::Config;
 use trailer_advisor::config::display::{MAX_SIDE_PX, MIN_SHORT_SIDE_PX};
+use trailer_advisor::overlay::StillState;
 use trailer_advisor::sink::fbdev::FbSink;
 use trailer_advisor::{
-    overlay::Framebuffer, overlay::Overlay, overlay::PixelFormat, overlay::Rotation,
-    overlay::Scene, sink::png,
+    overlay::Framebuffer, overlay::Overlay, overlay::PixelFormat, overlay::Rotation, sink::png,
 };
 
 #[derive(Debug, clap::Args)]
@@ -108,9 +108,11 @@ pub fn run(args: &Args) -> Result<()> {
     let steer = state.steer_deg(args.steer_deg)?;
     let speed = state.speed(args.speed)?;
     let mut scene = match args.hitch_deg {
-        Some(hitch) => Scene::from_state(&config, state.hitch_deg(hitch)?, steer, speed)?,
+        Some(hitch) => {
+            config.still_scene(StillState::new(Some(state.hitch_deg(hitch)?), steer, speed))?
+        }
         None => {
-            let mut scene = Scene::without_hitch(&config, steer, speed)?;
+            let mut scene = config.still_scene(StillState::new(None, steer, speed))?;
             scene.status.push("HITCH SENSOR LOST".into());
             scene
         }

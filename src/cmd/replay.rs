@@ -7,7 +7,7 @@ use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use trailer_advisor::config::Config;
-use trailer_advisor::core::pipeline::{CycleOutput, Pipeline};
+use trailer_advisor::core::pipeline::CycleOutput;
 use trailer_advisor::core::warning::WarningLevel;
 use trailer_advisor::files::{MAX_LOG_BYTES, error_chain, read_capped, read_capped_to_string};
 use trailer_advisor::overlay::scene_builder::SceneBuilder;
@@ -155,7 +155,7 @@ pub fn run(args: &Args) -> Result<()> {
         bail!("--jobs {}: expected 1..=256", args.jobs);
     }
     // Fail early, before any work, on a broken config or DBC.
-    Pipeline::new(&config, args.dbc.as_deref())?;
+    config.pipeline(args.dbc.as_deref())?;
     let targets: Vec<(PathBuf, PathBuf)> = if logs.len() == 1 {
         vec![(logs[0].clone(), args.out.clone())]
     } else {
@@ -344,7 +344,7 @@ fn replay_one(
     let started = Instant::now();
     // Refused from its size before reading; a stream is read up to the cap.
     let bytes = read_capped(log, MAX_LOG_BYTES, "a candump log (split it)")?;
-    let mut pipeline = Pipeline::new(config, args.dbc.as_deref())?;
+    let mut pipeline = config.pipeline(args.dbc.as_deref())?;
     pipeline.advisor.set_paths(false);
     let scenario = Scenario::load(&log.with_extension("toml"))
         .ok()
@@ -393,7 +393,7 @@ fn replay_one(
             .and_then(|s| s.slot.as_ref().map(|slot| slot.corners()));
         sink.frames = Some(FrameWriter {
             renderer: Renderer::offscreen(&display)?,
-            builder: SceneBuilder::new(config)?.with_slot(slot),
+            builder: config.scene_builder()?.with_slot(slot),
             predictor: config.predictor(),
             dir: frames_dir,
             every: args.frames_every,

@@ -4,6 +4,7 @@ use anyhow::{Context, Result};
 use plotters::style::RGBColor;
 use std::path::{Path, PathBuf};
 use trailer_advisor::config::Config;
+use trailer_advisor::overlay::StillState;
 use trailer_advisor::review::plots::{Panel, Series, figure};
 use trailer_advisor::sim::{scenario, study};
 
@@ -344,15 +345,15 @@ fn interactive(args: &Args) -> Result<()> {
     let mut step_no = 0usize;
     let segments =
         trailer_advisor::sim::interactive::run(&config, start, &mut input, &mut output, |step| {
-            use trailer_advisor::overlay::scene::{RigPose, Scene};
+            use trailer_advisor::overlay::scene::RigPose;
             let to_io = |e: String| std::io::Error::other(e);
-            let mut scene = Scene::from_state(
-                &config,
-                step.state.hitch_angle_rad().to_degrees(),
-                step.inputs.road_wheel_angle_rad.to_degrees(),
-                step.inputs.speed_mps,
-            )
-            .map_err(|e| to_io(e.to_string()))?;
+            let mut scene = config
+                .still_scene(StillState::new(
+                    Some(step.state.hitch_angle_rad().to_degrees()),
+                    step.inputs.road_wheel_angle_rad.to_degrees(),
+                    step.inputs.speed_mps,
+                ))
+                .map_err(|e| to_io(e.to_string()))?;
             scene.pose = Some(RigPose {
                 rear_axle: step.state.rear_axle(),
                 vehicle_yaw_rad: step.state.vehicle_yaw_rad(),

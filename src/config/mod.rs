@@ -7,10 +7,15 @@
 //! checks every value against its allowed range. Every error names the file
 //! and the key.
 
+mod build;
 pub mod can;
 pub mod display;
+pub mod plan;
+
+pub use build::PipelineError;
 
 use crate::core::model::Geometry;
+pub use crate::core::model::HitchType;
 use crate::core::predict::{Horizon, Outline, Predictor};
 use crate::core::steering::{SteeringTable, SteeringTableError};
 use serde::Deserialize;
@@ -79,15 +84,6 @@ pub struct TrailerConfig {
     pub body_rear_m: f64,
     pub width_m: f64,
     pub track_m: f64,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum HitchType {
-    Ball,
-    FifthWheel,
-    Gooseneck,
-    Pintle,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]

@@ -6,11 +6,12 @@
 //! Inputs arrive already judged (value or `None` when invalid or stale), so
 //! nothing here can use a stale value.
 
-use crate::config::{Config, WarningConfig};
 use crate::core::model::{Inputs, RigState};
 use crate::core::predict::{Prediction, PredictionInput, Predictor, SteerAdvice};
 use crate::core::steering::SteeringTable;
-use crate::core::warning::{WarningLevel, jackknife_margin_rad, margin_warning, warning_level};
+use crate::core::warning::{
+    WarningLevel, WarningThresholds, jackknife_margin_rad, margin_warning, warning_level,
+};
 use nalgebra::Point2;
 
 /// Bits of `TRAILER_ADVISORY.InputsValid`, one per input role.
@@ -28,6 +29,19 @@ pub enum Direction {
     Forward,
     Reverse,
     Stopped,
+}
+
+impl Direction {
+    /// From a signed speed, with `standstill_mps` as the dead band.
+    pub fn from_speed(speed_mps: f64, standstill_mps: f64) -> Self {
+        if speed_mps.abs() < standstill_mps {
+            Self::Stopped
+        } else if speed_mps > 0.0 {
+            Self::Forward
+        } else {
+            Self::Reverse
+        }
+    }
 }
 
 /// One cycle's inputs, each `None` when missing or invalid.
@@ -135,12 +149,24 @@ pub enum AdviceKind {
     Hold,
 }
 
-/// The advisor's state between cycles: configuration and dead reckoning.
+/// What an advisor is built from (the config module builds it from a
+/// vehicle configuration).
+#[derive(Debug, Clone)]
+pub struct AdvisorParams {
+    /// Geometry, preview horizon and outline.
+    pub predictor: Predictor,
+    pub steering: SteeringTable,
+    pub warning: WarningThresholds,
+    /// Faster is outside the kinematic model and counts as no speed.
+    pub max_speed_mps: f64,
+}
+
+/// The advisor's state between cycles: its parameters and dead reckoning.
 #[derive(Debug, Clone)]
 pub struct Advisor {
     pub predictor: Predictor,
     pub steering: SteeringTable,
-    pub warning: WarningConfig,
+    pub warning: WarningThresholds,
     pose: RigState,
     last_time_ns: Option<i64>,
     /// Largest dead-reckoning step; longer gaps (a paused replay, a lost
@@ -148,49 +174,28 @@ pub struct Advisor {
     max_step_ns: i64,
     /// The configured path length, kept while paths are switched off.
     path_length_m: f64,
-    /// `prediction.max_speed_mps`: faster is outside the kinematic model
-    /// and counts as no speed.
     max_speed_mps: f64,
 }
 
 impl Advisor {
-    pub fn new(config: &Config) -> Result<Self, crate::config::ConfigError> {
-        Ok(Self {
-            predictor: config.predictor(),
-            steering: config.steering_table()?,
-            warning: config.warning.clone(),
+    pub fn new(params: AdvisorParams) -> Self {
+        Self {
+            path_length_m: params.predictor.horizon.path_length_m,
+            predictor: params.predictor,
+            steering: params.steering,
+            warning: params.warning,
             pose: RigState::at_origin(0.0),
             last_time_ns: None,
             max_step_ns: 500_000_000,
-            path_length_m: config.prediction.path_length_m,
-            max_speed_mps: config.prediction.max_speed_mps,
-        })
+            max_speed_mps: params.max_speed_mps,
+        }
     }
 
     /// Predicted paths on or off. Only the overlay draws them; a replay
     /// that renders no frame skips them (three quarters of a prediction's
-    /// cost) and asks [`Self::predictor_with_paths`] when it draws one.
+    /// cost).
     pub fn set_paths(&mut self, on: bool) {
         self.predictor.horizon.path_length_m = if on { self.path_length_m } else { 0.0 };
-    }
-
-    /// The predictor with paths, whatever [`Self::set_paths`] says.
-    pub fn predictor_with_paths(&self) -> Predictor {
-        let mut p = self.predictor.clone();
-        p.horizon.path_length_m = self.path_length_m;
-        p
-    }
-
-    /// Replaces the configuration, keeping the dead-reckoned pose (SIGHUP).
-    pub fn reconfigure(&mut self, config: &Config) -> Result<(), crate::config::ConfigError> {
-        self.steering = config.steering_table()?;
-        let paths_on = self.predictor.horizon.path_length_m > 0.0;
-        self.predictor = config.predictor();
-        self.path_length_m = config.prediction.path_length_m;
-        self.set_paths(paths_on);
-        self.warning = config.warning.clone();
-        self.max_speed_mps = config.prediction.max_speed_mps;
-        Ok(())
     }
 
     pub fn pose(&self) -> RigState {

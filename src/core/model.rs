@@ -25,6 +25,17 @@
 use nalgebra::{Point2, Vector2, Vector4};
 use std::f64::consts::{FRAC_PI_2, PI};
 
+/// How the trailer couples to the vehicle. The model is the same for all
+/// (a pivot at the hitch point); the overlay draws each differently.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HitchType {
+    Ball,
+    FifthWheel,
+    Gooseneck,
+    Pintle,
+}
+
 /// Below this magnitude the hitch offset is treated as zero: the hitch then
 /// moves with the rear axle and the steering cannot change `delta_T`.
 pub const HITCH_ON_AXLE_EPS_M: f64 = 1e-6;

@@ -9,35 +9,19 @@
 
 use crate::can::{
     CanFrame, DecodePlan, Decoder, FrameKind, Gear, IngestOutcome, Inputs, MessageEncoder,
-    PlanErrors, SignalId, TimedFrame,
+    SignalId, TimedFrame,
 };
-use crate::config::{Config, ConfigError};
-use crate::core::advisor::{Advisor, CycleInputs, Direction};
-use std::path::Path;
+use crate::core::advisor::{Advisor, AdvisorParams, Advisory, CycleInputs, Direction};
 
-/// Why a pipeline could not be built.
-#[derive(Debug, thiserror::Error)]
-pub enum PipelineError {
-    // Transparent: `{0}` with `#[from]` printed the problems twice through
-    // `{:#}` (once as the message, once as its source).
-    #[error(transparent)]
-    Plan(#[from] PlanErrors),
-    #[error(transparent)]
-    Config(#[from] ConfigError),
-    #[error("{path}: [can.output] message lacks signal {signal}")]
-    OutputSignal { path: String, signal: &'static str },
-    #[error("{}: daemon.sync_message = {name:?}: expected one of the mapped messages ({mapped})", config.display())]
-    SyncMessage {
-        config: std::path::PathBuf,
-        name: String,
-        mapped: String,
-    },
-}
+/// A signal `TRAILER_ADVISORY` must have and its DBC message lacks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("the message lacks signal {0}")]
+pub struct MissingSignal(pub &'static str);
 
 /// The `TRAILER_ADVISORY` encoder with its signals looked up once (also
 /// what the soak decodes the frames with).
 #[derive(Debug, Clone)]
-pub struct Output {
+pub struct AdvisoryEncoder {
     pub encoder: MessageEncoder,
     pub heading_change: SignalId,
     pub hitch: SignalId,
@@ -49,16 +33,9 @@ pub struct Output {
     pub distance: Option<SignalId>,
 }
 
-impl Output {
-    pub fn new(encoder: MessageEncoder, source: &Path) -> Result<Self, PipelineError> {
-        let find = |signal: &'static str| {
-            encoder
-                .signal(signal)
-                .ok_or_else(|| PipelineError::OutputSignal {
-                    path: source.display().to_string(),
-                    signal,
-                })
-        };
+impl AdvisoryEncoder {
+    pub fn new(encoder: MessageEncoder) -> Result<Self, MissingSignal> {
+        let find = |signal: &'static str| encoder.signal(signal).ok_or(MissingSignal(signal));
         Ok(Self {
             heading_change: find("PredTrailerHeadingChange")?,
             hitch: find("HitchAngle")?,
@@ -72,7 +49,9 @@ impl Output {
         })
     }
 
-    fn encode(&mut self, cycle: &crate::core::advisor::Advisory, valid_mask: u16) -> CanFrame {
+    /// The frame for one advisory; `InputsValid` carries `valid_mask`, the
+    /// decoder's per-role mask ([`Inputs::valid_mask`]).
+    pub fn encode(&mut self, cycle: &Advisory, valid_mask: u16) -> CanFrame {
         let p = cycle.prediction.as_ref();
         let deg = |v: Option<f64>| v.map_or(f64::NAN, f64::to_degrees);
         // A value out of the signal's range saturates; the advisory is still
@@ -82,13 +61,8 @@ impl Output {
             self.heading_change,
             deg(p.map(|p| p.trailer_heading_change_rad)),
         );
-        let hitch = cycle.inputs.hitch_angle_rad;
-        let _ = e.set(self.hitch, deg(hitch));
-        let jackknife = cycle
-            .jackknife_margin_rad
-            .zip(hitch)
-            .map(|(m, h)| m + h.abs());
-        let _ = e.set(self.jackknife, deg(jackknife));
+        let _ = e.set(self.hitch, deg(cycle.inputs.hitch_angle_rad));
+        let _ = e.set(self.jackknife, deg(cycle.jackknife_angle_rad()));
         let _ = e.set(self.margin, deg(cycle.jackknife_margin_rad));
         let _ = e.set(self.advice, deg(cycle.advice.map(|a| a.steering_wheel_rad)));
         e.set_raw(self.warning, i64::from(cycle.warning.code()));
@@ -107,7 +81,7 @@ impl Output {
 /// What one cycle produced.
 #[derive(Debug, Clone)]
 pub struct CycleOutput {
-    pub advisory: crate::core::advisor::Advisory,
+    pub advisory: Advisory,
     /// Every role's reading and health at the cycle time.
     pub inputs: Inputs,
     /// The `TRAILER_ADVISORY` frame to send (when the config has an output).
@@ -126,79 +100,66 @@ impl CycleOutput {
     }
 }
 
+/// What a pipeline is built from (the config module builds it from a
+/// vehicle configuration and its DBC).
+#[derive(Debug, Clone)]
+pub struct PipelineParams {
+    pub plan: DecodePlan,
+    pub advisor: AdvisorParams,
+    /// `None` without a `[can.output]`: no frame is sent.
+    pub output: Option<AdvisoryEncoder>,
+    /// Advisory cycle period (`daemon.cycle_hz`).
+    pub cycle_ns: i64,
+    /// Lookup key (id, bit 31 when extended) of the message whose arrival
+    /// runs a cycle (`daemon.sync_message`); `None`: the fixed grid.
+    pub sync_key: Option<u32>,
+    /// Below this speed, Park or Neutral counts as stopped.
+    pub standstill_speed_mps: f64,
+}
+
 /// Decoder, advisor and output encoder, driven by frames and ticks.
 #[derive(Debug, Clone)]
 pub struct Pipeline {
     pub decoder: Decoder,
     pub advisor: Advisor,
-    output: Option<Output>,
+    output: Option<AdvisoryEncoder>,
     cycle_ns: i64,
     /// When the next timer cycle is due: the fixed grid, or with a sync
     /// message the fallback after it stopped coming.
     next_cycle_ns: Option<i64>,
-    /// `daemon.sync_message`: its lookup key (id, bit 31 when extended).
     sync_key: Option<u32>,
     last_cycle_ns: Option<i64>,
     standstill_mps: f64,
 }
 
 impl Pipeline {
-    /// Builds the pipeline from a validated config (and an optional DBC
-    /// path overriding `can.dbc`).
-    pub fn new(config: &Config, dbc_override: Option<&Path>) -> Result<Self, PipelineError> {
-        let plan = DecodePlan::load(config, dbc_override)?;
-        let output = crate::can::output_encoder(config, dbc_override)?
-            .map(|e| Output::new(e, &config.source))
-            .transpose()?;
-        let sync_key = match &config.daemon.sync_message {
-            None => None,
-            Some(name) => Some(
-                plan.messages
-                    .iter()
-                    .find(|m| &m.name == name)
-                    .map(|m| m.key)
-                    .ok_or_else(|| PipelineError::SyncMessage {
-                        config: config.source.clone(),
-                        name: name.clone(),
-                        mapped: plan
-                            .messages
-                            .iter()
-                            .map(|m| m.name.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", "),
-                    })?,
-            ),
-        };
-        Ok(Self {
-            decoder: Decoder::new(plan),
-            advisor: Advisor::new(config)?,
-            output,
-            cycle_ns: (1e9 / config.daemon.cycle_hz).round() as i64,
+    pub fn new(params: PipelineParams) -> Self {
+        Self {
+            decoder: Decoder::new(params.plan),
+            advisor: Advisor::new(params.advisor),
+            output: params.output,
+            cycle_ns: params.cycle_ns.max(1),
             next_cycle_ns: None,
-            sync_key,
+            sync_key: params.sync_key,
             last_cycle_ns: None,
-            standstill_mps: config.prediction.standstill_speed_mps,
-        })
+            standstill_mps: params.standstill_speed_mps,
+        }
     }
 
-    /// Swaps in a new configuration (SIGHUP), keeping the pose and the cycle
-    /// phase. Built completely before anything is replaced, so an error
-    /// leaves the old pipeline running.
-    pub fn reconfigure(
-        &mut self,
-        config: &Config,
-        dbc_override: Option<&Path>,
-    ) -> Result<(), PipelineError> {
-        let mut fresh = Self::new(config, dbc_override)?;
+    /// Swaps in new parameters (SIGHUP), keeping the pose and the cycle
+    /// phase. The caller builds them completely first, so a configuration
+    /// error leaves the old pipeline running.
+    pub fn reconfigure(&mut self, params: PipelineParams) {
+        let mut fresh = Self::new(params);
+        let pose = self.advisor.pose();
         fresh.advisor.set_pose(
-            self.advisor.pose().rear_axle(),
-            self.advisor.pose().vehicle_yaw_rad(),
-            self.advisor.pose().trailer_yaw_rad(),
+            pose.rear_axle(),
+            pose.vehicle_yaw_rad(),
+            pose.trailer_yaw_rad(),
         );
         fresh.next_cycle_ns = self.next_cycle_ns;
         fresh.last_cycle_ns = self.last_cycle_ns;
         *self = fresh;
-        Ok(())
     }
 
     /// Places the rig at the origin pointing up the screen (+y), the pose

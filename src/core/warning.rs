@@ -1,8 +1,19 @@
 //! What the advisory says, shared by the CAN output, the overlay and the
 //! replay: the warning level and how it follows from a prediction.
 
-use crate::config::WarningConfig;
 use crate::core::predict::Prediction;
+
+/// The margins and the distance the warning levels are judged by
+/// (`[warning]` in a vehicle configuration).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WarningThresholds {
+    /// Margin to the jackknife angle below which the warning is "caution".
+    pub caution_margin_deg: f64,
+    /// Margin below which it is "jackknife imminent".
+    pub imminent_margin_deg: f64,
+    /// Reverse distance to jackknife below which it is "imminent" as well.
+    pub imminent_distance_m: f64,
+}
 
 /// `TRAILER_ADVISORY.WarningLevel`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
@@ -37,7 +48,7 @@ pub fn warning_level(
     prediction: &Prediction,
     hitch_angle_rad: f64,
     speed_mps: f64,
-    thresholds: &WarningConfig,
+    thresholds: &WarningThresholds,
 ) -> WarningLevel {
     let reversing_or_still = speed_mps <= 0.0 || prediction.preview_speed_mps < 0.0;
     let close = reversing_or_still
@@ -56,7 +67,7 @@ pub fn warning_level(
 
 /// The warning from the margin alone (no prediction, e.g. the steering
 /// angle is missing).
-pub fn margin_warning(margin_rad: f64, thresholds: &WarningConfig) -> WarningLevel {
+pub fn margin_warning(margin_rad: f64, thresholds: &WarningThresholds) -> WarningLevel {
     let margin_deg = margin_rad.to_degrees();
     if margin_deg <= thresholds.imminent_margin_deg {
         WarningLevel::JackknifeImminent

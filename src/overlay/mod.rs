@@ -16,7 +16,7 @@
 //! use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation, Scene};
 //!
 //! let config = Config::load("firmware-config/default.toml".as_ref())?;
-//! let scene = Scene::from_state(&config, 20.0, 5.0, -1.0)?;
+//! let scene = config.still_scene(StillState::new(Some(20.0), 5.0, -1.0))?;
 //! let mut frame = Framebuffer::new(800, 480, PixelFormat::Rgb565, Rotation::Deg0)?;
 //! Overlay::new(&scene).draw(&mut frame)?;
 //! assert_eq!(frame.bytes().len(), 800 * 480 * 2);
@@ -40,6 +40,7 @@ pub use framebuffer::{Framebuffer, FramebufferError, Rotation};
 pub use layout::{Layout, TopViewCamera};
 pub use pixel::PixelFormat;
 pub use scene::{Direction, JackknifeZones, Readouts, RigOutline, RigPose, Scene, SteeringHint};
+pub use scene_builder::{SceneBuilder, SceneParams, StillState};
 
 use embedded_graphics::pixelcolor::Rgb888;
 use embedded_graphics::prelude::*;

@@ -8,11 +8,10 @@
 //! Every input is an `Option`: what is not valid is `None`, and the overlay
 //! draws nothing for it rather than a stale or made-up value.
 
-use crate::config::{Config, ConfigError, HitchType};
-use crate::core::model::{Geometry, JackknifeLimit, RigState};
-use crate::core::predict::{Prediction, PredictionInput, SteerAdvice};
+use crate::core::model::{Geometry, HitchType, JackknifeLimit, RigState};
+use crate::core::predict::{Prediction, SteerAdvice};
 use crate::core::steering::SteeringTable;
-use crate::core::warning::{WarningLevel, warning_level};
+use crate::core::warning::WarningLevel;
 use nalgebra::Point2;
 use std::f64::consts::FRAC_PI_2;
 
@@ -39,24 +38,6 @@ pub struct RigOutline {
 }
 
 impl RigOutline {
-    pub fn from_config(config: &Config) -> Self {
-        let v = &config.vehicle;
-        let t = &config.trailer;
-        Self {
-            geometry: config.geometry(),
-            hitch_type: t.hitch_type,
-            front_overhang_m: v.front_overhang_m,
-            rear_overhang_m: v.rear_overhang_m,
-            vehicle_width_m: v.width_m,
-            vehicle_track_m: v.track_m,
-            trailer_body_front_m: t.body_front_m,
-            trailer_body_rear_m: t.body_rear_m,
-            trailer_width_m: t.width_m,
-            trailer_track_m: t.track_m,
-            predicted_path_m: config.prediction.path_length_m,
-        }
-    }
-
     /// The longest straight extent of the rig, front bumper to trailer rear,
     /// plus the predicted path: what the top view's scale must fit.
     pub fn drawn_length_m(&self) -> f64 {
@@ -98,26 +79,7 @@ impl RigPose {
     }
 }
 
-/// Which way the rig moves.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Direction {
-    Forward,
-    Reverse,
-    Stopped,
-}
-
-impl Direction {
-    /// From a signed speed, with `standstill_mps` as the dead band.
-    pub fn from_speed(speed_mps: f64, standstill_mps: f64) -> Self {
-        if speed_mps.abs() < standstill_mps {
-            Self::Stopped
-        } else if speed_mps > 0.0 {
-            Self::Forward
-        } else {
-            Self::Reverse
-        }
-    }
-}
+pub use crate::core::advisor::Direction;
 
 /// The numbers shown in the hitch view; `None` = not valid, shown as "--".
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -179,7 +141,7 @@ impl SteeringHint {
 
 /// The hitch-angle zones: green inside `jackknife - caution`, yellow to
 /// `jackknife - imminent`, red beyond (the same thresholds as
-/// [`warning_level`]).
+/// [`crate::core::warning::warning_level`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JackknifeZones {
     pub jackknife: JackknifeLimit,
@@ -190,15 +152,6 @@ pub struct JackknifeZones {
 }
 
 impl JackknifeZones {
-    pub fn from_config(config: &Config) -> Self {
-        Self {
-            jackknife: config.geometry().jackknife_limit(),
-            caution_margin_deg: config.warning.caution_margin_deg,
-            imminent_margin_deg: config.warning.imminent_margin_deg,
-            mechanical_limit_deg: config.trailer.mechanical_hitch_limit_deg,
-        }
-    }
-
     pub fn jackknife_deg(&self) -> f64 {
         self.jackknife.angle_rad.to_degrees()
     }
@@ -243,11 +196,11 @@ pub struct Scene {
 impl Scene {
     /// A scene with nothing valid: outlines and zones only, warning
     /// unavailable. The daemon fills in what its inputs give.
-    pub fn new(config: &Config) -> Self {
+    pub fn new(rig_name: &str, rig: RigOutline, zones: JackknifeZones) -> Self {
         Self {
-            rig_name: config.trailer.name.clone(),
-            rig: RigOutline::from_config(config),
-            zones: JackknifeZones::from_config(config),
+            rig_name: rig_name.to_owned(),
+            rig,
+            zones,
             pose: None,
             prediction: None,
             trail: Vec::new(),
@@ -257,65 +210,5 @@ impl Scene {
             steering_hint: None,
             status: Vec::new(),
         }
-    }
-
-    /// The scene for one given state, as `render` draws it: the predictor
-    /// run at this hitch angle, road-wheel angle and signed speed, the rig
-    /// upright at the origin, every readout valid.
-    pub fn from_state(
-        config: &Config,
-        hitch_deg: f64,
-        road_wheel_deg: f64,
-        speed_mps: f64,
-    ) -> Result<Self, ConfigError> {
-        let mut scene = Self::without_hitch(config, road_wheel_deg, speed_mps)?;
-        let table = config.steering_table()?;
-        let phi = hitch_deg.to_radians();
-        let delta = road_wheel_deg.to_radians();
-        let prediction = config.predictor().predict(&PredictionInput {
-            hitch_angle_rad: phi,
-            road_wheel_angle_rad: delta,
-            speed_mps,
-            requested_virtual_steer_rad: None,
-        });
-        scene.pose = Some(RigPose::upright(Some(phi)));
-        scene.readouts.hitch_angle_deg = Some(hitch_deg);
-        scene.warning = warning_level(&prediction, phi, speed_mps, &config.warning);
-        scene.steering_hint = Some(SteeringHint::from_prediction(
-            &prediction,
-            &table,
-            delta,
-            phi,
-        ));
-        scene.prediction = Some(prediction);
-        Ok(scene)
-    }
-
-    /// The state without a valid hitch angle: steering and speed shown, no
-    /// trailer, no prediction, warning unavailable. The caller adds the
-    /// status message that says why.
-    pub fn without_hitch(
-        config: &Config,
-        road_wheel_deg: f64,
-        speed_mps: f64,
-    ) -> Result<Self, ConfigError> {
-        let table = config.steering_table()?;
-        let mut scene = Self::new(config);
-        scene.pose = Some(RigPose::upright(None));
-        scene.readouts = Readouts {
-            hitch_angle_deg: None,
-            steering_wheel_deg: Some(
-                table
-                    .steering_wheel_from_road_wheel(road_wheel_deg.to_radians())
-                    .to_degrees(),
-            ),
-            road_wheel_deg: Some(road_wheel_deg),
-            speed_mps: Some(speed_mps.abs()),
-            direction: Some(Direction::from_speed(
-                speed_mps,
-                config.prediction.standstill_speed_mps,
-            )),
-        };
-        Ok(scene)
     }
 }

@@ -1,10 +1,11 @@
-//! Scenes from advisories: what `run`, `replay` and `sim --interactive`
-//! draw. Keeps the one piece of state a single advisory lacks, the fading
-//! trail of where the trailer has been.
+//! Scenes from advisories: what `run`, `replay`, `sim --interactive`, the
+//! soak and `render` draw. Keeps the one piece of state a single advisory
+//! lacks, the fading trail of where the trailer has been. A still state
+//! (`render`, the golden images) goes through the same [`Advisor`] call as
+//! the daemon's cycles, so the goldens show what the daemon draws.
 
-use super::scene::{Direction, Readouts, RigPose, Scene, SteeringHint};
-use crate::config::{Config, ConfigError};
-use crate::core::advisor::{Advisory, Direction as DriveDirection};
+use super::scene::{JackknifeZones, Readouts, RigOutline, RigPose, Scene, SteeringHint};
+use crate::core::advisor::{Advisor, AdvisorParams, Advisory, CycleInputs, Direction};
 use crate::core::model::Geometry;
 use crate::core::steering::SteeringTable;
 use nalgebra::Point2;
@@ -14,6 +15,18 @@ use std::collections::VecDeque;
 const TRAIL_POINTS: usize = 400;
 /// Distance between trail points.
 const TRAIL_SPACING_M: f64 = 0.2;
+
+/// What the scenes of one rig are built from (the config module builds it).
+#[derive(Debug, Clone)]
+pub struct SceneParams {
+    /// The trailer's name, shown when there is nothing to report.
+    pub rig_name: String,
+    pub rig: RigOutline,
+    pub zones: JackknifeZones,
+    pub steering: SteeringTable,
+    /// Below this speed a still state counts as stopped.
+    pub standstill_speed_mps: f64,
+}
 
 /// Builds scenes from advisories.
 #[derive(Debug, Clone)]
@@ -26,14 +39,14 @@ pub struct SceneBuilder {
 }
 
 impl SceneBuilder {
-    pub fn new(config: &Config) -> Result<Self, ConfigError> {
-        Ok(Self {
-            base: Scene::new(config),
-            table: config.steering_table()?,
-            geometry: config.geometry(),
+    pub fn new(params: SceneParams) -> Self {
+        Self {
+            geometry: params.rig.geometry,
+            base: Scene::new(&params.rig_name, params.rig, params.zones),
+            table: params.steering,
             trail: VecDeque::with_capacity(TRAIL_POINTS),
             slot: None,
-        })
+        }
     }
 
     /// A parking slot to draw (the simulator's scenarios define one).
@@ -76,11 +89,7 @@ impl SceneBuilder {
             steering_wheel_deg: advisory.inputs.steering_wheel_rad.map(f64::to_degrees),
             road_wheel_deg: advisory.road_wheel_rad.map(f64::to_degrees),
             speed_mps: advisory.inputs.speed_abs_mps,
-            direction: advisory.inputs.direction.map(|d| match d {
-                DriveDirection::Forward => Direction::Forward,
-                DriveDirection::Reverse => Direction::Reverse,
-                DriveDirection::Stopped => Direction::Stopped,
-            }),
+            direction: advisory.inputs.direction,
         };
         scene.warning = advisory.warning;
         scene.steering_hint = match (&advisory.prediction, advisory.road_wheel_rad, hitch) {
@@ -94,5 +103,48 @@ impl SceneBuilder {
         scene.parking_slot = self.slot;
         scene.status = status.to_vec();
         scene
+    }
+}
+
+/// One instant as `render` draws it: the hitch angle (`None`: no valid
+/// sensor), the road-wheel angle and the signed speed, through the
+/// advisor's cycle with the rig upright at the origin and every other
+/// input valid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StillState {
+    pub hitch_deg: Option<f64>,
+    pub road_wheel_deg: f64,
+    pub speed_mps: f64,
+}
+
+impl StillState {
+    pub fn new(hitch_deg: Option<f64>, road_wheel_deg: f64, speed_mps: f64) -> Self {
+        Self {
+            hitch_deg,
+            road_wheel_deg,
+            speed_mps,
+        }
+    }
+
+    /// The scene of this state, drawn by a fresh builder for `params`.
+    pub fn scene(&self, params: SceneParams, advisor: AdvisorParams) -> Scene {
+        let standstill = params.standstill_speed_mps;
+        let builder = SceneBuilder::new(params);
+        let mut advisor = Advisor::new(advisor);
+        let up = std::f64::consts::FRAC_PI_2;
+        advisor.set_pose(nalgebra::Point2::origin(), up, up);
+        let steering_wheel_rad = builder
+            .table
+            .steering_wheel_from_road_wheel(self.road_wheel_deg.to_radians());
+        let advisory = advisor.cycle(
+            0,
+            CycleInputs {
+                steering_wheel_rad: Some(steering_wheel_rad),
+                speed_abs_mps: Some(self.speed_mps.abs()),
+                direction: Some(Direction::from_speed(self.speed_mps, standstill)),
+                hitch_angle_rad: self.hitch_deg.map(f64::to_radians),
+            },
+        );
+        builder.scene(&advisory, &[])
     }
 }

@@ -3,7 +3,7 @@
 //! DBC, at each message's cycle time, quantized by the DBC encoding, with
 //! optional noise and the scenario's faults.
 
-use crate::can::{CanFrame, DbcFile, DecodePlan, MessageEncoder, PlanErrors, SignalId, TimedFrame};
+use crate::can::{CanFrame, DbcFile, MessageEncoder, PlanErrors, SignalId, TimedFrame};
 use crate::config::Config;
 use crate::core::steering::SteeringTable;
 use crate::sim::scenario::{FaultKind, Noise, Scenario, TruthSample};
@@ -88,7 +88,7 @@ pub enum BusError {
 
 impl BusEncoder {
     pub fn new(config: &Config, noise: &Noise) -> Result<Self, BusError> {
-        let plan = DecodePlan::load(config, None)?;
+        let plan = config.decode_plan(None)?;
         let can = config.can.as_ref().ok_or_else(|| {
             BusError::Other(format!("{}: no [can] section", config.source.display()))
         })?;

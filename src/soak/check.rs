@@ -63,7 +63,7 @@ pub struct Compared {
 /// Checks each cycle's output against the schedule and the truth.
 #[derive(Debug, Clone)]
 pub struct Checker {
-    output: Option<crate::core::pipeline::Output>,
+    output: Option<crate::core::pipeline::AdvisoryEncoder>,
     last_counter: Option<i64>,
     /// Half a raw step of each input on the bus, in the role's unit.
     hitch_tol_deg: f64,
@@ -86,11 +86,14 @@ impl Checker {
         plan: &DecodePlan,
         check_offset_deg: f64,
     ) -> Result<Self, SoakError> {
-        let output = crate::can::output_encoder(config, None)
+        let output = config
+            .output_encoder(None)
             .map_err(|e| SoakError::Setup(e.to_string()))?
-            .map(|encoder| crate::core::pipeline::Output::new(encoder, &config.source))
+            .map(crate::core::pipeline::AdvisoryEncoder::new)
             .transpose()
-            .map_err(|e| SoakError::Setup(e.to_string()))?;
+            .map_err(|e| {
+                SoakError::Setup(format!("{}: [can.output] {e}", config.source.display()))
+            })?;
         let half_step = |role: Role| {
             plan.roles
                 .iter()

@@ -86,7 +86,7 @@ impl Default for SoakOptions {
 #[derive(Debug, thiserror::Error)]
 pub enum SoakError {
     #[error(transparent)]
-    Pipeline(#[from] crate::core::pipeline::PipelineError),
+    Pipeline(#[from] crate::config::PipelineError),
     #[error(transparent)]
     Bus(#[from] crate::sim::bus::BusError),
     #[error(transparent)]
@@ -464,7 +464,7 @@ struct Run {
 
 impl Run {
     fn new(config: &Config, options: &SoakOptions) -> Result<Self, SoakError> {
-        let pipeline = Pipeline::new(config, None)?;
+        let pipeline = config.pipeline(None)?;
         let plan = pipeline.decoder.plan().clone();
         let messages = Messages::of(&plan)?;
         let traffic = Traffic::new(config, &plan, options.seed)?;
@@ -492,7 +492,7 @@ impl Run {
         let display = if options.render_fps > 0.0 {
             Some(SoakDisplay {
                 renderer: Renderer::offscreen(&display_config)?,
-                builder: SceneBuilder::new(config)?,
+                builder: config.scene_builder()?,
                 period_ns: (1e9 / options.render_fps).round().max(1.0) as i64,
                 next_ns: 0,
                 frames: 0,
@@ -816,7 +816,7 @@ mod tests {
 
     fn fresh_checker() -> Checker {
         let config = config();
-        let pipeline = Pipeline::new(&config, None).unwrap();
+        let pipeline = config.pipeline(None).unwrap();
         Checker::new(&config, pipeline.decoder.plan(), 0.0).unwrap()
     }
 
@@ -978,7 +978,7 @@ mod tests {
     #[test]
     fn an_interval_is_filled_to_the_last_bit_time_in_bus_order() {
         let config = config();
-        let pipeline = Pipeline::new(&config, None).unwrap();
+        let pipeline = config.pipeline(None).unwrap();
         let plan = pipeline.decoder.plan().clone();
         let mut traffic = Traffic::new(&config, &plan, 9).unwrap();
         let truth = TruthSample {

@@ -150,7 +150,8 @@ impl Traffic {
             steer_rate_deg_s: 40.0,
             source: PathBuf::new(),
         };
-        let output = crate::can::output_encoder(config, None)
+        let output = config
+            .output_encoder(None)
             .map_err(|e| SoakError::Setup(e.to_string()))?;
         let output_key = output.as_ref().map(|o| message_key(o.id, o.extended));
         let (advisory_bits, advisory_priority) = output.as_ref().map_or((0, 0), |o| {

@@ -40,7 +40,9 @@ pub fn config(name: &str) -> Config {
 }
 
 pub fn plan(name: &str) -> DecodePlan {
-    DecodePlan::load_with_env(&config(name), None, &env_lookup).unwrap_or_else(|e| panic!("{e}"))
+    config(name)
+        .decode_plan_with_env(None, &env_lookup)
+        .unwrap_or_else(|e| panic!("{e}"))
 }
 
 pub fn decoder(name: &str) -> Decoder {

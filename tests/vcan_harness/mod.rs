@@ -452,7 +452,8 @@ pub struct AdvisoryLayout {
 
 impl AdvisoryLayout {
     pub fn of(config: &Config) -> Self {
-        let encoder = trailer_advisor::can::output_encoder(config, None)
+        let encoder = config
+            .output_encoder(None)
             .unwrap_or_else(|e| panic!("{e}"))
             .expect("the config has no [can.output]");
         let find = |name: &str| encoder.signal(name).unwrap_or_else(|| panic!("no {name}"));
