@@ -1,4 +1,4 @@
-//! Overlay costs (issue 4's targets): a full frame at 800x480 RGB565
+//! Overlay costs (the README's targets): a full frame at 800x480 RGB565
 //! (<= 1 ms) and 1280x720 XRGB8888 (<= 2 ms), the clear against a plain
 //! memset of the same buffer (<= 1.5x), and the PNG encode of an 800x480
 //! frame (<= 2 ms).

@@ -9,7 +9,7 @@
 //! Why: on a head unit (and far more in a VM) memory the loop has not
 //! touched since its last wake-up is slow, and an 800x480 frame is 768 KB
 //! written, then copied to the device. Drawing costs instructions; touching
-//! the frame costs cache misses, which dominated a live frame (NOTES; the
+//! the frame costs cache misses, which dominate a live frame (the
 //! README's live budget). Reversing at walking pace changes a fraction of
 //! the tiles from one frame to the next.
 

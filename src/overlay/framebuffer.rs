@@ -6,7 +6,7 @@
 //! Drawing happens in *logical* coordinates (what the layout sees: 480x800 for
 //! a 800x480 panel mounted at 90 degrees); the target maps them to the
 //! *physical* rows of the device. Solid fills are row fills (`memset`-like:
-//! the default per-pixel clear measured 31x slower, NOTES section 4).
+//! embedded-graphics' default per-pixel clear is about 30x slower).
 
 use super::pixel::PixelFormat;
 use embedded_graphics::Pixel;

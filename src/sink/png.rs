@@ -1,7 +1,7 @@
 //! PNG encoding of a [`Framebuffer`]: 8-bit RGB in the panel's physical
 //! orientation (what the device scans out), fast compression. An 800x480
-//! overlay encodes in well under a millisecond, noisy images take several
-//! (NOTES section 4), so the daemon encodes on the dumper thread, never on
+//! overlay encodes in well under a millisecond, noisy images take several,
+//! so the daemon encodes on the dumper thread, never on
 //! the render path.
 //!
 //! Files are written atomically: into a temporary file in the same
