@@ -1,4 +1,4 @@
-//! The unit installs and starts in the QEMU harness :
+//! The unit installs and starts in the QEMU harness:
 //! `deploy/vm-start-check` installs the release binary with `deploy/install`
 //! into the guest's root, starts the unit's ExecStart the way systemd would
 //! (User/Group, SupplementaryGroups only, NoNewPrivileges, no capabilities,
