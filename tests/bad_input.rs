@@ -1333,7 +1333,7 @@ fn missing_dbc_and_log_name_the_file_once_and_other_logs_are_kept() {
         let run = bi::bin(&args);
         println!("{}: {}", args.join(" "), run.first_line());
         refused_with(&run, &no_dbc);
-        // Printed once (twice through `{:#}` before this work).
+        // Printed once, not again through `{:#}`'s source chain.
         assert_eq!(run.stderr.matches("os error").count(), 1, "{}", run.stderr);
     }
     let run = bi::bin(&["replay", log, "--out", bi::s(&out)]);
@@ -1614,8 +1614,7 @@ fn full_disk_outputs_fail_naming_the_file_and_leave_nothing_truncated() {
         );
         assert_eq!(bi::files_under(&disk.path), filler);
     }
-    // The study's plots are written whole or not at all (a 0-byte PNG was
-    // left before this work).
+    // The study's plots are written whole or not at all (no 0-byte PNG).
     let run = disk.bin(&["sim", "study", "virtual-steer", "--out", &at("study")]);
     refused_with(
         &run,

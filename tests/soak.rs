@@ -1,4 +1,4 @@
-//! The soak test of issue 7 end to end: `trailer-advisor sim soak` for an
+//! The soak test end to end: `trailer-advisor sim soak` for an
 //! hour of simulated driving at full bus load with random faults, judged
 //! from its JSON report; and the same command with a deliberately wrong
 //! truth, which must fail.

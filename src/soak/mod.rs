@@ -1,4 +1,4 @@
-//! The soak test (issue 7): hours of simulated driving at full bus load with
+//! The soak test: hours of simulated driving at full bus load with
 //! random faults, through exactly the calls the daemon makes
 //! ([`Pipeline::ingest`] for every frame, [`Pipeline::cycle`] at
 //! `daemon.cycle_hz`), on the simulated clock and as fast as the CPU goes.
