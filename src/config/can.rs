@@ -5,7 +5,7 @@
 //!
 //! Serde checks the shape (unknown keys refused); [`CanConfig::validate`]
 //! checks the numbers, naming file and key. Whether the names exist in the
-//! DBC is checked when the plan is compiled ([`super::plan::DecodePlan`]),
+//! DBC is checked when the plan is compiled ([`super::plan`]),
 //! which needs the DBC file.
 
 use crate::can::e2e::E2eKind;

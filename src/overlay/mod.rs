@@ -1,14 +1,14 @@
 //! The overlay: what the driver sees, drawn with embedded-graphics.
 //!
-//! *What* to draw is a [`Scene`] (plain data, filled from CAN by the daemon
-//! or from a given state by `render`) and the [`Overlay`] `Drawable` that
-//! paints it: the top view on the left ([`topview`]), the hitch-angle view on
-//! the right ([`hitchview`]) and the status line ([`widgets::StatusLine`]).
+//! *What* to draw is a [`Scene`] (plain data, built from each advisory by
+//! the [`SceneBuilder`], or from a still state by [`StillState`]) and the
+//! [`Overlay`] `Drawable` that paints it: the top view on the left
+//! ([`topview`]), the hitch-angle view on the right ([`hitchview`]) and the
+//! status line ([`widgets::StatusLine`], texts from [`status`]).
 //! *Where* the pixels go is any `DrawTarget<Color = Rgb888>`: the in-memory
-//! [`Framebuffer`] that holds the device's bytes, which [`fbdev::FbSink`]
-//! writes to `/dev/fb0` and [`png`] encodes for dumps, or a `MockDisplay` in
-//! the tests. [`Renderer`] holds the loop's state (frame, camera, sink,
-//! [`dump::Dumper`]) for `run` and `replay`.
+//! [`Framebuffer`] that holds the device's bytes, which the sinks
+//! ([`crate::sink`]) write to `/dev/fb0` or encode as PNG, or a
+//! `MockDisplay` in the tests. Nothing here knows which.
 //!
 //! ```
 //! use embedded_graphics::prelude::*;

@@ -3,7 +3,7 @@
 //! trail, the parking slot, the readouts, the warning and the status
 //! messages. The daemon and the replay fill a [`Scene`] from decoded CAN
 //! signals; `render` and the golden tests build one from a given state with
-//! [`Scene::from_state`]. Nothing here knows about CAN or pixels.
+//! [`super::StillState`]. Nothing here knows about CAN or pixels.
 //!
 //! Every input is an `Option`: what is not valid is `None`, and the overlay
 //! draws nothing for it rather than a stale or made-up value.

@@ -56,7 +56,7 @@ impl SceneBuilder {
     }
 
     /// Adds the trailer axle's position to the trail when it has moved
-    /// [`TRAIL_SPACING_M`] since the last point.
+    /// 0.2 m since the last point.
     pub fn observe(&mut self, advisory: &Advisory) {
         if advisory.inputs.hitch_angle_rad.is_none() {
             return;

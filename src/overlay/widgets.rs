@@ -3,7 +3,7 @@
 //!
 //! Coordinates here are screen pixels as `f64` (x right, y down), so shapes
 //! computed from metres keep their sub-pixel position until they are
-//! rasterised. Thick paths are drawn as individual [`Line`] segments, never a
+//! rasterised. Thick paths are drawn as individual `Line` segments, never a
 //! thick `Polyline` (which costs about 40x more per frame), and
 //! clipped to the target first, so a path far off screen costs nothing.
 //! Filled shapes are scanline polygons drawn with `fill_solid` rows.
