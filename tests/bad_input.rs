@@ -677,9 +677,9 @@ fn config_wrong_types_unknown_keys_non_finite_and_out_of_range() {
             ],
         ),
         (
-            t.replace("hitch_offset_m = 1.05", "hitch_offset_m = 2.6"),
+            t.replace("hitch_offset_m = 1.05", "hitch_offset_m = -2.8"),
             vec![
-                "bad.toml: trailer.length_m = 2.5: expected more than |vehicle.hitch_offset_m| = 2.6",
+                "bad.toml: vehicle.hitch_offset_m = -2.8: expected a hitch behind the front axle: more than -vehicle.wheelbase_m = -2.8",
             ],
         ),
         (

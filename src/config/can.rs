@@ -171,8 +171,36 @@ fn invalid(path: &Path, key: &str, value: impl std::fmt::Display, expected: &str
     ConfigError::Invalid {
         path: path.to_owned(),
         key: key.to_owned(),
-        value: value.to_string(),
+        value: super::short_number(&value.to_string()),
         expected: expected.to_owned(),
+    }
+}
+
+impl DirectionSignal {
+    /// A raw value in two lists would mean two gears; list order must not
+    /// decide which.
+    fn validate_disjoint(&self, path: &Path) -> Result<(), ConfigError> {
+        let lists = [
+            ("reverse", &self.reverse),
+            ("forward", &self.forward),
+            ("neutral", &self.neutral),
+            ("park", &self.park),
+        ];
+        for (i, (name, list)) in lists.iter().enumerate() {
+            for (other, other_list) in &lists[i + 1..] {
+                if let Some(v) = list.iter().find(|v| other_list.contains(v)) {
+                    return Err(invalid(
+                        path,
+                        &format!("can.direction.{other}"),
+                        format!("[.., {v}, ..]"),
+                        &format!(
+                            "no raw value that is also in can.direction.{name} (each value means one gear)"
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 }
 
@@ -322,15 +350,16 @@ impl CanConfig {
         for (key, role) in roles {
             role.validate(path, &key)?;
         }
-        if let Some(d) = &self.direction
-            && d.reverse.is_empty()
-        {
-            return Err(invalid(
-                path,
-                "can.direction.reverse",
-                "[]",
-                "the raw value(s) that mean reverse",
-            ));
+        if let Some(d) = &self.direction {
+            if d.reverse.is_empty() {
+                return Err(invalid(
+                    path,
+                    "can.direction.reverse",
+                    "[]",
+                    "the raw value(s) that mean reverse",
+                ));
+            }
+            d.validate_disjoint(path)?;
         }
         if let Some(s) = &self.hitch_status
             && s.ok.is_empty()

@@ -22,6 +22,42 @@ use serde::Deserialize;
 use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
 
+/// A number as a person reads it in a message: `1e300`, not three hundred
+/// digits; `480`, not `479.99999999999994`. Anything that is not a plain
+/// number is returned as it is.
+pub fn short_number(text: &str) -> String {
+    let Ok(x) = text.parse::<f64>() else {
+        return text.to_owned();
+    };
+    if !x.is_finite() || text.contains(['[', '"']) {
+        return text.to_owned();
+    }
+    let magnitude = x.abs();
+    if magnitude != 0.0 && !(1e-4..1e9).contains(&magnitude) {
+        return format!("{x:e}");
+    }
+    // Twelve significant digits hide the last-bit noise of a computed
+    // value; trailing zeros go.
+    let rounded = format!(
+        "{:.*}",
+        (11 - magnitude.log10().floor().max(-4.0) as i32).max(0) as usize,
+        x
+    );
+    let trimmed = if rounded.contains('.') {
+        rounded
+            .trim_end_matches('0')
+            .trim_end_matches('.')
+            .to_owned()
+    } else {
+        rounded
+    };
+    if trimmed == "-0" {
+        "0".to_owned()
+    } else {
+        trimmed
+    }
+}
+
 /// A configuration problem, naming the file and what was expected.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -230,7 +266,7 @@ impl Config {
         ConfigError::Invalid {
             path: self.source.clone(),
             key: key.to_owned(),
-            value: value.to_string(),
+            value: short_number(&value.to_string()),
             expected: expected.into(),
         }
     }
@@ -248,7 +284,11 @@ impl Config {
             Err(self.invalid(
                 key,
                 value,
-                format!("a number in {}..={} {unit}", range.start(), range.end()),
+                format!(
+                    "a number in {}..={} {unit}",
+                    short_number(&range.start().to_string()),
+                    short_number(&range.end().to_string())
+                ),
             ))
         }
     }
@@ -298,13 +338,17 @@ impl Config {
             ));
         }
         self.check("trailer.length_m", t.length_m, 0.5..=20.0, "m")?;
-        if t.length_m <= v.hitch_offset_m.abs() {
+        // A fifth wheel sits between the axles: a hitch at or ahead of the
+        // front axle is no vehicle. Any hitch behind it is a real rig, also
+        // one farther behind the axle than the trailer is long (a motorhome
+        // with a long overhang towing a short trailer).
+        if -v.hitch_offset_m >= v.wheelbase_m {
             return Err(self.invalid(
-                "trailer.length_m",
-                t.length_m,
+                "vehicle.hitch_offset_m",
+                v.hitch_offset_m,
                 format!(
-                    "more than |vehicle.hitch_offset_m| = {}",
-                    v.hitch_offset_m.abs()
+                    "a hitch behind the front axle: more than -vehicle.wheelbase_m = {}",
+                    short_number(&(-v.wheelbase_m).to_string())
                 ),
             ));
         }
@@ -360,6 +404,16 @@ impl Config {
             0.1..=30.0,
             "m/s",
         )?;
+        if p.standstill_speed_mps >= p.max_speed_mps {
+            return Err(self.invalid(
+                "prediction.standstill_speed_mps",
+                p.standstill_speed_mps,
+                format!(
+                    "less than prediction.max_speed_mps = {} (no speed would ever be valid)",
+                    p.max_speed_mps
+                ),
+            ));
+        }
         if p.path_length_m / p.step_m > 10_000.0
             || p.horizon_s * p.max_speed_mps / p.step_m > 100_000.0
         {
@@ -394,11 +448,35 @@ impl Config {
             1.0..=86400.0,
             "s",
         )?;
+        self.validate_jackknife_angle()?;
         if let Some(can) = &self.can {
             can.validate(&self.source)?;
         }
         self.display.validate(&self.source)?;
         Ok(())
+    }
+
+    /// A rig whose jackknife angle is a fraction of a degree cannot be
+    /// reversed at all: its numbers are wrong, not the rig.
+    fn validate_jackknife_angle(&self) -> Result<(), ConfigError> {
+        const MIN_JACKKNIFE_DEG: f64 = 1.0;
+        let jackknife_deg = self.geometry().jackknife_limit().angle_rad.to_degrees();
+        if jackknife_deg.is_finite() && jackknife_deg >= MIN_JACKKNIFE_DEG {
+            return Ok(());
+        }
+        let v = &self.vehicle;
+        Err(self.invalid(
+            "trailer.length_m",
+            self.trailer.length_m,
+            format!(
+                "a rig that can turn: with vehicle.wheelbase_m = {}, vehicle.hitch_offset_m = {} and \
+                 vehicle.max_road_wheel_angle_deg = {} the jackknife angle is {:.2}°, expected at least {MIN_JACKKNIFE_DEG}°",
+                v.wheelbase_m,
+                v.hitch_offset_m,
+                v.max_road_wheel_angle_deg,
+                jackknife_deg
+            ),
+        ))
     }
 
     pub fn geometry(&self) -> Geometry {
