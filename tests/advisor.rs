@@ -4,7 +4,7 @@
 
 use std::path::Path;
 use trailer_advisor::config::Config;
-use trailer_advisor::core::advisor::{AdviceKind, Advisor, CycleInputs, Direction, valid_bits};
+use trailer_advisor::core::advisor::{AdviceKind, Advisor, CycleInputs, Direction};
 use trailer_advisor::core::warning::WarningLevel;
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
@@ -38,11 +38,10 @@ fn no_hitch_angle_means_no_prediction_and_unavailable() {
     let out = a.cycle(0, inputs(None, 30.0, -1.0));
     assert!(out.prediction.is_none());
     assert_eq!(out.warning, WarningLevel::Unavailable);
-    assert_eq!(out.inputs.valid_bits() & valid_bits::HITCH_ANGLE, 0);
-    assert_eq!(
-        out.inputs.valid_bits(),
-        valid_bits::STEERING | valid_bits::WHEEL_SPEED | valid_bits::DIRECTION
-    );
+    assert_eq!(out.inputs.hitch_angle_rad, None);
+    assert!(out.inputs.steering_wheel_rad.is_some());
+    assert!(out.inputs.speed_abs_mps.is_some());
+    assert!(out.inputs.direction.is_some());
     assert!(out.advice.is_none());
 }
 
@@ -55,7 +54,7 @@ fn missing_speed_still_predicts_at_nominal_speed_and_says_which_input_is_missing
     let p = out.prediction.expect("prediction");
     assert_eq!(p.preview_speed_mps, -1.0);
     assert_eq!(out.speed_mps, None);
-    assert_eq!(out.inputs.valid_bits() & valid_bits::WHEEL_SPEED, 0);
+    assert_eq!(out.inputs.speed_abs_mps, None);
 }
 
 #[test]
@@ -149,5 +148,5 @@ fn missing_steering_keeps_the_margin_warning_but_no_prediction() {
     assert_eq!(out.warning, WarningLevel::Caution);
     assert!((out.jackknife_margin_rad.unwrap_or(0.0) / DEG - 7.9754).abs() < 1e-3);
     assert!(out.advice.is_none());
-    assert_eq!(out.inputs.valid_bits() & valid_bits::STEERING, 0);
+    assert_eq!(out.inputs.steering_wheel_rad, None);
 }

@@ -23,6 +23,7 @@ use trailer_advisor::can::plan::RoleKind;
 use trailer_advisor::can::{
     CanFrame, DbcFile, DecodePlan, Decoder, E2eKind, MessageEncoder, Role, TimedFrame,
 };
+use trailer_advisor::core::advisor::CycleInputs;
 
 struct Lcg(u64);
 impl Lcg {
@@ -478,7 +479,9 @@ fn ford_trailer_aid_matches_cantools_and_hand_values() {
     );
     assert_close(inputs.speed_magnitude_mps().unwrap(), 25.0 * 0.408, "speed");
     assert_close(
-        inputs.signed_speed_mps(0.05).unwrap(),
+        CycleInputs::from_snapshot(&inputs, 0.05)
+            .signed_speed_mps()
+            .unwrap(),
         -25.0 * 0.408,
         "signed",
     );

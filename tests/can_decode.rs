@@ -16,6 +16,7 @@ use trailer_advisor::can::{
 };
 use trailer_advisor::config::Config;
 use trailer_advisor::config::can::ConfigLocator;
+use trailer_advisor::core::advisor::CycleInputs;
 
 const SAS: u32 = 0x110;
 const WHEELS: u32 = 0x1A0;
@@ -110,7 +111,12 @@ fn reference_frames_decode_to_hand_computed_values() {
     assert_eq!(inputs.gear, Some(Gear::Reverse));
     // Rear-axle speed: the mean of the rear wheels (RL 7.89, RR 10.11).
     let mean = (7.89 + 10.11) / 2.0;
-    close(inputs.signed_speed_mps(0.05), -mean, 1e-9, "signed speed");
+    close(
+        CycleInputs::from_snapshot(&inputs, 0.05).signed_speed_mps(),
+        -mean,
+        1e-9,
+        "signed speed",
+    );
     // Every mapped role valid: bits 0..=5, 7, 8, 9 (no vehicle speed).
     assert_eq!(inputs.valid_mask(), 0b11_1011_1111);
     assert!(inputs.invalid_roles().is_empty());
@@ -254,7 +260,7 @@ signal = "HitchI"
     close(inputs.hitch_angle_deg(), -20.5, 1e-9, "hitch");
     assert_eq!(inputs.gear, Some(Gear::Reverse));
     close(
-        inputs.signed_speed_mps(0.05),
+        CycleInputs::from_snapshot(&inputs, 0.05).signed_speed_mps(),
         -(12.34 * 0.5 - 1.0),
         1e-9,
         "signed",

@@ -6,7 +6,7 @@ mod common;
 
 use common::reference::{self, Rig, State};
 use proptest::prelude::*;
-use trailer_advisor::core::model::{Geometry, Inputs, RigState, actual_virtual_steer_angle};
+use trailer_advisor::core::model::{Controls, Geometry, RigState, actual_virtual_steer_angle};
 use trailer_advisor::core::predict::{Horizon, Outline, PredictionInput, Predictor, SteerAdvice};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
@@ -240,7 +240,7 @@ proptest! {
         let reverse = reference::drive(&r, start, -1.0, steer * DEG, 0.5, 1e-3);
         prop_assert!((reverse.hitch_angle(&r) - phi_e).abs() > d0);
         // The model's own rate has the same sign structure.
-        let rate_rev = g.hitch_angle_rate(phi_e + offset * DEG, Inputs { speed_mps: -1.0, road_wheel_angle_rad: steer * DEG });
+        let rate_rev = g.hitch_angle_rate(phi_e + offset * DEG, Controls { speed_mps: -1.0, road_wheel_angle_rad: steer * DEG });
         prop_assert!(rate_rev * offset > 0.0);
     }
 
@@ -302,7 +302,7 @@ proptest! {
         prop_assert!(sens * -lh > 0.0);
         // Eq. 13 on the model's own state derivative agrees as well.
         let state = RigState::at_origin(phi * DEG);
-        let vh = g.hitch_velocity(&state, Inputs { speed_mps: speed, road_wheel_angle_rad: steer });
+        let vh = g.hitch_velocity(&state, Controls { speed_mps: speed, road_wheel_angle_rad: steer });
         prop_assert!((actual_virtual_steer_angle(vh, state.trailer_yaw_rad()) - desired * DEG).abs() < 1e-9);
     }
 }

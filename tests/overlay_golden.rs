@@ -14,7 +14,7 @@ use embedded_graphics::Drawable;
 use nalgebra::Point2;
 use std::path::{Path, PathBuf};
 use trailer_advisor::config::Config;
-use trailer_advisor::core::model::{Inputs, RigState};
+use trailer_advisor::core::model::{Controls, RigState};
 use trailer_advisor::core::predict::PredictionInput;
 use trailer_advisor::core::warning::warning_level;
 use trailer_advisor::overlay::StillState;
@@ -190,7 +190,7 @@ fn parking_scene() -> Scene {
     // (seconds, speed m/s, road-wheel degrees), as the paper's user inputs.
     let segments = [(6.0, 1.0, 10.0), (1.5, 1.0, 0.0), (2.0, -1.0, 3.0)];
     for (seconds, speed_mps, steer_deg) in segments {
-        let inputs = Inputs {
+        let inputs = Controls {
             speed_mps,
             road_wheel_angle_rad: f64::to_radians(steer_deg),
         };

@@ -25,11 +25,12 @@ use std::path::Path;
 use std::sync::OnceLock;
 use trailer_advisor::can::decoder::MessageCounters;
 use trailer_advisor::can::{
-    CanFrame, DbcFile, Decoder, FrameKind, IngestOutcome, Inputs, MessageEncoder, Role, SignalId,
-    TimedFrame, Validity,
+    CanFrame, DbcFile, Decoder, FrameKind, IngestOutcome, InputSnapshot, MessageEncoder, Role,
+    SignalId, TimedFrame, Validity,
 };
 use trailer_advisor::config::Config;
 use trailer_advisor::config::can::ConfigLocator;
+use trailer_advisor::core::advisor::CycleInputs;
 
 struct Setup {
     decoder: Decoder,
@@ -276,7 +277,7 @@ fn check_counters(name: &str, c: &MessageCounters) {
     );
 }
 
-pub fn check_snapshot(decoder: &Decoder, inputs: &Inputs) {
+pub fn check_snapshot(decoder: &Decoder, inputs: &InputSnapshot) {
     let plan = decoder.plan();
     for role in Role::ALL {
         let reading = inputs.get(role);
@@ -309,7 +310,10 @@ pub fn check_snapshot(decoder: &Decoder, inputs: &Inputs) {
         ("speed", inputs.speed_magnitude_mps()),
         ("steering", inputs.steering_wheel_angle_deg()),
         ("hitch", inputs.hitch_angle_deg()),
-        ("signed speed", inputs.signed_speed_mps(0.05)),
+        (
+            "signed speed",
+            CycleInputs::from_snapshot(inputs, 0.05).signed_speed_mps(),
+        ),
     ] {
         if let Some(v) = value {
             assert!(v.is_finite(), "{what} = {v}");

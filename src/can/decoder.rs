@@ -232,14 +232,14 @@ impl Reading {
 
 /// Every role at one instant. Unmapped roles are `None`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct Inputs {
+pub struct InputSnapshot {
     pub now_ns: i64,
     pub readings: [Option<Reading>; Role::COUNT],
     /// The gear, when the direction role is valid.
     pub gear: Option<Gear>,
 }
 
-impl Inputs {
+impl InputSnapshot {
     pub fn get(&self, role: Role) -> Option<&Reading> {
         self.readings[role.index()].as_ref()
     }
@@ -275,19 +275,8 @@ impl Inputs {
         Some((left + right) / 2.0)
     }
 
-    /// Signed rear-axle speed for the model (negative = reversing), from the
-    /// speed magnitude and the gear. In park or neutral the direction is
-    /// unknown: `Some(0.0)` while (almost) still, `None` when rolling.
-    pub fn signed_speed_mps(&self, standstill_mps: f64) -> Option<f64> {
-        let speed = self.speed_magnitude_mps()?;
-        match self.gear? {
-            Gear::Forward => Some(speed),
-            Gear::Reverse => Some(-speed),
-            Gear::Neutral | Gear::Park => (speed <= standstill_mps).then_some(0.0),
-        }
-    }
-
-    /// `TRAILER_ADVISORY.InputsValid`: bit [`Role::index`] set per valid role.
+    /// What `TRAILER_ADVISORY.InputsValid` carries: bit [`Role::index`]
+    /// set for each mapped role that reads valid (unmapped roles are 0).
     pub fn valid_mask(&self) -> u16 {
         Role::ALL
             .iter()
@@ -460,7 +449,7 @@ impl Decoder {
     }
 
     /// Every mapped role at `now_ns`.
-    pub fn snapshot(&self, now_ns: i64) -> Inputs {
+    pub fn snapshot(&self, now_ns: i64) -> InputSnapshot {
         let mut readings = [None; Role::COUNT];
         for role_plan in &self.plan.roles {
             let state = &self.roles[role_plan.role.index()];
@@ -486,7 +475,7 @@ impl Decoder {
         let gear = readings[Role::Direction.index()]
             .filter(Reading::is_valid)
             .and(self.roles[Role::Direction.index()].gear);
-        Inputs {
+        InputSnapshot {
             now_ns,
             readings,
             gear,

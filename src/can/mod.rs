@@ -19,7 +19,7 @@ pub mod plan;
 pub mod signal;
 
 pub use dbc::DbcFile;
-pub use decoder::{Decoder, IngestOutcome, Inputs, InvalidReason, Reading, Validity};
+pub use decoder::{Decoder, IngestOutcome, InputSnapshot, InvalidReason, Reading, Validity};
 pub use e2e::E2eKind;
 pub use encode::{MessageEncoder, SignalId};
 pub use frame::{CanFrame, FrameKind, TimedFrame};

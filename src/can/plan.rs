@@ -10,7 +10,8 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// An input the advisor reads. The discriminant is the role's bit in
-/// `TRAILER_ADVISORY.InputsValid`.
+/// `TRAILER_ADVISORY.InputsValid`, set while the role reads valid
+/// ([`super::decoder::InputSnapshot::valid_mask`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Role {

@@ -7,6 +7,7 @@ use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use trailer_advisor::config::Config;
+use trailer_advisor::core::model::Geometry;
 use trailer_advisor::core::pipeline::CycleOutput;
 use trailer_advisor::core::warning::WarningLevel;
 use trailer_advisor::files::{MAX_LOG_BYTES, error_chain, read_capped, read_capped_to_string};
@@ -90,17 +91,8 @@ impl FrameWriter {
         }
         // The replay predicts without paths; a drawn frame needs them.
         let mut advisory = advisory.clone();
-        if let (Some(hitch), Some(delta)) =
-            (advisory.inputs.hitch_angle_rad, advisory.road_wheel_rad)
-        {
-            advisory.prediction = Some(self.predictor.predict(
-                &trailer_advisor::core::predict::PredictionInput {
-                    hitch_angle_rad: hitch,
-                    road_wheel_angle_rad: delta,
-                    speed_mps: advisory.speed_mps.unwrap_or(0.0),
-                    requested_virtual_steer_rad: None,
-                },
-            ));
+        if let Some(input) = advisory.prediction_input() {
+            advisory.prediction = Some(self.predictor.predict(&input));
         }
         let scene = self.builder.scene(&advisory, status);
         let frame = match self.renderer.render(&scene) {
@@ -233,8 +225,8 @@ struct ReviewSink {
     max_abs_hitch_deg: f64,
     min_margin_deg: Option<f64>,
     first_imminent_s: Option<f64>,
-    hitch_offset_m: f64,
-    trailer_length_m: f64,
+    /// Places the trailer axle of the plotted rows.
+    geometry: Geometry,
     t0_ns: Option<i64>,
     /// The first write error, with the file it hit.
     io_error: Option<(PathBuf, std::io::Error)>,
@@ -268,11 +260,7 @@ impl ReplaySink for ReviewSink {
         if a.warning == WarningLevel::JackknifeImminent && self.first_imminent_s.is_none() {
             self.first_imminent_s = Some(t);
         }
-        self.rows.push(PlotRow::of(
-            &relative,
-            self.hitch_offset_m,
-            self.trailer_length_m,
-        ));
+        self.rows.push(PlotRow::of(&relative, &self.geometry));
         if let Some(frames) = &mut self.frames {
             frames.cycle(a, &trailer_advisor::overlay::status::status_messages(out));
         }
@@ -290,9 +278,22 @@ impl ReplaySink for ReviewSink {
     }
 }
 
-/// The ground truth beside a simulated log (`X.truth.csv` for `X.log`):
-/// (time, hitch deg, trailer yaw deg, trailer axle x, y).
-fn load_truth(log: &Path) -> Result<Option<Vec<[f64; 5]>>> {
+/// What the replay compares of one ground-truth sample (the samples are
+/// 10 ms apart, found by index).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TruthRow {
+    hitch_deg: f64,
+    trailer_yaw_deg: f64,
+    trailer_x_m: f64,
+    trailer_y_m: f64,
+}
+
+/// Columns of [`super::sim::TRUTH_CSV_HEADER`] up to the last one read,
+/// `trailer_y_m`; all must be numbers.
+const TRUTH_COLUMNS_READ: usize = 8;
+
+/// The ground truth beside a simulated log (`X.truth.csv` for `X.log`).
+fn load_truth(log: &Path) -> Result<Option<Vec<TruthRow>>> {
     let path = log.with_extension("truth.csv");
     if !path.exists() {
         return Ok(None);
@@ -304,10 +305,26 @@ fn load_truth(log: &Path) -> Result<Option<Vec<[f64; 5]>>> {
             .split(',')
             .map(|x| x.parse().unwrap_or(f64::NAN))
             .collect();
-        if f.len() < 8 || f.iter().take(8).any(|x| !x.is_finite()) {
-            bail!("{}:{}: expected 10 numeric columns", path.display(), i + 1);
+        if f.len() < TRUTH_COLUMNS_READ || f.iter().take(TRUTH_COLUMNS_READ).any(|x| !x.is_finite())
+        {
+            let columns: Vec<&str> = super::sim::TRUTH_CSV_HEADER
+                .trim_end()
+                .split(',')
+                .take(TRUTH_COLUMNS_READ)
+                .collect();
+            bail!(
+                "{}:{}: expected at least {TRUTH_COLUMNS_READ} numeric columns ({})",
+                path.display(),
+                i + 1,
+                columns.join(", ")
+            );
         }
-        rows.push([f[0], f[5], f[4], f[6], f[7]]);
+        rows.push(TruthRow {
+            hitch_deg: f[5],
+            trailer_yaw_deg: f[4],
+            trailer_x_m: f[6],
+            trailer_y_m: f[7],
+        });
     }
     Ok(Some(rows))
 }
@@ -375,8 +392,7 @@ fn replay_one(
         max_abs_hitch_deg: 0.0,
         min_margin_deg: None,
         first_imminent_s: None,
-        hitch_offset_m: config.vehicle.hitch_offset_m,
-        trailer_length_m: config.trailer.length_m,
+        geometry: config.geometry(),
         t0_ns: None,
         io_error: None,
         csv_path,
@@ -439,9 +455,9 @@ fn replay_one(
         slot: scenario
             .as_ref()
             .and_then(|s| s.slot.as_ref().map(|slot| slot.corners())),
-        true_trailer_path: truth
-            .as_ref()
-            .map_or_else(Vec::new, |t| t.iter().map(|r| (r[3], r[4])).collect()),
+        true_trailer_path: truth.as_ref().map_or_else(Vec::new, |t| {
+            t.iter().map(|r| (r.trailer_x_m, r.trailer_y_m)).collect()
+        }),
     };
     let images = review::plots(&dir, &sink.rows, &extras)?;
     let mut animation = None;
@@ -494,7 +510,7 @@ fn replay_one(
 
 /// Largest differences between the replayed and the true hitch angle and
 /// trailer heading, at the cycle times (truth at 10 ms, nearest sample).
-fn compare_with_truth(truth: &[[f64; 5]], rows: &[PlotRow]) -> serde_json::Value {
+fn compare_with_truth(truth: &[TruthRow], rows: &[PlotRow]) -> serde_json::Value {
     let mut max_hitch: f64 = 0.0;
     let mut max_heading: f64 = 0.0;
     let mut max_position: f64 = 0.0;
@@ -504,10 +520,11 @@ fn compare_with_truth(truth: &[[f64; 5]], rows: &[PlotRow]) -> serde_json::Value
         let Some(t) = truth.get(index) else { continue };
         compared += 1;
         if let Some(h) = r.hitch_deg {
-            max_hitch = max_hitch.max((h - t[1]).abs());
+            max_hitch = max_hitch.max((h - t.hitch_deg).abs());
         }
-        max_heading = max_heading.max((r.trailer_yaw_deg - t[2]).abs());
-        max_position = max_position.max((r.trailer_axle.0 - t[3]).hypot(r.trailer_axle.1 - t[4]));
+        max_heading = max_heading.max((r.trailer_yaw_deg - t.trailer_yaw_deg).abs());
+        max_position = max_position
+            .max((r.trailer_axle.0 - t.trailer_x_m).hypot(r.trailer_axle.1 - t.trailer_y_m));
     }
     let round = |v: f64| (v * 1e4).round() / 1e4;
     serde_json::json!({

@@ -223,12 +223,13 @@ fn soak(args: &SoakArgs) -> Result<()> {
     Ok(())
 }
 
+/// The first line of [`truth_csv`] (the replay reads it back).
+pub const TRUTH_CSV_HEADER: &str = "time_s,rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg,hitch_deg,trailer_x_m,trailer_y_m,speed_mps,road_wheel_deg\n";
+
 /// The ground-truth CSV of a drive.
 pub fn truth_csv(truth: &[scenario::TruthSample], config: &Config) -> String {
     let geometry = config.geometry();
-    let mut csv = String::from(
-        "time_s,rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg,hitch_deg,trailer_x_m,trailer_y_m,speed_mps,road_wheel_deg\n",
-    );
+    let mut csv = String::from(TRUTH_CSV_HEADER);
     for s in truth {
         let k = geometry.key_points(&s.state);
         csv.push_str(&format!(
@@ -241,8 +242,8 @@ pub fn truth_csv(truth: &[scenario::TruthSample], config: &Config) -> String {
             s.state.hitch_angle_rad().to_degrees(),
             k.trailer_axle.x,
             k.trailer_axle.y,
-            s.inputs.speed_mps,
-            s.inputs.road_wheel_angle_rad.to_degrees()
+            s.controls.speed_mps,
+            s.controls.road_wheel_angle_rad.to_degrees()
         ));
     }
     csv
@@ -350,8 +351,8 @@ fn interactive(args: &Args) -> Result<()> {
             let mut scene = config
                 .still_scene(StillState::new(
                     Some(step.state.hitch_angle_rad().to_degrees()),
-                    step.inputs.road_wheel_angle_rad.to_degrees(),
-                    step.inputs.speed_mps,
+                    step.controls.road_wheel_angle_rad.to_degrees(),
+                    step.controls.speed_mps,
                 ))
                 .map_err(|e| to_io(e.to_string()))?;
             scene.pose = Some(RigPose {

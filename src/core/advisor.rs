@@ -6,21 +6,14 @@
 //! Inputs arrive already judged (value or `None` when invalid or stale), so
 //! nothing here can use a stale value.
 
-use crate::core::model::{Inputs, RigState};
+use crate::can::{Gear, InputSnapshot};
+use crate::core::model::{Controls, RigState};
 use crate::core::predict::{Prediction, PredictionInput, Predictor, SteerAdvice};
 use crate::core::steering::SteeringTable;
 use crate::core::warning::{
     WarningLevel, WarningThresholds, jackknife_margin_rad, margin_warning, warning_level,
 };
 use nalgebra::Point2;
-
-/// Bits of `TRAILER_ADVISORY.InputsValid`, one per input role.
-pub mod valid_bits {
-    pub const STEERING: u8 = 1 << 0;
-    pub const WHEEL_SPEED: u8 = 1 << 1;
-    pub const DIRECTION: u8 = 1 << 2;
-    pub const HITCH_ANGLE: u8 = 1 << 3;
-}
 
 /// Driving direction as the gear or direction signal reports it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -32,6 +25,20 @@ pub enum Direction {
 }
 
 impl Direction {
+    /// From the gear and the rear-axle speed magnitude. Park or neutral
+    /// tell no direction: stopped while the speed is at most
+    /// `standstill_mps`, unknown (`None`) when rolling or when the speed is
+    /// unknown.
+    pub fn from_gear(gear: Gear, speed_abs_mps: Option<f64>, standstill_mps: f64) -> Option<Self> {
+        match gear {
+            Gear::Forward => Some(Self::Forward),
+            Gear::Reverse => Some(Self::Reverse),
+            Gear::Neutral | Gear::Park => speed_abs_mps
+                .filter(|v| *v <= standstill_mps)
+                .map(|_| Self::Stopped),
+        }
+    }
+
     /// From a signed speed, with `standstill_mps` as the dead band.
     pub fn from_speed(speed_mps: f64, standstill_mps: f64) -> Self {
         if speed_mps.abs() < standstill_mps {
@@ -44,7 +51,9 @@ impl Direction {
     }
 }
 
-/// One cycle's inputs, each `None` when missing or invalid.
+/// One cycle's inputs, each `None` when missing or invalid. (The
+/// `TRAILER_ADVISORY.InputsValid` field carries the decoder's per-role
+/// mask, [`InputSnapshot::valid_mask`], not these.)
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct CycleInputs {
     /// Steering-wheel angle, left positive.
@@ -58,21 +67,19 @@ pub struct CycleInputs {
 }
 
 impl CycleInputs {
-    pub fn valid_bits(&self) -> u8 {
-        let mut bits = 0;
-        if self.steering_wheel_rad.is_some() {
-            bits |= valid_bits::STEERING;
+    /// What the advisor reads of the decoder's snapshot: each value when
+    /// valid, the direction from the gear ([`Direction::from_gear`]), with
+    /// `standstill_mps` the speed below which park or neutral is stopped.
+    pub fn from_snapshot(snapshot: &InputSnapshot, standstill_mps: f64) -> Self {
+        let speed_abs_mps = snapshot.speed_magnitude_mps();
+        Self {
+            steering_wheel_rad: snapshot.steering_wheel_angle_deg().map(f64::to_radians),
+            speed_abs_mps,
+            direction: snapshot
+                .gear
+                .and_then(|gear| Direction::from_gear(gear, speed_abs_mps, standstill_mps)),
+            hitch_angle_rad: snapshot.hitch_angle_deg().map(f64::to_radians),
         }
-        if self.speed_abs_mps.is_some() {
-            bits |= valid_bits::WHEEL_SPEED;
-        }
-        if self.direction.is_some() {
-            bits |= valid_bits::DIRECTION;
-        }
-        if self.hitch_angle_rad.is_some() {
-            bits |= valid_bits::HITCH_ANGLE;
-        }
-        bits
     }
 
     /// The inputs with every non-finite number taken as missing.
@@ -86,8 +93,9 @@ impl CycleInputs {
         }
     }
 
-    /// Signed speed, when both magnitude and direction are known. Stopped
-    /// counts as zero whatever the wheels say.
+    /// Signed rear-axle speed for the model (negative = reversing), when
+    /// both magnitude and direction are known. Stopped counts as zero
+    /// whatever the wheels say.
     pub fn signed_speed_mps(&self) -> Option<f64> {
         match (self.speed_abs_mps, self.direction) {
             (Some(_), Some(Direction::Stopped)) => Some(0.0),
@@ -119,6 +127,16 @@ pub struct Advisory {
 }
 
 impl Advisory {
+    /// What this advisory's prediction is made from ([`prediction_input`]),
+    /// e.g. to predict it again with paths.
+    pub fn prediction_input(&self) -> Option<PredictionInput> {
+        prediction_input(
+            self.inputs.hitch_angle_rad,
+            self.road_wheel_rad,
+            self.speed_mps,
+        )
+    }
+
     /// The jackknife angle, whenever the hitch angle is valid (it needs no
     /// steering: it is a property of the rig).
     pub fn jackknife_angle_rad(&self) -> Option<f64> {
@@ -126,6 +144,22 @@ impl Advisory {
             .zip(self.inputs.hitch_angle_rad)
             .map(|(margin, hitch)| margin + hitch.abs())
     }
+}
+
+/// The prediction's input, when the hitch angle and the road-wheel angle
+/// are known. An unknown speed previews at the nominal speed, as standing
+/// still does.
+pub fn prediction_input(
+    hitch_angle_rad: Option<f64>,
+    road_wheel_rad: Option<f64>,
+    speed_mps: Option<f64>,
+) -> Option<PredictionInput> {
+    Some(PredictionInput {
+        hitch_angle_rad: hitch_angle_rad?,
+        road_wheel_angle_rad: road_wheel_rad?,
+        speed_mps: speed_mps.unwrap_or(0.0),
+        requested_virtual_steer_rad: None,
+    })
 }
 
 /// The advice published on the bus and drawn as the steering hint.
@@ -222,27 +256,19 @@ impl Advisor {
         let speed = inputs.signed_speed_mps();
         self.dead_reckon(time_ns, road_wheel, speed, inputs.hitch_angle_rad);
 
-        let prediction = match (inputs.hitch_angle_rad, road_wheel) {
-            (Some(hitch), Some(delta)) => Some(self.predictor.predict(&PredictionInput {
-                hitch_angle_rad: hitch,
-                road_wheel_angle_rad: delta,
-                // Unknown speed: preview at the nominal speed, as standing still.
-                speed_mps: speed.unwrap_or(0.0),
-                requested_virtual_steer_rad: None,
-            })),
-            _ => None,
-        };
+        let prediction = prediction_input(inputs.hitch_angle_rad, road_wheel, speed)
+            .map(|input| self.predictor.predict(&input));
         let (warning, margin, advice) = match (&prediction, inputs.hitch_angle_rad) {
             (Some(p), Some(hitch)) => (
                 warning_level(p, hitch, speed.unwrap_or(0.0), &self.warning),
-                Some(jackknife_margin_rad(p, hitch)),
+                Some(jackknife_margin_rad(&p.jackknife, hitch)),
                 self.advice(p),
             ),
             // Hitch angle without steering: no prediction, but the margin to
             // the jackknife angle (a property of the rig) still warns.
             (None, Some(hitch)) => {
-                let jackknife = self.predictor.geometry.jackknife_limit().angle_rad;
-                let margin = jackknife - hitch.abs();
+                let jackknife = self.predictor.geometry.jackknife_limit();
+                let margin = jackknife_margin_rad(&jackknife, hitch);
                 (margin_warning(margin, &self.warning), Some(margin), None)
             }
             _ => (WarningLevel::Unavailable, None, None),
@@ -302,14 +328,14 @@ impl Advisor {
             && dt_ns > 0
             && dt_ns <= self.max_step_ns
         {
-            let inputs = Inputs {
+            let controls = Controls {
                 speed_mps: v,
                 road_wheel_angle_rad: delta,
             };
             self.pose = self
                 .predictor
                 .geometry
-                .rk4_step(&self.pose, inputs, dt_ns as f64 * 1e-9);
+                .rk4_step(&self.pose, controls, dt_ns as f64 * 1e-9);
         }
         if let Some(phi) = hitch {
             let psi1 = self.pose.vehicle_yaw_rad();

@@ -55,9 +55,10 @@ pub struct Geometry {
     pub mechanical_hitch_limit_rad: f64,
 }
 
-/// Model inputs, held constant over an integration step.
+/// What drives the model: the rear axle's signed speed and the road-wheel
+/// angle, held constant over an integration step.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Inputs {
+pub struct Controls {
     pub speed_mps: f64,
     pub road_wheel_angle_rad: f64,
 }
@@ -101,13 +102,18 @@ impl RigState {
     }
 }
 
-/// Positions of the rig's key points (eq. 1).
+/// Positions of the rig's key points (eq. 1), with the unit headings they
+/// are laid out along (for the outlines drawn around them).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KeyPoints {
     pub rear_axle: Point2<f64>,
     pub front_axle: Point2<f64>,
     pub hitch: Point2<f64>,
     pub trailer_axle: Point2<f64>,
+    /// [`heading_unit`] of the vehicle yaw.
+    pub vehicle_heading: Vector2<f64>,
+    /// [`heading_unit`] of the trailer yaw.
+    pub trailer_heading: Vector2<f64>,
 }
 
 /// Unit vector along a heading.
@@ -123,6 +129,7 @@ impl Geometry {
     }
 
     /// Eq. 1: positions of rear axle, front axle, hitch and trailer axle.
+    /// The hitch depends on the vehicle alone, whatever the trailer yaw.
     pub fn key_points(&self, state: &RigState) -> KeyPoints {
         let rear_axle = state.rear_axle();
         let e1 = heading_unit(state.vehicle_yaw_rad());
@@ -133,50 +140,52 @@ impl Geometry {
             front_axle: rear_axle + e1 * self.wheelbase_m,
             hitch,
             trailer_axle: hitch - e2 * self.trailer_length_m,
+            vehicle_heading: e1,
+            trailer_heading: e2,
         }
     }
 
     /// Eq. 5 [I]: vehicle yaw rate.
-    pub fn vehicle_yaw_rate(&self, inputs: Inputs) -> f64 {
-        inputs.speed_mps / self.wheelbase_m * inputs.road_wheel_angle_rad.tan()
+    pub fn vehicle_yaw_rate(&self, controls: Controls) -> f64 {
+        controls.speed_mps / self.wheelbase_m * controls.road_wheel_angle_rad.tan()
     }
 
     /// Eq. 5 [II]: trailer yaw rate at hitch angle `phi`.
-    pub fn trailer_yaw_rate(&self, hitch_angle_rad: f64, inputs: Inputs) -> f64 {
+    pub fn trailer_yaw_rate(&self, hitch_angle_rad: f64, controls: Controls) -> f64 {
         let (s, c) = hitch_angle_rad.sin_cos();
-        let tan_delta = inputs.road_wheel_angle_rad.tan();
-        inputs.speed_mps / self.trailer_length_m
+        let tan_delta = controls.road_wheel_angle_rad.tan();
+        controls.speed_mps / self.trailer_length_m
             * (s - self.hitch_offset_m / self.wheelbase_m * c * tan_delta)
     }
 
     /// Eq. 5 [III]: signed speed of the trailer axle along the trailer axis.
-    pub fn trailer_axle_speed(&self, hitch_angle_rad: f64, inputs: Inputs) -> f64 {
+    pub fn trailer_axle_speed(&self, hitch_angle_rad: f64, controls: Controls) -> f64 {
         let (s, c) = hitch_angle_rad.sin_cos();
-        let tan_delta = inputs.road_wheel_angle_rad.tan();
-        inputs.speed_mps * (c + self.hitch_offset_m / self.wheelbase_m * s * tan_delta)
+        let tan_delta = controls.road_wheel_angle_rad.tan();
+        controls.speed_mps * (c + self.hitch_offset_m / self.wheelbase_m * s * tan_delta)
     }
 
     /// Rate of change of the hitch angle, `psi1' - psi2'`.
-    pub fn hitch_angle_rate(&self, hitch_angle_rad: f64, inputs: Inputs) -> f64 {
-        self.vehicle_yaw_rate(inputs) - self.trailer_yaw_rate(hitch_angle_rad, inputs)
+    pub fn hitch_angle_rate(&self, hitch_angle_rad: f64, controls: Controls) -> f64 {
+        self.vehicle_yaw_rate(controls) - self.trailer_yaw_rate(hitch_angle_rad, controls)
     }
 
     /// Eqs. 2 and 5: time derivative of the state.
-    pub fn state_derivative(&self, state: &RigState, inputs: Inputs) -> Vector4<f64> {
+    pub fn state_derivative(&self, state: &RigState, controls: Controls) -> Vector4<f64> {
         let (s1, c1) = state.vehicle_yaw_rad().sin_cos();
         let (sp, cp) = state.hitch_angle_rad().sin_cos();
-        let tan_delta = inputs.road_wheel_angle_rad.tan();
-        let v = inputs.speed_mps;
+        let tan_delta = controls.road_wheel_angle_rad.tan();
+        let v = controls.speed_mps;
         let psi1_dot = v / self.wheelbase_m * tan_delta;
         let psi2_dot = v / self.trailer_length_m
             * (sp - self.hitch_offset_m / self.wheelbase_m * cp * tan_delta);
         Vector4::new(v * c1, v * s1, psi1_dot, psi2_dot)
     }
 
-    /// One classical Runge-Kutta step of `dt_s` with the inputs held.
-    pub fn rk4_step(&self, state: &RigState, inputs: Inputs, dt_s: f64) -> RigState {
+    /// One classical Runge-Kutta step of `dt_s` with the controls held.
+    pub fn rk4_step(&self, state: &RigState, controls: Controls, dt_s: f64) -> RigState {
         let y = state.0;
-        let f = |y: Vector4<f64>| self.state_derivative(&RigState(y), inputs);
+        let f = |y: Vector4<f64>| self.state_derivative(&RigState(y), controls);
         let k1 = f(y);
         let k2 = f(y + k1 * (dt_s / 2.0));
         let k3 = f(y + k2 * (dt_s / 2.0));
@@ -189,7 +198,7 @@ impl Geometry {
     pub fn integrate(
         &self,
         start: RigState,
-        inputs: Inputs,
+        controls: Controls,
         duration_s: f64,
         max_step_s: f64,
         mut visit: impl FnMut(f64, &RigState),
@@ -198,26 +207,26 @@ impl Geometry {
         let dt = duration_s / steps as f64;
         let mut state = start;
         for i in 1..=steps {
-            state = self.rk4_step(&state, inputs, dt);
+            state = self.rk4_step(&state, controls, dt);
             visit(dt * i as f64, &state);
         }
         state
     }
 
-    /// The hitch angle after `duration_s` with the inputs held: RK4 on
+    /// The hitch angle after `duration_s` with the controls held: RK4 on
     /// `phi' = psi1' - psi2'` (eq. 5 [I] - [II]) alone, in `steps` steps.
-    /// With constant inputs `phi` is autonomous, so this is the full model's
+    /// With constant controls `phi` is autonomous, so this is the full model's
     /// hitch angle at a quarter of the cost (one `sin_cos` per evaluation);
     /// the vehicle yaw is then `psi1' t` in closed form.
     pub fn hitch_angle_after(
         &self,
         hitch_angle_rad: f64,
-        inputs: Inputs,
+        controls: Controls,
         duration_s: f64,
         steps: usize,
     ) -> f64 {
-        let tan_delta = inputs.road_wheel_angle_rad.tan();
-        let v = inputs.speed_mps;
+        let tan_delta = controls.road_wheel_angle_rad.tan();
+        let v = controls.speed_mps;
         let psi1_dot = v / self.wheelbase_m * tan_delta;
         let k = self.hitch_offset_m / self.wheelbase_m * tan_delta;
         let f = |phi: f64| {
@@ -237,8 +246,8 @@ impl Geometry {
     }
 
     /// Eq. 2: velocity of the hitch point.
-    pub fn hitch_velocity(&self, state: &RigState, inputs: Inputs) -> Vector2<f64> {
-        let d = self.state_derivative(state, inputs);
+    pub fn hitch_velocity(&self, state: &RigState, controls: Controls) -> Vector2<f64> {
+        let d = self.state_derivative(state, controls);
         let psi1 = state.vehicle_yaw_rad();
         Vector2::new(
             d[0] + self.hitch_offset_m * d[2] * psi1.sin(),

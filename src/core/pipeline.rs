@@ -8,10 +8,10 @@
 //! same frames at the same times give the same advisories live and offline.
 
 use crate::can::{
-    CanFrame, DecodePlan, Decoder, FrameKind, Gear, IngestOutcome, Inputs, MessageEncoder,
+    CanFrame, DecodePlan, Decoder, FrameKind, IngestOutcome, InputSnapshot, MessageEncoder,
     SignalId, TimedFrame,
 };
-use crate::core::advisor::{Advisor, AdvisorParams, Advisory, CycleInputs, Direction};
+use crate::core::advisor::{Advisor, AdvisorParams, Advisory, CycleInputs};
 
 /// A signal `TRAILER_ADVISORY` must have and its DBC message lacks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
@@ -50,7 +50,7 @@ impl AdvisoryEncoder {
     }
 
     /// The frame for one advisory; `InputsValid` carries `valid_mask`, the
-    /// decoder's per-role mask ([`Inputs::valid_mask`]).
+    /// decoder's per-role mask ([`InputSnapshot::valid_mask`]).
     pub fn encode(&mut self, cycle: &Advisory, valid_mask: u16) -> CanFrame {
         let p = cycle.prediction.as_ref();
         let deg = |v: Option<f64>| v.map_or(f64::NAN, f64::to_degrees);
@@ -83,7 +83,7 @@ impl AdvisoryEncoder {
 pub struct CycleOutput {
     pub advisory: Advisory,
     /// Every role's reading and health at the cycle time.
-    pub inputs: Inputs,
+    pub inputs: InputSnapshot,
     /// The `TRAILER_ADVISORY` frame to send (when the config has an output).
     pub frame: Option<CanFrame>,
 }
@@ -184,22 +184,19 @@ impl Pipeline {
     pub fn cycle(&mut self, now_ns: i64) -> CycleOutput {
         self.last_cycle_ns = Some(now_ns);
         self.decoder.tick(now_ns);
-        let inputs = self.decoder.snapshot(now_ns);
-        let cycle_inputs = CycleInputs {
-            steering_wheel_rad: inputs.steering_wheel_angle_deg().map(f64::to_radians),
-            speed_abs_mps: inputs.speed_magnitude_mps(),
-            direction: direction(&inputs, self.standstill_mps),
-            hitch_angle_rad: inputs.hitch_angle_deg().map(f64::to_radians),
-        };
-        let advisory = self.advisor.cycle(now_ns, cycle_inputs);
-        let valid_mask = inputs.valid_mask();
+        let snapshot = self.decoder.snapshot(now_ns);
+        let advisory = self.advisor.cycle(
+            now_ns,
+            CycleInputs::from_snapshot(&snapshot, self.standstill_mps),
+        );
+        let valid_mask = snapshot.valid_mask();
         let frame = self
             .output
             .as_mut()
             .map(|o| o.encode(&advisory, valid_mask));
         CycleOutput {
             advisory,
-            inputs,
+            inputs: snapshot,
             frame,
         }
     }
@@ -287,17 +284,5 @@ impl Pipeline {
             next += self.cycle_ns;
         }
         self.next_cycle_ns = Some(next);
-    }
-}
-
-fn direction(inputs: &Inputs, standstill_mps: f64) -> Option<Direction> {
-    match inputs.gear? {
-        Gear::Forward => Some(Direction::Forward),
-        Gear::Reverse => Some(Direction::Reverse),
-        // Park or neutral: stopped only while the wheels say so.
-        Gear::Neutral | Gear::Park => inputs
-            .speed_magnitude_mps()
-            .filter(|v| *v <= standstill_mps)
-            .map(|_| Direction::Stopped),
     }
 }

@@ -6,7 +6,7 @@
 //! origin, vehicle facing +x). Pure: the daemon, the replay and the `predict`
 //! command all call [`Predictor::predict`].
 
-use crate::core::model::{Geometry, Inputs, JackknifeLimit, RigState, heading_unit, step_count};
+use crate::core::model::{Controls, Geometry, JackknifeLimit, RigState, step_count};
 use nalgebra::{Point2, Vector2};
 
 /// Most RK4 steps of the heading preview: `Config` validation keeps
@@ -194,7 +194,7 @@ impl Predictor {
         let phi = input.hitch_angle_rad;
         let delta = input.road_wheel_angle_rad;
         let preview_speed = self.preview_speed(input.speed_mps);
-        let inputs = Inputs {
+        let controls = Controls {
             speed_mps: preview_speed,
             road_wheel_angle_rad: delta,
         };
@@ -205,9 +205,9 @@ impl Predictor {
         // under MAX_HEADING_STEPS) must not loop for ever.
         let heading_steps = step_count(h.duration_s * preview_speed.abs(), self.step_m())
             .clamp(1, MAX_HEADING_STEPS);
-        let hitch_after = g.hitch_angle_after(phi, inputs, h.duration_s, heading_steps);
+        let hitch_after = g.hitch_angle_after(phi, controls, h.duration_s, heading_steps);
         // psi2 = psi1 - phi, and psi1 turns at a constant rate.
-        let vehicle_yaw_change = g.vehicle_yaw_rate(inputs) * h.duration_s;
+        let vehicle_yaw_change = g.vehicle_yaw_rate(controls) * h.duration_s;
 
         let paths = self.paths(start, preview_speed, delta);
 
@@ -218,7 +218,7 @@ impl Predictor {
             virtual_steer_rad: g.virtual_steer_angle(phi, delta),
             trailer_yaw_rate_rad_s: g.trailer_yaw_rate(
                 phi,
-                Inputs {
+                Controls {
                     speed_mps: input.speed_mps,
                     road_wheel_angle_rad: delta,
                 },
@@ -258,16 +258,15 @@ impl Predictor {
         let half_track = o.vehicle_track_m / 2.0;
         let half_width = o.trailer_width_m / 2.0;
         let mut record = |state: &RigState| {
-            let rear = state.rear_axle();
-            let e1 = heading_unit(state.vehicle_yaw_rad());
+            let k = g.key_points(state);
+            let (rear, hitch) = (k.rear_axle, k.hitch);
+            let (e1, e2) = (k.vehicle_heading, k.trailer_heading);
             let n1 = Vector2::new(-e1.y, e1.x);
-            let e2 = heading_unit(state.trailer_yaw_rad());
             let n2 = Vector2::new(-e2.y, e2.x);
-            let hitch = rear - e1 * g.hitch_offset_m;
             paths.rear_axle.push(rear);
             paths.left_rear_wheel.push(rear + n1 * half_track);
             paths.right_rear_wheel.push(rear - n1 * half_track);
-            paths.trailer_axle.push(hitch - e2 * g.trailer_length_m);
+            paths.trailer_axle.push(k.trailer_axle);
             let front = hitch - e2 * o.trailer_body_front_m;
             let back = hitch - e2 * o.trailer_body_rear_m;
             paths.trailer_corners[0].push(front + n2 * half_width);
@@ -278,13 +277,17 @@ impl Predictor {
         record(&start);
         if steps > 0 && speed_mps != 0.0 {
             let duration = self.horizon.path_length_m / speed_mps.abs();
-            let inputs = Inputs {
+            let controls = Controls {
                 speed_mps,
                 road_wheel_angle_rad: delta,
             };
-            g.integrate(start, inputs, duration, duration / steps as f64, |_, s| {
-                record(s)
-            });
+            g.integrate(
+                start,
+                controls,
+                duration,
+                duration / steps as f64,
+                |_, s| record(s),
+            );
         }
         paths
     }

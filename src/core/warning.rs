@@ -1,6 +1,7 @@
 //! What the advisory says, shared by the CAN output, the overlay and the
 //! replay: the warning level and how it follows from a prediction.
 
+use crate::core::model::JackknifeLimit;
 use crate::core::predict::Prediction;
 
 /// The margins and the distance the warning levels are judged by
@@ -37,9 +38,10 @@ impl WarningLevel {
 }
 
 /// Jackknife margin: how far the hitch angle is from the jackknife angle,
-/// positive inside the safe range.
-pub fn jackknife_margin_rad(prediction: &Prediction, hitch_angle_rad: f64) -> f64 {
-    prediction.jackknife.angle_rad - hitch_angle_rad.abs()
+/// positive inside the safe range. ([`crate::core::advisor::Advisory::jackknife_angle_rad`]
+/// is its inverse.)
+pub fn jackknife_margin_rad(jackknife: &JackknifeLimit, hitch_angle_rad: f64) -> f64 {
+    jackknife.angle_rad - hitch_angle_rad.abs()
 }
 
 /// The warning for a valid prediction. Reversing only: the distance rule
@@ -59,7 +61,7 @@ pub fn warning_level(
         WarningLevel::JackknifeImminent
     } else {
         margin_warning(
-            jackknife_margin_rad(prediction, hitch_angle_rad),
+            jackknife_margin_rad(&prediction.jackknife, hitch_angle_rad),
             thresholds,
         )
     }

@@ -6,7 +6,7 @@
 use super::font::Font;
 use super::scene::{RigPose, Scene};
 use super::widgets::Px;
-use crate::core::model::heading_unit;
+use crate::core::model::{KeyPoints, RigState, heading_unit};
 use embedded_graphics::prelude::*;
 use embedded_graphics::primitives::Rectangle;
 use nalgebra::{Point2, Vector2};
@@ -229,11 +229,18 @@ pub fn heading_line(
     heading_change_rad: f64,
 ) -> (Point2<f64>, Point2<f64>) {
     let g = &scene.rig.geometry;
-    let hitch = pose.rear_axle - heading_unit(pose.vehicle_yaw_rad) * g.hitch_offset_m;
-    let axle = hitch - heading_unit(trailer_yaw_rad) * g.trailer_length_m;
+    let axle = key_points(scene, pose, trailer_yaw_rad).trailer_axle;
     let ahead = heading_unit(trailer_yaw_rad + heading_change_rad);
     let length = scene.rig.predicted_path_m.max(g.trailer_length_m.min(4.0));
     (axle, axle - ahead * length)
+}
+
+/// The rig's key points (eq. 1) at the drawn pose, the trailer at
+/// `trailer_yaw_rad`. The vehicle's points and the hitch do not depend on
+/// the trailer's yaw: without one, pass the vehicle's.
+pub fn key_points(scene: &Scene, pose: &RigPose, trailer_yaw_rad: f64) -> KeyPoints {
+    let state = RigState::new(pose.rear_axle, pose.vehicle_yaw_rad, trailer_yaw_rad);
+    scene.rig.geometry.key_points(&state)
 }
 
 /// Vehicle body corners in the world: rear-left, rear-right, front-right,
@@ -253,9 +260,8 @@ pub fn vehicle_corners(scene: &Scene, pose: &RigPose) -> [Point2<f64>; 4] {
 pub fn trailer_corners(scene: &Scene, pose: &RigPose) -> Option<[Point2<f64>; 4]> {
     let yaw = pose.trailer_yaw_rad?;
     let r = &scene.rig;
-    let e1 = heading_unit(pose.vehicle_yaw_rad);
-    let hitch = pose.rear_axle - e1 * r.geometry.hitch_offset_m;
-    let e2 = heading_unit(yaw);
+    let k = key_points(scene, pose, yaw);
+    let (hitch, e2) = (k.hitch, k.trailer_heading);
     let n2 = Vector2::new(-e2.y, e2.x);
     let front = hitch - e2 * r.trailer_body_front_m;
     let rear = hitch - e2 * r.trailer_body_rear_m;

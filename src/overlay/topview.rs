@@ -7,12 +7,12 @@
 //! origin, vehicle along +x) and is placed with the scene's pose.
 
 use super::layout::{
-    Fonts, TopViewCamera, drawn_pose, heading_line, rig_to_world, trailer_corners, vehicle_corners,
+    Fonts, TopViewCamera, drawn_pose, heading_line, key_points, rig_to_world, trailer_corners,
+    vehicle_corners,
 };
 use super::palette;
 use super::scene::{RigPose, Scene};
 use super::widgets::{self, Px, ScaleBar};
-use crate::core::model::heading_unit;
 use crate::core::warning::WarningLevel;
 use embedded_graphics::pixelcolor::Rgb888;
 use embedded_graphics::prelude::*;
@@ -220,12 +220,9 @@ impl TopView<'_> {
             return Ok(());
         }
         let r = &self.scene.rig;
-        let g = &r.geometry;
-        let e1 = heading_unit(pose.vehicle_yaw_rad);
-        let e2 = heading_unit(trailer_yaw);
+        let k = key_points(self.scene, pose, trailer_yaw);
+        let (hitch, axle, e2) = (k.hitch, k.trailer_axle, k.trailer_heading);
         let n2 = Vector2::new(-e2.y, e2.x);
-        let hitch = pose.rear_axle - e1 * g.hitch_offset_m;
-        let axle = hitch - e2 * g.trailer_length_m;
         // Wheels: 0.7 m x 0.25 m at the ends of the axle.
         for side in [-1.0, 1.0] {
             let c = axle + n2 * (side * r.trailer_track_m / 2.0);
@@ -282,9 +279,9 @@ impl TopView<'_> {
         let g = &r.geometry;
         let body = vehicle_corners(self.scene, pose).map(|c| self.px(c));
         widgets::fill_convex(target, &body, palette::VEHICLE_FILL)?;
-        let e = heading_unit(pose.vehicle_yaw_rad);
+        let k = key_points(self.scene, pose, pose.vehicle_yaw_rad);
+        let (e, front_axle) = (k.vehicle_heading, k.front_axle);
         let n = Vector2::new(-e.y, e.x);
-        let front_axle = pose.rear_axle + e * g.wheelbase_m;
         let wheel_len = (g.wheelbase_m * 0.25).clamp(0.5, 1.1);
         for side in [-1.0, 1.0] {
             let rear = pose.rear_axle + n * (side * r.vehicle_track_m / 2.0);
@@ -356,8 +353,7 @@ impl Drawable for TopView<'_> {
         if let Some(trailer_yaw) = pose.trailer_yaw_rad {
             self.trailer(target, &pose, trailer_yaw, false)?;
         }
-        let g = &self.scene.rig.geometry;
-        let hitch = pose.rear_axle - heading_unit(pose.vehicle_yaw_rad) * g.hitch_offset_m;
+        let hitch = key_points(self.scene, &pose, pose.vehicle_yaw_rad).hitch;
         widgets::disc(target, self.px(hitch), 3.5, palette::HITCH)?;
 
         // Title and scale bar, on the panel's edges.

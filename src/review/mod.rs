@@ -9,6 +9,7 @@
 pub mod plots;
 
 use crate::core::advisor::{Advisory, Direction};
+use crate::core::model::Geometry;
 use crate::core::warning::WarningLevel;
 use crate::review::plots::{Panel, PlotError, Series, figure};
 use nalgebra::Point2;
@@ -39,11 +40,10 @@ pub struct PlotRow {
 }
 
 impl PlotRow {
-    pub fn of(advisory: &Advisory, hitch_offset_m: f64, trailer_length_m: f64) -> Self {
+    /// The row of one advisory, its trailer axle placed by `geometry`.
+    pub fn of(advisory: &Advisory, geometry: &Geometry) -> Self {
         let p = advisory.pose;
-        let e1 = crate::core::model::heading_unit(p.vehicle_yaw_rad());
-        let e2 = crate::core::model::heading_unit(p.trailer_yaw_rad());
-        let axle = p.rear_axle() - e1 * hitch_offset_m - e2 * trailer_length_m;
+        let axle = geometry.key_points(&p).trailer_axle;
         let prediction = advisory.prediction.as_ref();
         Self {
             time_s: advisory.time_ns as f64 * 1e-9,

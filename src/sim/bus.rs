@@ -322,8 +322,8 @@ impl BusEncoder {
                 .iter()
                 .any(|f| f.kind == kind && f.active(truth.time_s))
         };
-        let v = truth.inputs.speed_mps;
-        let delta = truth.inputs.road_wheel_angle_rad;
+        let v = truth.controls.speed_mps;
+        let delta = truth.controls.road_wheel_angle_rad;
         let yaw_rate = v * delta.tan() / self.wheelbase_m;
         let hitch_deg = truth.state.hitch_angle_rad().to_degrees();
         let hitch_rate = self.last_hitch_deg.map_or(0.0, |(t, h)| {

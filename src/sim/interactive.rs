@@ -7,7 +7,7 @@
 //! tests alike; `on_step` lets the command write an overlay PNG per step.
 
 use crate::config::Config;
-use crate::core::model::{Inputs, RigState};
+use crate::core::model::{Controls, RigState};
 use crate::core::predict::{Prediction, PredictionInput};
 use crate::sim::scenario::Segment;
 use std::io::{BufRead, Write};
@@ -17,7 +17,7 @@ use std::io::{BufRead, Write};
 pub struct Step {
     pub time_s: f64,
     pub state: RigState,
-    pub inputs: Inputs,
+    pub controls: Controls,
     pub prediction: Prediction,
 }
 
@@ -59,7 +59,7 @@ pub fn run(
     let geometry = config.geometry();
     let predictor = config.predictor();
     let mut state = start;
-    let mut inputs = Inputs {
+    let mut controls = Controls {
         speed_mps: 0.0,
         road_wheel_angle_rad: 0.0,
     };
@@ -68,14 +68,14 @@ pub fn run(
     loop {
         let prediction = predictor.predict(&PredictionInput {
             hitch_angle_rad: state.hitch_angle_rad(),
-            road_wheel_angle_rad: inputs.road_wheel_angle_rad,
-            speed_mps: inputs.speed_mps,
+            road_wheel_angle_rad: controls.road_wheel_angle_rad,
+            speed_mps: controls.speed_mps,
             requested_virtual_steer_rad: None,
         });
         let step = Step {
             time_s,
             state,
-            inputs,
+            controls,
             prediction,
         };
         on_step(&step)?;
@@ -107,11 +107,11 @@ pub fn run(
                 Err(message) => writeln!(output, "  {message}")?,
             }
         };
-        inputs = Inputs {
+        controls = Controls {
             speed_mps: speed,
             road_wheel_angle_rad: steer_deg.to_radians(),
         };
-        state = geometry.integrate(state, inputs, 1.0, 0.001, |_, _| {});
+        state = geometry.integrate(state, controls, 1.0, 0.001, |_, _| {});
         time_s += 1.0;
         segments.push(Segment {
             duration_s: 1.0,

@@ -5,7 +5,7 @@
 //! for the bus frames.
 
 use crate::config::{Config, ConfigError};
-use crate::core::model::{Inputs, RigState};
+use crate::core::model::{Controls, RigState};
 use nalgebra::Point2;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -238,15 +238,15 @@ impl Scenario {
         self.segments.iter().map(|s| s.duration_s).sum()
     }
 
-    /// The inputs in force at `time_s` (the last segment's after the end).
-    pub fn inputs_at(&self, time_s: f64) -> Inputs {
+    /// The controls in force at `time_s` (the last segment's after the end).
+    pub fn controls_at(&self, time_s: f64) -> Controls {
         let mut t = 0.0;
-        let mut last = Inputs {
+        let mut last = Controls {
             speed_mps: 0.0,
             road_wheel_angle_rad: 0.0,
         };
         for s in &self.segments {
-            last = Inputs {
+            last = Controls {
                 speed_mps: s.speed_mps,
                 road_wheel_angle_rad: s.steer_deg.to_radians(),
             };
@@ -273,8 +273,8 @@ impl Scenario {
 pub struct TruthSample {
     pub time_s: f64,
     pub state: RigState,
-    /// The inputs actually in force (speed 0 once collided).
-    pub inputs: Inputs,
+    /// The controls actually in force (speed 0 once collided).
+    pub controls: Controls,
     /// The hitch angle reached the mechanical limit: cab and trailer touch,
     /// and the rig stops there.
     pub collided: bool,
@@ -297,34 +297,34 @@ pub fn drive(
     let mut collided = false;
     let max_step = scenario.steer_rate_deg_s.to_radians() * dt;
     // The road-wheel angle actually reached, ramping towards the input.
-    let mut delta = scenario.inputs_at(0.0).road_wheel_angle_rad;
+    let mut delta = scenario.controls_at(0.0).road_wheel_angle_rad;
     for i in 0..=samples {
         let t = i as f64 * sample_dt_s;
-        let inputs = Inputs {
+        let controls = Controls {
             speed_mps: if collided {
                 0.0
             } else {
-                scenario.inputs_at(t).speed_mps
+                scenario.controls_at(t).speed_mps
             },
             road_wheel_angle_rad: delta,
         };
         visit(&TruthSample {
             time_s: t,
             state,
-            inputs,
+            controls,
             collided,
         });
         for k in 0..per_sample {
-            let target = scenario.inputs_at(t + k as f64 * dt);
+            let target = scenario.controls_at(t + k as f64 * dt);
             delta += (target.road_wheel_angle_rad - delta).clamp(-max_step, max_step);
             if collided {
                 continue;
             }
-            let inputs = Inputs {
+            let controls = Controls {
                 speed_mps: target.speed_mps,
                 road_wheel_angle_rad: delta,
             };
-            let next = geometry.rk4_step(&state, inputs, dt);
+            let next = geometry.rk4_step(&state, controls, dt);
             if next.hitch_angle_rad().abs() >= geometry.mechanical_hitch_limit_rad {
                 collided = true;
             } else {

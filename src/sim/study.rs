@@ -3,7 +3,7 @@
 //! road-wheel angle (clamped to the lock), which drives the model; eq. 13 on
 //! the simulated hitch motion gives the actual virtual steer angle back.
 
-use crate::core::model::{Geometry, Inputs, RigState, actual_virtual_steer_angle};
+use crate::core::model::{Controls, Geometry, RigState, actual_virtual_steer_angle};
 use nalgebra::Vector2;
 
 /// One sample of the study.
@@ -52,12 +52,12 @@ pub fn run(
         let exact = geometry.road_wheel_for_virtual_steer(phi, desired);
         let max = geometry.max_road_wheel_angle_rad;
         let steer = exact.unwrap_or(0.0).clamp(-max, max);
-        let inputs = Inputs {
+        let controls = Controls {
             speed_mps,
             road_wheel_angle_rad: steer,
         };
         let hitch_before = geometry.key_points(&state).hitch;
-        let next = geometry.rk4_step(&state, inputs, dt_s);
+        let next = geometry.rk4_step(&state, controls, dt_s);
         let hitch_after = geometry.key_points(&next).hitch;
         // Eq. 13 on the hitch's mean velocity over the step, against the
         // trailer yaw at mid-step.

@@ -25,12 +25,29 @@ pub enum RenderError {
     Buffer(#[from] FramebufferError),
 }
 
+/// What the top view's camera framed: when it changes, the view is fitted
+/// afresh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Framing {
+    trailer: bool,
+    prediction: bool,
+}
+
+impl Framing {
+    fn of(scene: &Scene) -> Self {
+        Self {
+            trailer: scene.pose.is_some_and(|p| p.trailer_yaw_rad.is_some()),
+            prediction: scene.prediction.is_some(),
+        }
+    }
+}
+
 #[derive(Debug)]
 pub struct Renderer {
     frame: Framebuffer,
     camera: Option<TopViewCamera>,
-    /// (trailer drawn, prediction drawn) of the last frame.
-    framed: Option<(bool, bool)>,
+    /// What the last frame's camera framed.
+    framed: Option<Framing>,
     /// The scene last drawn, and how many frames since showed it unchanged.
     last_scene: Option<Scene>,
     unchanged_frames: u32,
@@ -143,10 +160,7 @@ impl Renderer {
         let panel = Layout::for_size(self.frame.size()).top_view;
         // What the view frames changed (the trailer or the prediction came
         // or went): fit it afresh, as a still frame of the scene would be.
-        let framed = (
-            scene.pose.is_some_and(|p| p.trailer_yaw_rad.is_some()),
-            scene.prediction.is_some(),
-        );
+        let framed = Framing::of(scene);
         if self.framed != Some(framed) {
             self.camera = None;
             self.framed = Some(framed);

@@ -228,11 +228,7 @@ impl Checker {
             && t.speed_mps != 0.0
         {
             self.compared.direction += 1;
-            let want = if t.speed_mps > 0.0 {
-                Direction::Forward
-            } else {
-                Direction::Reverse
-            };
+            let want = Direction::from_speed(t.speed_mps, 0.0);
             if direction != want {
                 self.mismatches.direction += 1;
                 let v = t.speed_mps;

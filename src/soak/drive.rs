@@ -4,7 +4,7 @@
 
 use super::Rng;
 use crate::config::Config;
-use crate::core::model::{Geometry, Inputs, RigState};
+use crate::core::model::{Controls, Geometry, RigState};
 use crate::core::steering::SteeringTable;
 use crate::sim::scenario::TruthSample;
 
@@ -101,7 +101,7 @@ impl Driver {
         self.state.hitch_angle_rad().to_degrees()
     }
 
-    /// The truth at `t_ns` and the inputs held from then; advances the rig
+    /// The truth at `t_ns` and the controls held from then; advances the rig
     /// to the next sample.
     pub(super) fn sample(&mut self, t_ns: i64, dt_s: f64) -> TruthSample {
         let phi = self.state.hitch_angle_rad();
@@ -168,14 +168,14 @@ impl Driver {
         if self.speed_mps != 0.0 {
             self.last_moving_speed_mps = self.speed_mps;
         }
-        let inputs = Inputs {
+        let controls = Controls {
             speed_mps: self.speed_mps,
             road_wheel_angle_rad: self.road_wheel_rad,
         };
         let sample = TruthSample {
             time_s: t_ns as f64 * 1e-9,
             state: self.state,
-            inputs,
+            controls,
             collided: false,
         };
         let st = &mut self.stats;
@@ -192,7 +192,7 @@ impl Driver {
         st.max_abs_hitch_deg = st.max_abs_hitch_deg.max(phi.to_degrees().abs());
         let h = dt_s / PHYSICS_SUBSTEPS as f64;
         for _ in 0..PHYSICS_SUBSTEPS {
-            self.state = self.geometry.rk4_step(&self.state, inputs, h);
+            self.state = self.geometry.rk4_step(&self.state, controls, h);
         }
         sample
     }
@@ -214,9 +214,9 @@ impl SentTruth {
             sample_ns: (sample.time_s * 1e9).round() as i64,
             hitch_deg: sample.state.hitch_angle_rad().to_degrees(),
             steering_wheel_deg: table
-                .steering_wheel_from_road_wheel(sample.inputs.road_wheel_angle_rad)
+                .steering_wheel_from_road_wheel(sample.controls.road_wheel_angle_rad)
                 .to_degrees(),
-            speed_mps: sample.inputs.speed_mps,
+            speed_mps: sample.controls.speed_mps,
         }
     }
 }

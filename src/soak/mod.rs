@@ -780,7 +780,7 @@ pub fn run(config: &Config, options: &SoakOptions) -> Result<SoakReport, SoakErr
 mod tests {
     use super::*;
     use crate::can::{CanFrame, Role};
-    use crate::core::model::{Inputs, RigState};
+    use crate::core::model::{Controls, RigState};
     use crate::sim::scenario::TruthSample;
 
     fn config() -> Config {
@@ -984,7 +984,7 @@ mod tests {
         let truth = TruthSample {
             time_s: 1.0,
             state: RigState::at_origin(0.1),
-            inputs: Inputs {
+            controls: Controls {
                 speed_mps: -1.0,
                 road_wheel_angle_rad: 0.05,
             },
