@@ -233,3 +233,78 @@ fn a_raw_gear_value_in_two_direction_lists_is_refused() {
         run.stderr
     );
 }
+
+/// `check --config` of default.toml with `edits`, its DBC replaced by
+/// `dbc` (the reference DBC with its own edits) when given.
+fn check_with(edits: &[(&str, &str)], dbc_edits: &[(&str, &str)]) -> bi::Run {
+    let dir = tempfile::tempdir().unwrap();
+    let config = config_with(dir.path(), edits);
+    let mut dbc = std::fs::read_to_string(bi::manifest("dbc/reference.dbc")).unwrap();
+    for (from, to) in dbc_edits {
+        assert!(dbc.contains(from), "reference.dbc has no {from:?}");
+        dbc = dbc.replacen(from, to, 1);
+    }
+    std::fs::write(dir.path().join("vehicle.dbc"), dbc).unwrap();
+    let text = std::fs::read_to_string(&config).unwrap();
+    let dbc_line = text.lines().find(|l| l.starts_with("dbc =")).unwrap();
+    std::fs::write(&config, text.replacen(dbc_line, "dbc = \"vehicle.dbc\"", 1)).unwrap();
+    bi::bin(&["check", "--config", bi::s(&config)])
+}
+
+#[test]
+fn a_dbc_factor_of_zero_is_refused_naming_the_signal() {
+    let run = check_with(
+        &[],
+        &[(
+            "SG_ HitchAngle : 23|16@0- (0.01,0)",
+            "SG_ HitchAngle : 23|16@0- (0,0)",
+        )],
+    );
+    println!("{}", run.first_line());
+    assert_eq!(run.code, Some(2), "{}", run.stderr);
+    assert!(
+        run.stderr.contains("vehicle.dbc:56: can.hitch_angle: signal HITCH_ANGLE.HitchAngle has factor 0; expected a finite, non-zero factor"),
+        "{}",
+        run.stderr
+    );
+}
+
+#[test]
+fn a_role_on_its_messages_crc_or_counter_is_refused() {
+    for (signal, what) in [("HitchCrc", "CRC"), ("HitchCounter", "counter")] {
+        let run = check_with(
+            &[(
+                "signal = \"HitchAngle\"          # deg",
+                &format!("signal = \"{signal}\"          # deg"),
+            )],
+            &[],
+        );
+        println!("{}", run.first_line());
+        assert_eq!(run.code, Some(2), "{}", run.stderr);
+        assert!(
+            run.stderr.contains(&format!(
+                "can.hitch_angle: signal HITCH_ANGLE.{signal} is the message's {what}; expected a signal carrying the value"
+            )),
+            "{}",
+            run.stderr
+        );
+    }
+}
+
+#[test]
+fn two_roles_on_one_signal_are_refused() {
+    let run = check_with(
+        &[(
+            "rear_right = { message = \"WHEEL_SPEEDS\", signal = \"WheelSpeedRR\" }",
+            "rear_right = { message = \"WHEEL_SPEEDS\", signal = \"WheelSpeedRL\" }",
+        )],
+        &[],
+    );
+    println!("{}", run.first_line());
+    assert_eq!(run.code, Some(2), "{}", run.stderr);
+    assert!(
+        run.stderr.contains("can.wheel_speeds.rear_right: signal WHEEL_SPEEDS.WheelSpeedRL is already can.wheel_speeds.rear_left's; expected a signal of its own"),
+        "{}",
+        run.stderr
+    );
+}

@@ -94,6 +94,7 @@ pub fn compile(
         }
     }
     c.require_roles(&mapped);
+    c.check_shared_signals(&mapped, &roles);
     // Messages listed under [can.messages] but carrying no role are
     // still checked (their names must exist).
     for name in can.messages.keys() {
@@ -466,6 +467,17 @@ impl<'a> Compiler<'a> {
             );
             return None;
         }
+        if !signal.factor.is_finite() || signal.factor == 0.0 {
+            self.err(
+                PlanErrorKind::Unsupported,
+                at,
+                format!(
+                    "{key}: signal {}.{} has factor {}; expected a finite, non-zero factor (every raw value would decode alike)",
+                    message.name, signal.name, signal.factor
+                ),
+            );
+            return None;
+        }
         // Too wide was reported by check_layouts.
         let layout = layout_of(signal, message.size as usize).ok()?;
         Some((signal, layout))
@@ -529,6 +541,57 @@ impl<'a> Compiler<'a> {
             byte: first,
             data_id,
         })
+    }
+
+    /// A signal carries one thing: two roles on one signal, or a role on
+    /// its message's counter or CRC, would show a counter or a checksum
+    /// as a valid angle.
+    fn check_shared_signals(&mut self, mapped: &[(Role, Mapping<'_>)], roles: &[RolePlan]) {
+        for (i, plan) in roles.iter().enumerate() {
+            let location = mapped
+                .iter()
+                .find(|(r, _)| *r == plan.role)
+                .map(|(_, m)| self.toml.at(m.names().1))
+                .unwrap_or_default();
+            let message = &self.messages[plan.message];
+            let reason = if let Some(other) = roles[..i]
+                .iter()
+                .find(|o| o.message == plan.message && o.signal == plan.signal)
+            {
+                Some((
+                    PlanErrorKind::Config,
+                    format!(
+                        "{}: signal {}.{} is already {}'s; expected a signal of its own",
+                        plan.role.key(),
+                        message.name,
+                        plan.signal,
+                        other.role.key()
+                    ),
+                ))
+            } else {
+                [
+                    message.counter.as_ref().map(|c| (&c.signal, "counter")),
+                    message.crc.as_ref().map(|c| (&c.signal, "CRC")),
+                ]
+                .into_iter()
+                .flatten()
+                .find(|(s, _)| **s == plan.signal)
+                .map(|(_, what)| {
+                    (
+                        PlanErrorKind::E2e,
+                        format!(
+                            "{}: signal {}.{} is the message's {what}; expected a signal carrying the value",
+                            plan.role.key(),
+                            message.name,
+                            plan.signal,
+                        ),
+                    )
+                })
+            };
+            if let Some((kind, reason)) = reason {
+                self.err(kind, location, reason);
+            }
+        }
     }
 
     fn role(&mut self, role: Role, mapping: &Mapping<'_>) -> Option<RolePlan> {
