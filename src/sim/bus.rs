@@ -6,6 +6,7 @@
 use crate::can::{CanFrame, DbcFile, MessageEncoder, PlanErrors, SignalId, TimedFrame};
 use crate::config::Config;
 use crate::core::steering::SteeringTable;
+use crate::sim::rng::Rng;
 use crate::sim::scenario::{FaultKind, Noise, Scenario, TruthSample};
 
 /// What a signal carries.
@@ -73,7 +74,7 @@ pub struct BusEncoder {
     track_m: f64,
     wheelbase_m: f64,
     noise: Noise,
-    rng: u64,
+    rng: Rng,
     last_hitch_deg: Option<(f64, f64)>,
 }
 
@@ -278,7 +279,7 @@ impl BusEncoder {
             track_m: config.vehicle.track_m,
             wheelbase_m: config.vehicle.wheelbase_m,
             noise: noise.clone(),
-            rng: noise.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1,
+            rng: Rng::from_seed(noise.seed),
             last_hitch_deg: None,
         })
     }
@@ -290,20 +291,6 @@ impl BusEncoder {
             .map(|m| m.period_ns)
             .min()
             .unwrap_or(10_000_000)
-    }
-
-    /// A standard normal sample (xorshift64* and Box-Muller): deterministic
-    /// for a seed, no dependency.
-    fn gaussian(&mut self) -> f64 {
-        let mut next = || {
-            self.rng ^= self.rng >> 12;
-            self.rng ^= self.rng << 25;
-            self.rng ^= self.rng >> 27;
-            let bits = self.rng.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11;
-            (bits as f64 + 0.5) / (1u64 << 53) as f64
-        };
-        let (u1, u2) = (next(), next());
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     }
 
     /// Frames due at this truth sample (`time_ns` since the drive's start,
@@ -359,14 +346,14 @@ impl BusEncoder {
             let signals = self.messages[index].signals.clone();
             for s in &signals {
                 let value = match s.quantity {
-                    Quantity::SteeringWheelDeg => swa_deg + n_swa * self.gaussian(),
+                    Quantity::SteeringWheelDeg => swa_deg + n_swa * self.rng.gaussian(),
                     Quantity::SteeringRateDegS => 0.0,
                     Quantity::WheelSpeed { front, left } => {
                         let side = if left { -1.0 } else { 1.0 } * yaw_rate * self.track_m / 2.0;
                         let axle = if front { v / delta.cos() } else { v };
-                        ((axle + side).abs() + n_speed * self.gaussian()).max(0.0)
+                        ((axle + side).abs() + n_speed * self.rng.gaussian()).max(0.0)
                     }
-                    Quantity::VehicleSpeed => (v.abs() + n_speed * self.gaussian()).max(0.0),
+                    Quantity::VehicleSpeed => (v.abs() + n_speed * self.rng.gaussian()).max(0.0),
                     Quantity::Gear => {
                         let raw = if v < 0.0 {
                             self.gear.reverse
@@ -381,7 +368,7 @@ impl BusEncoder {
                         self.messages[index].encoder.set_raw(s.id, raw);
                         continue;
                     }
-                    Quantity::HitchDeg => hitch_deg + n_hitch * self.gaussian(),
+                    Quantity::HitchDeg => hitch_deg + n_hitch * self.rng.gaussian(),
                     Quantity::HitchRateDegS => hitch_rate,
                     Quantity::HitchStatus => {
                         let raw = if active(FaultKind::HitchFaultStatus) {

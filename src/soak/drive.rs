@@ -2,10 +2,10 @@
 //! moves, with the steering a driver who keeps the trailer in range would
 //! use, integrated with RK4; and the truth each sender puts on the bus.
 
-use super::Rng;
 use crate::config::Config;
 use crate::core::model::{Controls, Geometry, RigState};
 use crate::core::steering::SteeringTable;
+use crate::sim::rng::Rng;
 use crate::sim::scenario::TruthSample;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

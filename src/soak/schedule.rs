@@ -2,8 +2,9 @@
 //! read valid, which invalid, and where either is allowed while a timeout
 //! runs out or the decoder recovers.
 
-use super::{Rng, SoakError, SoakFault};
+use super::{SoakError, SoakFault};
 use crate::can::{DecodePlan, Role};
+use crate::sim::rng::Rng;
 
 /// One injected fault and what it must do to `InputsValid`.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -4,12 +4,13 @@
 //! order and stamped with the end of each frame's transmission.
 
 use super::schedule::ScheduledFault;
-use super::{Rng, SoakError, SoakFault};
+use super::{SoakError, SoakFault};
 use crate::can::e2e::crc8;
 use crate::can::frame::message_key;
 use crate::can::{CanFrame, DbcFile, DecodePlan, FrameKind, TimedFrame};
 use crate::config::Config;
 use crate::sim::bus::BusEncoder;
+use crate::sim::rng::Rng;
 use crate::sim::scenario::{Fault, Noise, Scenario, Segment, StartPose, TruthSample};
 use std::path::PathBuf;
 
