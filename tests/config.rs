@@ -76,3 +76,40 @@ fn errors_name_file_key_and_range() {
     let e = refused(|t| t.replace("hitch_type = \"ball\"", "hitch_type = \"rope\""));
     assert!(e.contains("hitch_type") || e.contains("rope"), "{e}");
 }
+
+/// Every encoder comes from `Config::message_encoder`, with the protection
+/// the reference config writes down (data ids from `default.toml` and the
+/// DBC comment of `dbc/reference.dbc`).
+#[test]
+fn message_encoders_carry_the_configured_protection() {
+    use trailer_advisor::can::E2eKind;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware-config/default.toml");
+    let mut config = Config::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    config.daemon.health_message = Some("ADVISOR_HEALTH".into());
+    let protection = |name: &str| {
+        let e = config
+            .message_encoder(name, None)
+            .unwrap_or_else(|e| panic!("{name}: {e}"))
+            .e2e();
+        (e.kind, e.counter.is_some(), e.crc_byte.is_some(), e.data_id)
+    };
+    let crc = E2eKind::Crc8SaeJ1850;
+    assert_eq!(protection("SAS_STEERING"), (crc, true, true, 0x0101));
+    assert_eq!(
+        protection("HITCH_ANGLE"),
+        (E2eKind::Crc8H2f, true, true, 0x0103)
+    );
+    assert_eq!(protection("TRAILER_ADVISORY"), (crc, true, true, 0x0201));
+    assert_eq!(protection("ADVISOR_HEALTH"), (crc, true, true, 0x0202));
+    let output = config
+        .output_encoder(None)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap_or_else(|| panic!("default.toml has a [can.output]"));
+    assert_eq!(output.name, "TRAILER_ADVISORY");
+    let error = config
+        .message_encoder("NO_SUCH_MESSAGE", None)
+        .err()
+        .unwrap_or_else(|| panic!("an unknown message was encoded"))
+        .to_string();
+    assert!(error.contains("NO_SUCH_MESSAGE"), "{error}");
+}

@@ -1,11 +1,12 @@
 //! The parameter structs of the core, built from a validated configuration:
 //! the advisor's, the pipeline's (decoding plan, `TRAILER_ADVISORY`
-//! encoder, cycle schedule) and the encoders of the daemon's own messages.
+//! encoder, cycle schedule) and the encoder of any message the config
+//! describes ([`Config::message_encoder`]).
 //! The core never sees a [`Config`].
 
 use super::can::{ConfigLocator, resolve_path};
 use super::{Config, ConfigError};
-use crate::can::{DbcFile, MessageEncoder, PlanError, PlanErrorKind, PlanErrors};
+use crate::can::{DbcFile, E2eKind, MessageEncoder, PlanError, PlanErrorKind, PlanErrors};
 use crate::core::advisor::{Advisor, AdvisorParams};
 use crate::core::pipeline::{AdvisoryEncoder, Pipeline, PipelineParams};
 use crate::core::warning::WarningThresholds;
@@ -153,34 +154,144 @@ impl Config {
         &self,
         dbc_override: Option<&Path>,
     ) -> Result<Option<MessageEncoder>, PlanErrors> {
-        let Some(output) = self.can.as_ref().and_then(|c| c.output.as_ref()) else {
-            return Ok(None);
+        match self.can.as_ref().and_then(|c| c.output.as_ref()) {
+            None => Ok(None),
+            Some(output) => self
+                .message_encoder(output.message.get_ref(), dbc_override)
+                .map(Some),
+        }
+    }
+
+    /// The encoder of message `name`, from the DBC and with the end-to-end
+    /// protection the configuration gives it:
+    /// - the `[can.output]` message and `daemon.health_message` (the
+    ///   daemon's own) come from [`Self::output_dbc_path`]'s DBC, with
+    ///   `[can.output]`'s protection and [`HEALTH_MESSAGE_E2E`];
+    /// - any other (an input message, as the simulator sends it) from the
+    ///   decoding plan's DBCs (`dbc_override` or `can.dbc`, then
+    ///   `can.extra_dbc`), the first that has it, with its
+    ///   `[can.messages.NAME]` protection, none without one.
+    pub fn message_encoder(
+        &self,
+        name: &str,
+        dbc_override: Option<&Path>,
+    ) -> Result<MessageEncoder, PlanErrors> {
+        let Some(can) = &self.can else {
+            return Err(PlanErrors::one(
+                PlanErrorKind::NoCanSection,
+                self.source.display().to_string(),
+                format!("no [can] section: message {name} needs the DBC it names"),
+            ));
         };
-        let Some(path) = self
-            .output_dbc_path(dbc_override)
-            .map_err(|e| PlanErrors::one(PlanErrorKind::Config, "", e.to_string()))?
-        else {
-            return Ok(None);
-        };
-        let dbc = DbcFile::load(&path)
-            .map_err(|e| PlanErrors::one(PlanErrorKind::Dbc, "", e.to_string()))?;
         let locator = ConfigLocator::new(&self.source);
+        let output = can.output.as_ref().filter(|o| o.message.get_ref() == name);
+        let health = self.daemon.health_message.as_deref() == Some(name);
+        // The protection, where the config sets it (for errors), and the
+        // DBCs to look in.
+        let (protection, setting, dbc_paths) = if let Some(o) = output {
+            let protection = Protection {
+                e2e: o.e2e,
+                counter: o.counter.as_ref().map(|s| s.get_ref().as_str()),
+                crc: o.crc.as_ref().map(|s| s.get_ref().as_str()),
+                data_id: o.data_id.unwrap_or(0),
+            };
+            let at = Some((locator.at(&o.message), "can.output"));
+            (protection, at, self.own_dbc_paths(dbc_override)?)
+        } else if health {
+            let at = Some((self.source.display().to_string(), "daemon.health_message"));
+            (HEALTH_MESSAGE_E2E, at, self.own_dbc_paths(dbc_override)?)
+        } else {
+            let settings = can.messages.iter().find(|(k, _)| k.get_ref() == name);
+            let protection = settings.map_or(Protection::NONE, |(_, m)| Protection {
+                e2e: m.e2e,
+                counter: m.counter.as_ref().map(|s| s.get_ref().as_str()),
+                crc: m.crc.as_ref().map(|s| s.get_ref().as_str()),
+                data_id: m.data_id.unwrap_or(0),
+            });
+            let at = settings.map(|(k, _)| (locator.at(k), "can.messages"));
+            (protection, at, self.decode_plan(dbc_override)?.dbc_paths)
+        };
+        let mut dbcs = Vec::with_capacity(dbc_paths.len());
+        for path in &dbc_paths {
+            let file = DbcFile::load(path)
+                .map_err(|e| PlanErrors::one(PlanErrorKind::Dbc, "", e.to_string()))?;
+            let found = file.message(name).is_some();
+            dbcs.push(file);
+            if found {
+                break;
+            }
+        }
+        // Not found in one DBC: the encoder says so, naming it.
+        let dbc = match dbcs.pop() {
+            Some(dbc) if dbcs.is_empty() || dbc.message(name).is_some() => dbc,
+            _ => {
+                let paths: Vec<String> =
+                    dbc_paths.iter().map(|p| p.display().to_string()).collect();
+                return Err(PlanErrors::one(
+                    PlanErrorKind::UnknownMessage,
+                    setting.map_or_else(|| self.source.display().to_string(), |(at, _)| at),
+                    format!(
+                        "message {name} is in none of the DBCs ({})",
+                        paths.join(", ")
+                    ),
+                ));
+            }
+        };
         MessageEncoder::new(
             &dbc,
-            output.message.get_ref(),
-            output.e2e,
-            output.counter.as_ref().map(|s| s.get_ref().as_str()),
-            output.crc.as_ref().map(|s| s.get_ref().as_str()),
-            output.data_id.unwrap_or(0),
+            name,
+            protection.e2e,
+            protection.counter,
+            protection.crc,
+            protection.data_id,
         )
-        .map(Some)
         .map_err(|mut e: PlanError| {
-            e.location = locator.at(&output.message);
-            e.reason = format!("can.output: {}", e.reason);
+            if let Some((at, key)) = setting {
+                e.location = at;
+                e.reason = format!("{key}: {}", e.reason);
+            }
             PlanErrors(vec![e])
         })
     }
+
+    /// [`Self::output_dbc_path`] as the list [`Self::message_encoder`]
+    /// searches.
+    fn own_dbc_paths(&self, dbc_override: Option<&Path>) -> Result<Vec<PathBuf>, PlanErrors> {
+        self.output_dbc_path(dbc_override)
+            .map(|p| p.into_iter().collect())
+            .map_err(|e| PlanErrors::one(PlanErrorKind::Config, "", e.to_string()))
+    }
 }
+
+/// What [`MessageEncoder::new`] needs besides the DBC: the end-to-end
+/// protection of one message.
+#[derive(Debug, Clone, Copy)]
+pub struct Protection<'a> {
+    pub e2e: E2eKind,
+    /// Alive-counter signal.
+    pub counter: Option<&'a str>,
+    /// CRC signal.
+    pub crc: Option<&'a str>,
+    pub data_id: u16,
+}
+
+impl Protection<'_> {
+    const NONE: Self = Self {
+        e2e: E2eKind::None,
+        counter: None,
+        crc: None,
+        data_id: 0,
+    };
+}
+
+/// The protection of `daemon.health_message`: the daemon's own message, its
+/// counter and CRC signals fixed by name.
+pub const HEALTH_MESSAGE_E2E: Protection<'static> = Protection {
+    e2e: E2eKind::Crc8SaeJ1850,
+    counter: Some("HealthCounter"),
+    crc: Some("HealthCrc"),
+    data_id: 0x0202,
+};
 
 impl Config {
     /// The rig's outlines for drawing.

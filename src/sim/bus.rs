@@ -3,7 +3,7 @@
 //! DBC, at each message's cycle time, quantized by the DBC encoding, with
 //! optional noise and the scenario's faults.
 
-use crate::can::{CanFrame, DbcFile, MessageEncoder, PlanErrors, SignalId, TimedFrame};
+use crate::can::{CanFrame, MessageEncoder, PlanErrors, SignalId, TimedFrame};
 use crate::config::Config;
 use crate::core::steering::SteeringTable;
 use crate::sim::rng::Rng;
@@ -93,11 +93,6 @@ impl BusEncoder {
         let can = config.can.as_ref().ok_or_else(|| {
             BusError::Other(format!("{}: no [can] section", config.source.display()))
         })?;
-        let dbcs = plan
-            .dbc_paths
-            .iter()
-            .map(|p| DbcFile::load(p).map_err(|e| BusError::Other(e.to_string())))
-            .collect::<Result<Vec<_>, _>>()?;
         let t = |r: &crate::config::can::RoleSignal| Transform {
             invert: r.invert,
             scale: r.scale,
@@ -197,30 +192,7 @@ impl BusEncoder {
             let index = match messages.iter().position(|m| m.encoder.name == message) {
                 Some(i) => i,
                 None => {
-                    let dbc = dbcs
-                        .iter()
-                        .find(|d| d.message(&message).is_some())
-                        .ok_or_else(|| {
-                            BusError::Other(format!("message {message} is in none of the DBCs"))
-                        })?;
-                    let settings = can
-                        .messages
-                        .iter()
-                        .find(|(k, _)| k.get_ref() == &message)
-                        .map(|(_, v)| v);
-                    let encoder = MessageEncoder::new(
-                        dbc,
-                        &message,
-                        settings.map_or(crate::can::E2eKind::None, |s| s.e2e),
-                        settings
-                            .and_then(|s| s.counter.as_ref())
-                            .map(|s| s.get_ref().as_str()),
-                        settings
-                            .and_then(|s| s.crc.as_ref())
-                            .map(|s| s.get_ref().as_str()),
-                        settings.and_then(|s| s.data_id).unwrap_or(0),
-                    )
-                    .map_err(|e| BusError::Other(format!("{}: {}", e.location, e.reason)))?;
+                    let encoder = config.message_encoder(&message, None)?;
                     let cycle_ms = plan
                         .messages
                         .iter()

@@ -22,7 +22,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime};
-use trailer_advisor::can::{CanFrame, DbcFile, MessageEncoder, SignalId};
+use trailer_advisor::can::{CanFrame, MessageEncoder, SignalId};
 use trailer_advisor::config::Config;
 use trailer_advisor::logs::candump;
 
@@ -1136,27 +1136,10 @@ pub struct InputEncoders {
 
 impl InputEncoders {
     pub fn of(config: &Config) -> Self {
-        let can = config.can.as_ref().expect("[can]");
-        let dbc_path = can
-            .dbc_path(&config.source)
-            .unwrap_or_else(|e| panic!("{e}"));
-        let dbc = DbcFile::load(&dbc_path).unwrap_or_else(|e| panic!("{e}"));
         let encoder = |name: &str| {
-            let m = can
-                .messages
-                .iter()
-                .find(|(k, _)| k.get_ref() == name)
-                .map(|(_, m)| m)
-                .unwrap_or_else(|| panic!("no [can.messages.{name}]"));
-            MessageEncoder::new(
-                &dbc,
-                name,
-                m.e2e,
-                m.counter.as_ref().map(|s| s.get_ref().as_str()),
-                m.crc.as_ref().map(|s| s.get_ref().as_str()),
-                m.data_id.unwrap_or(0),
-            )
-            .unwrap_or_else(|e| panic!("{e}"))
+            config
+                .message_encoder(name, None)
+                .unwrap_or_else(|e| panic!("{e}"))
         };
         Self {
             steering: encoder("SAS_STEERING"),
