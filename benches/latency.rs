@@ -1,12 +1,13 @@
 //! Input-to-advisory latency inside the daemon (target: p99 <= 1 ms): with
 //! `daemon.sync_message = "HITCH_ANGLE"`, the time from a hitch frame in
-//! hand to the `TRAILER_ADVISORY` frame ready for the socket (ingest, the
-//! cycle with its prediction and paths, the encoding, the SocketCAN frame),
-//! on the bundled drive's bus. Criterion gives the median; a second pass
-//! times 20 000 cycles one by one and prints the histogram and percentiles
-//! the daemon's summary line uses. The kernel's part (a vcan or CAN
-//! socket's send and receive) is not in it: this host has no CAN; the vcan
-//! harness reports the whole path under QEMU.
+//! hand to the `TRAILER_ADVISORY` frame ready for the socket: the daemon's
+//! state taking the frame (ingest, the cycle with its prediction and paths,
+//! the encoding, the status texts for the display) and the SocketCAN frame
+//! made of the frame it says to send, on the bundled drive's bus. Criterion
+//! gives the median; a second pass times 20 000 cycles one by one and
+//! prints the histogram and percentiles the daemon's summary line uses. The
+//! kernel's part (a vcan or CAN socket's send and receive) is not in it:
+//! this host has no CAN; the vcan harness reports the whole path under QEMU.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -14,11 +15,10 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 use trailer_advisor::can::TimedFrame;
 use trailer_advisor::config::Config;
-use trailer_advisor::core::pipeline::Pipeline;
-use trailer_advisor::daemon::LatencyStats;
+use trailer_advisor::daemon::{Action, DaemonState, Event, LatencyStats, Outgoing, Setup};
 
 struct Bus {
-    pipeline: Pipeline,
+    daemon: DaemonState,
     frames: Vec<TimedFrame>,
     next: usize,
     offset_ns: i64,
@@ -41,8 +41,21 @@ impl Bus {
         .ok()?;
         let config = Config::load(&path).ok()?;
         let _ = std::fs::remove_dir_all(&dir);
-        let mut pipeline = Pipeline::new(&config, None).ok()?;
-        pipeline.place_upright();
+        let setup = Setup {
+            config_path: path,
+            dbc_override: None,
+            bus_name: "latency".into(),
+            display_fps: Some(30.0),
+            watchdog: None,
+        };
+        let mut daemon = DaemonState::new(config, setup).ok()?;
+        daemon.handle(
+            0,
+            Event::Started {
+                usage: Default::default(),
+            },
+        );
+        daemon.handle(0, Event::BusOpened);
         let log = std::fs::read(root.join("drives/park-fig11.log")).ok()?;
         let frames: Vec<TimedFrame> = trailer_advisor::logs::candump::records(&log)
             .filter_map(Result::ok)
@@ -50,7 +63,7 @@ impl Bus {
             .collect();
         let span_ns = frames.last()?.timestamp_ns - frames.first()?.timestamp_ns + 10_000_000;
         Some(Self {
-            pipeline,
+            daemon,
             frames,
             next: 0,
             offset_ns: 0,
@@ -58,8 +71,8 @@ impl Bus {
         })
     }
 
-    /// Ingests frames up to the next one that triggers a cycle, and times
-    /// that one: ingest, cycle, SocketCAN frame.
+    /// Hands frames to the daemon's state up to the next one that triggers
+    /// a cycle, and times that one: ingest, cycle, SocketCAN frame.
     fn next_cycle(&mut self) -> Duration {
         loop {
             if self.next == self.frames.len() {
@@ -70,9 +83,16 @@ impl Bus {
             self.next += 1;
             f.timestamp_ns += self.offset_ns;
             let began = Instant::now();
-            self.pipeline.ingest(&f);
-            if let Some(out) = self.pipeline.cycle_on_frame(&f) {
-                let any = out.frame.as_ref().map(socketcan::CanAnyFrame::try_from);
+            let actions = self.daemon.handle(f.timestamp_ns, Event::Frame(f));
+            let advisory = actions.iter().find_map(|a| match a {
+                Action::Send {
+                    frame,
+                    what: Outgoing::Advisory,
+                } => Some(frame),
+                _ => None,
+            });
+            if let Some(frame) = advisory {
+                let any = socketcan::CanAnyFrame::try_from(frame);
                 black_box(&any);
                 return began.elapsed();
             }

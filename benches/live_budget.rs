@@ -1,31 +1,35 @@
 //! The live resource budget (targets: <= 2 % of one core, peak RSS <= 20 MB):
-//! the daemon's work at its real pace for `TA_BUDGET_SECONDS` (default 20)
-//! of wall time, on one tokio current-thread runtime as `run` uses: four
-//! input messages at 100 Hz (the reference car's steering, wheel speeds and
-//! hitch angle from the bundled drive, plus BRAKE_DATA, which the decoder
-//! ignores), the 50 Hz advisory cycle with its TRAILER_ADVISORY frame, and
-//! 30 fps rendering at 800x480 RGB565 as `run` draws (after a cycle, tiles
-//! that changed). This host has neither CAN nor a framebuffer, so the I/O
-//! is the nearest the kernel offers: a child process (its CPU not counted)
-//! sends the frames as datagrams on a Unix socket at their real pace, read
-//! at each cycle as `run` reads its CAN socket queue, TRAILER_ADVISORY goes
-//! back the same way, and each frame's changed rows are written with
-//! `pwrite` to a file as `run` writes them to /dev/fb0. CPU time and memory
-//! from /proc, as the daemon's summary line reads them. Before it, the same
-//! 50 Hz timer loop doing nothing gives the floor: what a timer wake-up
-//! costs on this machine.
+//! the daemon itself (`daemon::run`, its state and its loop, on one tokio
+//! current-thread runtime as `run` uses) at its real pace for
+//! `TA_BUDGET_SECONDS` (default 20) of wall time: four input messages at
+//! 100 Hz (the reference car's steering, wheel speeds and hitch angle from
+//! the bundled drive, plus BRAKE_DATA, which the decoder ignores), the 50 Hz
+//! advisory cycle with its TRAILER_ADVISORY frame, and 30 fps rendering at
+//! 800x480 RGB565 by the daemon's display (after a cycle, tiles that
+//! changed). This host has neither CAN nor a framebuffer, so the I/O is the
+//! nearest the kernel offers: a child process (its CPU not counted) sends
+//! the frames as datagrams on a Unix socket at their real pace, which the
+//! daemon reads through a [`Bus`] of its own here ([`DatagramBus`]) at each
+//! cycle as it reads its CAN socket queue, TRAILER_ADVISORY goes back the
+//! same way, and each frame's changed rows are written with `pwrite` to a
+//! file as the display writes them to /dev/fb0. CPU time and memory from
+//! /proc, as the daemon's summary line reads them. Before it, a 50 Hz timer
+//! loop doing nothing gives the floor: what a timer wake-up costs on this
+//! machine.
 
 use std::os::unix::fs::FileExt;
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use trailer_advisor::can::{CanFrame, FrameKind, TimedFrame};
-use trailer_advisor::config::Config;
-use trailer_advisor::core::pipeline::Pipeline;
-use trailer_advisor::daemon::{FramePacer, ProcessUsage, cpu_percent};
-use trailer_advisor::overlay::scene_builder::SceneBuilder;
-use trailer_advisor::overlay::status::status_messages;
-use trailer_advisor::sink::renderer::Renderer;
+use trailer_advisor::bus::{Bus, BusFilter, Clock, SendError, TokioClock};
+use trailer_advisor::can::{CanFrame, FrameKind, MessageEncoder, SignalId, TimedFrame};
+use trailer_advisor::config::{Config, ConfigError};
+use trailer_advisor::core::advisor::Advisory;
+use trailer_advisor::daemon::{
+    self, Io, Notice, Notifier, ProcessUsage, RunOptions, Signal, cpu_percent,
+};
+use trailer_advisor::sink::screen::{Display, LiveDisplay};
 
 fn main() {
     let seconds: u64 = std::env::var("TA_BUDGET_SECONDS")
@@ -37,16 +41,10 @@ fn main() {
         eprintln!("live budget: cannot load firmware-config/default.toml");
         std::process::exit(1);
     };
-    let (Ok(mut pipeline), Ok(mut builder), Ok(mut renderer), Ok(log)) = (
-        Pipeline::new(&config, None),
-        SceneBuilder::new(&config),
-        Renderer::offscreen(&config.display),
-        std::fs::read(root.join("drives/park-fig11.log")),
-    ) else {
-        eprintln!("live budget: cannot build the pipeline, the display or read the drive");
+    let Ok(log) = std::fs::read(root.join("drives/park-fig11.log")) else {
+        eprintln!("live budget: cannot read drives/park-fig11.log");
         std::process::exit(1);
     };
-    pipeline.place_upright();
     // The drive's frames in 10 ms groups, each with a BRAKE_DATA frame.
     let frames: Vec<TimedFrame> = trailer_advisor::logs::candump::records(&log)
         .filter_map(Result::ok)
@@ -101,10 +99,10 @@ fn main() {
     if rx.set_nonblocking(true).is_err() {
         std::process::exit(1);
     }
-    let bus_addr = dir.join("bus.sock");
 
+    // As `run` builds it: timers and the I/O reactor.
     let Ok(rt) = tokio::runtime::Builder::new_current_thread()
-        .enable_time()
+        .enable_all()
         .build()
     else {
         eprintln!("live budget: cannot start tokio");
@@ -131,110 +129,73 @@ fn main() {
         }
         windows
     });
-    // The bus starts after the floor, so no backlog waits for the loop.
-    // Both sides share one clock, the daemon's: it starts here, and the bus
-    // stamps each frame with the time since then when it sends it, as the
-    // kernel stamps a frame when it arrives (the wall clock carries the
-    // origin across the processes; over a minute it does not drift).
-    let start = Instant::now();
-    let epoch_ns = unix_ns();
-    let Ok(mut child) = std::process::Command::new(exe)
-        .env(BUS_ENV, &dir)
-        .env(EPOCH_ENV, epoch_ns.to_string())
-        .env("TA_BUDGET_SECONDS", seconds.to_string())
-        .spawn()
-    else {
-        eprintln!("live budget: cannot start the bus process");
+    let (Ok(display), Ok(meter)) = (
+        LiveDisplay::offscreen(&config),
+        Meter::new(&config, Duration::from_secs(1)),
+    ) else {
+        eprintln!("live budget: cannot build the display or the advisory decoder");
         std::process::exit(1);
     };
-    let run = rt.block_on(async {
-        let now_ns = || start.elapsed().as_nanos() as i64;
-        let mut cycle = tokio::time::interval(Duration::from_millis(20));
-        let mut pacer = FramePacer::new(30.0);
-        // A second to settle (first frame, camera, allocations), then measure.
-        let warm = Duration::from_secs(1);
-        let end = warm + Duration::from_secs(seconds);
-        let mut run = Run::default();
-        let mut window: Option<(ProcessUsage, Instant)> = None;
-        let mut first: Option<(ProcessUsage, Instant, u64)> = None;
-        loop {
-            cycle.tick().await;
-            let elapsed = start.elapsed();
-            // /proc is read once a second, not every cycle: reading it
-            // costs about what a cycle does.
-            if elapsed >= warm {
-                match &window {
-                    None => {
-                        let now = (ProcessUsage::now(), Instant::now());
-                        first = Some((now.0, now.1, machine_steal_ticks()));
-                        run = Run::default();
-                        window = Some(now);
-                    }
-                    Some((usage, at)) if at.elapsed() >= Duration::from_secs(1) => {
-                        let now = (ProcessUsage::now(), Instant::now());
-                        if let Some(c) = cpu_percent(usage, &now.0, now.1 - *at) {
-                            run.windows.push(c);
-                        }
-                        window = Some(now);
-                    }
-                    _ => {}
-                }
-            }
-            if elapsed >= end {
-                break;
-            }
-            // The frames the socket queued since the last cycle, read
-            // first, as `run` does on its timer.
-            let began = Instant::now();
-            let mut record = [0u8; RECORD_BYTES];
-            while let Ok(n) = rx.recv(&mut record) {
-                if let Some(timed) = decode_record(&record[..n]) {
-                    pipeline.ingest(&timed);
-                    run.frames += 1;
-                }
-            }
-            run.t_in += began.elapsed();
-            let began = Instant::now();
-            let out = pipeline.cycle_on_timer(now_ns());
-            if let Some(frame) = &out.frame {
-                let timed = TimedFrame {
-                    timestamp_ns: 0,
-                    frame: *frame,
-                };
-                let _ = rx.send_to(&encode_record(&timed), &bus_addr);
-            }
-            let status = status_messages(&out);
-            run.cycles += 1;
-            if out.inputs.invalid_roles().is_empty() {
-                run.valid_cycles += 1;
-            }
-            run.t_cycle += began.elapsed();
-            // As `run` draws: right after the cycle, when a frame is due,
-            // and the rows that changed written to the device.
-            if pacer.due(now_ns()) {
-                let began = Instant::now();
-                builder.observe(&out.advisory);
-                let scene = builder.scene(&out.advisory, &status);
-                if renderer.render(&scene).is_ok() {
-                    let frame = renderer.frame();
-                    let stride = frame.stride();
-                    for rows in renderer.presented_rows() {
-                        run.rows_presented += u64::from(rows.end - rows.start);
-                        let (a, b) = (rows.start as usize * stride, rows.end as usize * stride);
-                        let _ = device.write_all_at(&frame.bytes()[a..b], a as u64);
-                    }
-                }
-                run.rendered += 1;
-                run.t_render += began.elapsed();
-            }
-        }
-        if let Some((usage, at, steal)) = first {
-            run.wall = at.elapsed();
-            run.cpu = cpu_percent(&usage, &ProcessUsage::now(), run.wall);
-            run.steal_ticks = machine_steal_ticks().saturating_sub(steal);
-        }
-        run
+    let meter = Arc::new(Mutex::new(meter));
+    let options = RunOptions {
+        config_path: root.join("firmware-config/default.toml"),
+        dbc_override: None,
+    };
+    let (stop, signals) = tokio::sync::mpsc::unbounded_channel();
+    let (mut child, result) = rt.block_on(async {
+        // The bus starts after the floor, so no backlog waits for the loop.
+        // Both sides share one clock, the daemon's: it starts here, and the
+        // bus stamps each frame with the time since then when it sends it,
+        // as the kernel stamps a frame when it arrives (the wall clock
+        // carries the origin across the processes; over a minute it does
+        // not drift).
+        let clock = TokioClock::start();
+        let epoch_ns = unix_ns();
+        let Ok(child) = std::process::Command::new(&exe)
+            .env(BUS_ENV, &dir)
+            .env(EPOCH_ENV, epoch_ns.to_string())
+            .env("TA_BUDGET_SECONDS", seconds.to_string())
+            .spawn()
+        else {
+            eprintln!("live budget: cannot start the bus process");
+            std::process::exit(1);
+        };
+        let Ok(bus) = DatagramBus::new(rx, dir.join("bus.sock"), meter.clone()) else {
+            eprintln!("live budget: cannot register the daemon's socket");
+            std::process::exit(1);
+        };
+        let io = Io {
+            bus,
+            clock,
+            signals,
+            notifier: NoManager,
+            display: Some(Box::new(FileDisplay {
+                display,
+                device,
+                meter: meter.clone(),
+            })),
+        };
+        // A second to settle (first frame, camera, allocations), then
+        // measure for `seconds`, then SIGTERM.
+        let end = async {
+            let end = Duration::from_secs(1 + seconds);
+            tokio::time::sleep_until(clock.instant_at(end.as_nanos() as i64)).await;
+            let _ = stop.send(Signal::Terminate);
+        };
+        let (result, ()) = tokio::join!(daemon::run(config.clone(), options, io), end);
+        (child, result)
     });
+    if let Err(e) = result {
+        eprintln!("live budget: the daemon did not start: {e}");
+        std::process::exit(1);
+    }
+    let run = match Arc::try_unwrap(meter).map(Mutex::into_inner) {
+        Ok(Ok(meter)) => meter.finish(),
+        _ => {
+            eprintln!("live budget: the meter is still shared");
+            std::process::exit(1);
+        }
+    };
     let _ = child.kill();
     let _ = child.wait();
     let _ = std::fs::remove_dir_all(&dir);
@@ -324,6 +285,258 @@ struct Run {
     wall: Duration,
     cpu: Option<f64>,
     steal_ticks: u64,
+}
+
+/// The bench's instruments: fed by the bus at each cycle (its drain of the
+/// queue, its advisory) and by the display at each frame.
+#[derive(Debug)]
+struct Meter {
+    run: Run,
+    start: Instant,
+    /// Measuring starts this long after `start`.
+    warm: Duration,
+    /// The current one-second window's first reading.
+    window: Option<(ProcessUsage, Instant)>,
+    /// The first reading after the warm-up, with the machine's steal time.
+    first: Option<(ProcessUsage, Instant, u64)>,
+    /// TRAILER_ADVISORY's encoder, to read its InputsValid, and the value
+    /// that field has when every mapped input is valid.
+    advisory: MessageEncoder,
+    inputs_valid: SignalId,
+    all_valid: u16,
+    drain_began: Option<Instant>,
+    cycle_began: Option<Instant>,
+}
+
+impl Meter {
+    fn new(config: &Config, warm: Duration) -> Result<Self, String> {
+        let plan = config.decode_plan(None).map_err(|e| e.to_string())?;
+        let all_valid = plan
+            .roles
+            .iter()
+            .fold(0u16, |mask, r| mask | (1 << r.role.index()));
+        let advisory = config
+            .output_encoder(None)
+            .map_err(|e| e.to_string())?
+            .ok_or("the config has no [can.output]")?;
+        let inputs_valid = advisory
+            .signal("InputsValid")
+            .ok_or("TRAILER_ADVISORY lacks InputsValid")?;
+        Ok(Self {
+            run: Run::default(),
+            start: Instant::now(),
+            warm,
+            window: None,
+            first: None,
+            advisory,
+            inputs_valid,
+            all_valid,
+            drain_began: None,
+            cycle_began: None,
+        })
+    }
+
+    /// At the start of each cycle: after the warm-up, the counts start over
+    /// and /proc is read once a second, not every cycle (reading it costs
+    /// about what a cycle does).
+    fn cycle_starts(&mut self) {
+        if self.start.elapsed() < self.warm {
+            return;
+        }
+        match &self.window {
+            None => {
+                let now = (ProcessUsage::now(), Instant::now());
+                self.first = Some((now.0, now.1, machine_steal_ticks()));
+                self.run = Run::default();
+                self.window = Some(now);
+            }
+            Some((usage, at)) if at.elapsed() >= Duration::from_secs(1) => {
+                let now = (ProcessUsage::now(), Instant::now());
+                if let Some(c) = cpu_percent(usage, &now.0, now.1 - *at) {
+                    self.run.windows.push(c);
+                }
+                self.window = Some(now);
+            }
+            _ => {}
+        }
+    }
+
+    /// A TRAILER_ADVISORY handed to the bus: the end of a cycle.
+    fn advisory_sent(&mut self, frame: &CanFrame) {
+        if let Some(began) = self.cycle_began.take() {
+            self.run.t_cycle += began.elapsed();
+        }
+        self.run.cycles += 1;
+        let valid = self.advisory.decode(self.inputs_valid, &frame.data);
+        if valid.round() as u16 == self.all_valid {
+            self.run.valid_cycles += 1;
+        }
+    }
+
+    fn finish(mut self) -> Run {
+        if let Some((usage, at, steal)) = self.first {
+            self.run.wall = at.elapsed();
+            self.run.cpu = cpu_percent(&usage, &ProcessUsage::now(), self.run.wall);
+            self.run.steal_ticks = machine_steal_ticks().saturating_sub(steal);
+        }
+        self.run
+    }
+}
+
+/// The daemon's bus here: the frames the bus process sends as datagrams,
+/// read without waiting at each cycle from the non-blocking socket (as the
+/// daemon reads its CAN socket's queue), and TRAILER_ADVISORY sent back.
+#[derive(Debug)]
+struct DatagramBus {
+    socket: UnixDatagram,
+    /// The same socket in tokio's reactor, to wait on (with a sync message).
+    waiter: tokio::net::UnixDatagram,
+    peer: PathBuf,
+    open: bool,
+    meter: Arc<Mutex<Meter>>,
+}
+
+impl DatagramBus {
+    fn new(socket: UnixDatagram, peer: PathBuf, meter: Arc<Mutex<Meter>>) -> std::io::Result<Self> {
+        let waiter = tokio::net::UnixDatagram::from_std(socket.try_clone()?)?;
+        Ok(Self {
+            socket,
+            waiter,
+            peer,
+            open: false,
+            meter,
+        })
+    }
+
+    fn meter(&self) -> std::sync::MutexGuard<'_, Meter> {
+        self.meter
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
+
+impl Bus for DatagramBus {
+    fn name(&self) -> &str {
+        "daemon.sock"
+    }
+
+    fn open(&mut self, _accept: &[BusFilter]) -> std::io::Result<()> {
+        self.open = true;
+        Ok(())
+    }
+
+    fn close(&mut self) {
+        self.open = false;
+    }
+
+    async fn recv(&mut self) -> std::io::Result<TimedFrame> {
+        if !self.open {
+            return std::future::pending().await;
+        }
+        let mut record = [0u8; RECORD_BYTES];
+        loop {
+            let n = self.waiter.recv(&mut record).await?;
+            if let Some(timed) = decode_record(&record[..n]) {
+                self.meter().run.frames += 1;
+                return Ok(timed);
+            }
+        }
+    }
+
+    fn try_recv(&mut self) -> std::io::Result<Option<TimedFrame>> {
+        if !self.open {
+            return Ok(None);
+        }
+        let mut meter = self.meter();
+        if meter.drain_began.is_none() {
+            meter.cycle_starts();
+            meter.drain_began = Some(Instant::now());
+        }
+        let mut record = [0u8; RECORD_BYTES];
+        loop {
+            match self.socket.recv(&mut record) {
+                Ok(n) => {
+                    if let Some(timed) = decode_record(&record[..n]) {
+                        meter.run.frames += 1;
+                        return Ok(Some(timed));
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    if let Some(began) = meter.drain_began.take() {
+                        meter.run.t_in += began.elapsed();
+                    }
+                    meter.cycle_began = Some(Instant::now());
+                    return Ok(None);
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    async fn send(&mut self, frame: &CanFrame) -> Result<(), SendError> {
+        self.meter().advisory_sent(frame);
+        let timed = TimedFrame {
+            timestamp_ns: 0,
+            frame: *frame,
+        };
+        self.socket
+            .send_to(&encode_record(&timed), &self.peer)
+            .map(drop)
+            .map_err(SendError::Failed)
+    }
+}
+
+/// The daemon's display, each frame's changed rows written to a file with
+/// `pwrite`, as the framebuffer sink writes them to /dev/fb0.
+struct FileDisplay {
+    display: LiveDisplay,
+    device: std::fs::File,
+    meter: Arc<Mutex<Meter>>,
+}
+
+impl Display for FileDisplay {
+    fn render(&mut self, latest: &Advisory, status: &[String]) {
+        let began = Instant::now();
+        self.display.render(latest, status);
+        let frame = self.display.frame();
+        let stride = frame.stride();
+        let mut rows_presented = 0;
+        for rows in self.display.presented_rows() {
+            rows_presented += u64::from(rows.end - rows.start);
+            let (a, b) = (rows.start as usize * stride, rows.end as usize * stride);
+            let _ = self.device.write_all_at(&frame.bytes()[a..b], a as u64);
+        }
+        let mut meter = self
+            .meter
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        meter.run.rows_presented += rows_presented;
+        meter.run.rendered += 1;
+        meter.run.t_render += began.elapsed();
+    }
+
+    fn request_dump(&mut self) {
+        self.display.request_dump();
+    }
+
+    fn fps(&self) -> f64 {
+        self.display.fps()
+    }
+
+    fn reconfigure(&mut self, config: &Config) -> Result<(), ConfigError> {
+        self.display.reconfigure(config)
+    }
+}
+
+/// No service manager.
+struct NoManager;
+
+impl Notifier for NoManager {
+    fn notify(&mut self, _notice: Notice) {}
+
+    fn watchdog_period(&self) -> Option<Duration> {
+        None
+    }
 }
 
 /// The machine's steal time so far (`/proc/stat`, all CPUs, USER_HZ ticks).

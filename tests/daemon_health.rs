@@ -6,7 +6,6 @@
 use std::path::{Path, PathBuf};
 use trailer_advisor::can::TimedFrame;
 use trailer_advisor::config::Config;
-use trailer_advisor::core::pipeline::Pipeline;
 use trailer_advisor::daemon::{LATENCY_EDGES_US, LatencyStats, ProcessUsage, cpu_ns_from_stat};
 
 fn manifest(rel: &str) -> PathBuf {
@@ -39,7 +38,7 @@ const HITCH_KEY: u32 = 0x18FF_2A42 | 0x8000_0000;
 #[test]
 fn sync_message_cycles_on_every_other_hitch_frame_then_falls_back_to_the_timer() {
     let config = config_with("sync_message = \"HITCH_ANGLE\"");
-    let mut pipeline = Pipeline::new(&config, None).unwrap();
+    let mut pipeline = config.pipeline(None).unwrap();
     assert!(pipeline.synced());
     let frames = drive_frames();
     let hitch_times: Vec<i64> = frames
@@ -100,7 +99,7 @@ fn sync_message_cycles_on_every_other_hitch_frame_then_falls_back_to_the_timer()
 #[test]
 fn sync_message_must_be_a_mapped_message() {
     let config = config_with("sync_message = \"ENGINE_DATA\"");
-    let err = Pipeline::new(&config, None).unwrap_err().to_string();
+    let err = config.pipeline(None).unwrap_err().to_string();
     assert!(
         err.contains("daemon.sync_message = \"ENGINE_DATA\""),
         "{err}"
@@ -111,7 +110,7 @@ fn sync_message_must_be_a_mapped_message() {
 #[test]
 fn the_timer_schedule_is_a_fixed_grid_that_skips_missed_cycles() {
     let config = config_with("");
-    let mut pipeline = Pipeline::new(&config, None).unwrap();
+    let mut pipeline = config.pipeline(None).unwrap();
     assert!(!pipeline.synced());
     assert_eq!(pipeline.next_timer_ns(1_000), 1_000);
     pipeline.cycle_on_timer(1_000);

@@ -2,8 +2,10 @@
 
 use anyhow::{Context, Result};
 use std::path::PathBuf;
-use trailer_advisor::daemon::{self, RunOptions};
-use trailer_advisor::sink::screen::LiveDisplay;
+use trailer_advisor::bus::{SocketCanBus, TokioClock};
+use trailer_advisor::config::Config;
+use trailer_advisor::daemon::{self, Io, RunOptions, Systemd, UnixSignals};
+use trailer_advisor::sink::screen::{Display, LiveDisplay};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -22,20 +24,10 @@ pub struct Args {
 }
 
 pub fn run(args: &Args) -> Result<()> {
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .context("cannot start the async runtime")?;
-    let options = RunOptions {
-        config_path: args.config.clone(),
-        iface: args.iface.clone(),
-        dbc_override: args.dbc.clone(),
-    };
-    let display: Option<Box<dyn trailer_advisor::sink::screen::Display + Send>> = if args.no_display
-    {
+    let config = Config::load(&args.config)?;
+    let display: Option<Box<dyn Display + Send>> = if args.no_display {
         None
     } else {
-        let config = trailer_advisor::config::Config::load(&args.config)?;
         match LiveDisplay::new(&config) {
             Ok(d) => Some(Box::new(d)),
             Err(e) => {
@@ -45,6 +37,25 @@ pub fn run(args: &Args) -> Result<()> {
             }
         }
     };
-    runtime.block_on(daemon::run(options, display, std::future::pending()))?;
-    Ok(())
+    let options = RunOptions {
+        config_path: args.config.clone(),
+        dbc_override: args.dbc.clone(),
+    };
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?;
+    runtime.block_on(async {
+        let signals = UnixSignals::install().context("cannot install signal handlers")?;
+        let clock = TokioClock::start();
+        let io = Io {
+            bus: SocketCanBus::new(args.iface.clone(), clock),
+            clock,
+            signals,
+            notifier: Systemd,
+            display,
+        };
+        daemon::run(config, options, io).await?;
+        Ok(())
+    })
 }

@@ -1,10 +1,13 @@
 //! The head unit's screen: the renderer on the framebuffer device (or in
 //! memory only), fed with scenes built from the latest advisory at the
-//! display rate. The daemon draws through the [`Display`] trait.
+//! display rate. The daemon draws through the [`Display`] trait, and hands
+//! it each configuration a SIGHUP brings, so the rig drawn is the rig
+//! configured.
 
 use super::renderer::{RenderError, Renderer};
 use crate::config::{Config, ConfigError};
 use crate::core::advisor::Advisory;
+use crate::overlay::framebuffer::Framebuffer;
 use crate::overlay::scene_builder::SceneBuilder;
 
 /// Receives the latest advisory for drawing, at the display rate.
@@ -15,6 +18,10 @@ pub trait Display {
     fn request_dump(&mut self);
     /// Frames per second to call `render` at.
     fn fps(&self) -> f64;
+    /// Draws the rig of a new configuration from the next frame on (the
+    /// display's device, size and rate stay as they started). An error
+    /// leaves the old rig drawn.
+    fn reconfigure(&mut self, config: &Config) -> Result<(), ConfigError>;
 }
 
 /// The daemon's display: the renderer on the framebuffer device, fed with
@@ -41,10 +48,20 @@ impl LiveDisplay {
     fn with_renderer(config: &Config, renderer: Renderer) -> Result<Self, LiveDisplayError> {
         Ok(Self {
             renderer,
-            builder: SceneBuilder::new(config)?,
+            builder: config.scene_builder()?,
             fps: f64::from(config.display.fps),
             errors: 0,
         })
+    }
+
+    /// The frame as last drawn.
+    pub fn frame(&self) -> &Framebuffer {
+        self.renderer.frame()
+    }
+
+    /// The physical rows the last frame changed (and presented).
+    pub fn presented_rows(&self) -> &[std::ops::Range<u32>] {
+        self.renderer.presented_rows()
     }
 }
 
@@ -81,5 +98,12 @@ impl Display for LiveDisplay {
 
     fn fps(&self) -> f64 {
         self.fps
+    }
+
+    /// A new scene builder: the new rig's outline and jackknife zones. The
+    /// trail starts afresh, as it was drawn for the old rig's geometry.
+    fn reconfigure(&mut self, config: &Config) -> Result<(), ConfigError> {
+        self.builder = config.scene_builder()?;
+        Ok(())
     }
 }
