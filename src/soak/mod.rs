@@ -349,18 +349,8 @@ impl SoakReport {
 
 /// `VmRSS` and `VmHWM` of this process, KiB (0 where unreadable).
 fn rss_kib() -> (u64, u64) {
-    let Ok(status) = std::fs::read_to_string("/proc/self/status") else {
-        return (0, 0);
-    };
-    let field = |name: &str| {
-        status
-            .lines()
-            .find_map(|l| l.strip_prefix(name))
-            .and_then(|rest| rest.split_whitespace().next())
-            .and_then(|n| n.parse().ok())
-            .unwrap_or(0)
-    };
-    (field("VmRSS:"), field("VmHWM:"))
+    let m = crate::daemon::MemoryUsage::now();
+    (m.rss_kib.unwrap_or(0), m.peak_rss_kib.unwrap_or(0))
 }
 
 /// The overlay at the soak's rate, into memory only.
