@@ -286,7 +286,7 @@ impl MessageEncoder {
     }
 
     /// Decodes a signal's physical value from a payload (for checks and
-    /// tests; the daemon's decoder is [`super::health::Decoder`]).
+    /// tests; the daemon's decoder is [`super::decoder::Decoder`]).
     pub fn decode(&self, signal: SignalId, data: &[u8; 64]) -> f64 {
         let layout = &self.signals[signal.0].layout;
         layout.physical(layout.extract(data))

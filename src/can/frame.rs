@@ -1,5 +1,5 @@
 //! The frame every source yields: a live SocketCAN bus (through
-//! [`super::socket`]), a candump log ([`crate::logs::candump`]) and the simulator.
+//! [`crate::bus::socketcan`]), a candump log ([`crate::logs::candump`]) and the simulator.
 //! Plain data with no socket types, so the decoder, the tests and the fuzzers
 //! never need a bus.
 

@@ -166,7 +166,7 @@ impl Config {
     /// protection the configuration gives it:
     /// - the `[can.output]` message and `daemon.health_message` (the
     ///   daemon's own) come from [`Self::output_dbc_path`]'s DBC, with
-    ///   `[can.output]`'s protection and [`HEALTH_MESSAGE_E2E`];
+    ///   `[can.output]`'s protection and the health message's fixed one;
     /// - any other (an input message, as the simulator sends it) from the
     ///   decoding plan's DBCs (`dbc_override` or `can.dbc`, then
     ///   `can.extra_dbc`), the first that has it, with its
@@ -266,13 +266,13 @@ impl Config {
 /// What [`MessageEncoder::new`] needs besides the DBC: the end-to-end
 /// protection of one message.
 #[derive(Debug, Clone, Copy)]
-pub struct Protection<'a> {
-    pub e2e: E2eKind,
+struct Protection<'a> {
+    e2e: E2eKind,
     /// Alive-counter signal.
-    pub counter: Option<&'a str>,
+    counter: Option<&'a str>,
     /// CRC signal.
-    pub crc: Option<&'a str>,
-    pub data_id: u16,
+    crc: Option<&'a str>,
+    data_id: u16,
 }
 
 impl Protection<'_> {
@@ -286,7 +286,7 @@ impl Protection<'_> {
 
 /// The protection of `daemon.health_message`: the daemon's own message, its
 /// counter and CRC signals fixed by name.
-pub const HEALTH_MESSAGE_E2E: Protection<'static> = Protection {
+const HEALTH_MESSAGE_E2E: Protection<'static> = Protection {
     e2e: E2eKind::Crc8SaeJ1850,
     counter: Some("HealthCounter"),
     crc: Some("HealthCrc"),

@@ -16,7 +16,7 @@
 //!
 //! The virtual trailer steer angle `delta_T` has one definition here: the
 //! angle between the trailer's axis and the line along which the hitch point
-//! moves (eq. 12, eq. 13). Eq. 10 [IV] is then the exact algebraic inverse of
+//! moves (eq. 12, eq. 13). Eq. 10 \[IV\] is then the exact algebraic inverse of
 //! eq. 12 for every sign of speed and hitch offset; the sign flips the paper
 //! lists as eq. 11 appear in the *sensitivity* `d delta_T / d delta_f`, whose
 //! sign is that of `-L_H`, and in the direction the hitch travels, which is
@@ -145,12 +145,12 @@ impl Geometry {
         }
     }
 
-    /// Eq. 5 [I]: vehicle yaw rate.
+    /// Eq. 5 \[I\]: vehicle yaw rate.
     pub fn vehicle_yaw_rate(&self, controls: Controls) -> f64 {
         controls.speed_mps / self.wheelbase_m * controls.road_wheel_angle_rad.tan()
     }
 
-    /// Eq. 5 [II]: trailer yaw rate at hitch angle `phi`.
+    /// Eq. 5 \[II\]: trailer yaw rate at hitch angle `phi`.
     pub fn trailer_yaw_rate(&self, hitch_angle_rad: f64, controls: Controls) -> f64 {
         let (s, c) = hitch_angle_rad.sin_cos();
         let tan_delta = controls.road_wheel_angle_rad.tan();
@@ -158,7 +158,7 @@ impl Geometry {
             * (s - self.hitch_offset_m / self.wheelbase_m * c * tan_delta)
     }
 
-    /// Eq. 5 [III]: signed speed of the trailer axle along the trailer axis.
+    /// Eq. 5 \[III\]: signed speed of the trailer axle along the trailer axis.
     pub fn trailer_axle_speed(&self, hitch_angle_rad: f64, controls: Controls) -> f64 {
         let (s, c) = hitch_angle_rad.sin_cos();
         let tan_delta = controls.road_wheel_angle_rad.tan();
@@ -214,7 +214,7 @@ impl Geometry {
     }
 
     /// The hitch angle after `duration_s` with the controls held: RK4 on
-    /// `phi' = psi1' - psi2'` (eq. 5 [I] - [II]) alone, in `steps` steps.
+    /// `phi' = psi1' - psi2'` (eq. 5 \[I\] - \[II\]) alone, in `steps` steps.
     /// With constant controls `phi` is autonomous, so this is the full model's
     /// hitch angle at a quarter of the cost (one `sin_cos` per evaluation);
     /// the vehicle yaw is then `psi1' t` in closed form.
@@ -265,7 +265,7 @@ impl Geometry {
         line_angle(l * s - lh * c * t, l * c + lh * s * t)
     }
 
-    /// Eq. 10 [IV]: the road-wheel angle that gives virtual steer angle
+    /// Eq. 10 \[IV\]: the road-wheel angle that gives virtual steer angle
     /// `delta_T` at hitch angle `phi`. `None` where the geometry leaves it
     /// undefined: with the hitch on the axle, `delta_T = phi` whatever the
     /// steering.

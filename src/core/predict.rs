@@ -67,7 +67,7 @@ pub struct PredictionInput {
     pub road_wheel_angle_rad: f64,
     /// Signed rear-axle speed now.
     pub speed_mps: f64,
-    /// Optional requested virtual steer angle (eq. 10 [IV]).
+    /// Optional requested virtual steer angle (eq. 10 \[IV\]).
     pub requested_virtual_steer_rad: Option<f64>,
 }
 
@@ -132,7 +132,7 @@ pub struct Prediction {
     pub preview_speed_mps: f64,
     /// Eq. 12 at the current state.
     pub virtual_steer_rad: f64,
-    /// Eq. 5 [II] at the current state and speed.
+    /// Eq. 5 \[II\] at the current state and speed.
     pub trailer_yaw_rate_rad_s: f64,
     /// The paper's advisory quantity: trailer yaw change over the horizon.
     pub trailer_heading_change_rad: f64,

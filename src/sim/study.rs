@@ -1,5 +1,5 @@
 //! The paper's inverse-kinematics study (Fig. 5, results in Figs. 6 and 7):
-//! a desired virtual trailer steer angle is mapped through eq. 10 [IV] to a
+//! a desired virtual trailer steer angle is mapped through eq. 10 \[IV\] to a
 //! road-wheel angle (clamped to the lock), which drives the model; eq. 13 on
 //! the simulated hitch motion gives the actual virtual steer angle back.
 
@@ -14,7 +14,7 @@ pub struct StudySample {
     pub actual_virtual_steer_deg: f64,
     pub road_wheel_deg: f64,
     pub hitch_deg: f64,
-    /// The road-wheel angle eq. 10 [IV] asked for lay beyond the lock.
+    /// The road-wheel angle eq. 10 \[IV\] asked for lay beyond the lock.
     pub clamped: bool,
 }
 
@@ -91,7 +91,7 @@ mod tests {
     }
 
     /// Holding delta_T leaves the hitch angle free with `phi' ~ (V_T/L_H) phi`
-    /// for small angles (eq. 10 [II] minus [I]): stable when reversing with
+    /// for small angles (eq. 10 \[II\] minus \[I\]): stable when reversing with
     /// the hitch behind the axle or driving forward with it in front. There
     /// the desired angle is followed except where the lock clamps; in the
     /// other two cases the hitch angle runs away and the steering saturates.
