@@ -2,8 +2,9 @@
 //! harness the fuzzer runs (`fuzz/harness`, included below), so plain
 //! `cargo test` keeps them fixed without libFuzzer. The inputs live in
 //! `tests/fuzz-regressions/<target>/`, one file each, named for the bug;
-//! `scripts/fuzz` says where to copy a new one. Then the committed fuzz
-//! corpus is replayed too: a cheap check that no change broke what the
+//! `scripts/fuzz` says where to copy a new one, and each target's count
+//! below says how many there are, so one deleted fails. Then the committed
+//! fuzz corpus is replayed too: a cheap check that no change broke what the
 //! fuzzer had already explored.
 
 #[path = "../fuzz/harness/mod.rs"]
@@ -38,64 +39,89 @@ fn inputs(dir: &str) -> Vec<(PathBuf, Vec<u8>)> {
         .collect()
 }
 
-/// Runs `check` on every file of `dir`, naming the file that fails.
-fn replay(dir: &str, check: fn(&[u8]), at_least: usize) {
+/// Runs `check` on every file of `dir`, naming the file that fails;
+/// returns how many there were.
+fn replay(dir: &str, check: fn(&[u8])) -> usize {
     let files = inputs(dir);
-    assert!(
-        files.len() >= at_least,
-        "{dir}: {} inputs, expected at least {at_least}",
-        files.len()
-    );
+    let count = files.len();
     for (path, bytes) in files {
         let outcome = std::panic::catch_unwind(|| check(&bytes));
         assert!(outcome.is_ok(), "{} fails again", path.display());
     }
+    count
 }
+
+/// Replays `tests/fuzz-regressions/TARGET/`, which must hold exactly
+/// `saved` inputs: a crash input that goes missing is a fixed bug no longer
+/// tested, so deleting one fails here as adding one without raising the
+/// count does.
+fn replay_saved_crashes(target: &str, check: fn(&[u8]), saved: usize) {
+    let dir = format!("tests/fuzz-regressions/{target}");
+    let count = replay(&dir, check);
+    assert_eq!(
+        count, saved,
+        "{dir}: {count} saved crash inputs, this test expects {saved}; \
+         change the count here when one is added (and never delete one)"
+    );
+}
+
+/// Replays the fuzz corpus, which `scripts/fuzz` merges and minimises, so
+/// its size changes; `at_least` only catches an emptied corpus.
+fn replay_corpus(target: &str, check: fn(&[u8]), at_least: usize) {
+    let dir = format!("fuzz/corpus/{target}");
+    let count = replay(&dir, check);
+    assert!(
+        count >= at_least,
+        "{dir}: {count} inputs, expected at least {at_least}"
+    );
+}
+
+// One count per target: the files in tests/fuzz-regressions/TARGET/.
+const CANDUMP_LINE_CRASHES: usize = 1;
+const DECODER_CRASHES: usize = 2;
+const DBC_CONFIG_CRASHES: usize = 2;
+const PREDICT_CRASHES: usize = 4;
 
 #[test]
 fn candump_line_crashes_stay_fixed() {
-    replay(
-        "tests/fuzz-regressions/candump_line",
+    replay_saved_crashes(
+        "candump_line",
         harness::candump_line::check,
-        1,
+        CANDUMP_LINE_CRASHES,
     );
 }
 
 #[test]
 fn decoder_crashes_stay_fixed() {
-    replay("tests/fuzz-regressions/decoder", harness::decoder::check, 1);
+    replay_saved_crashes("decoder", harness::decoder::check, DECODER_CRASHES);
 }
 
 #[test]
 fn dbc_config_crashes_stay_fixed() {
-    replay(
-        "tests/fuzz-regressions/dbc_config",
-        harness::dbc_config::check,
-        0,
-    );
+    replay_saved_crashes("dbc_config", harness::dbc_config::check, DBC_CONFIG_CRASHES);
 }
 
 #[test]
 fn predict_crashes_stay_fixed() {
-    replay("tests/fuzz-regressions/predict", harness::predict::check, 1);
+    replay_saved_crashes("predict", harness::predict::check, PREDICT_CRASHES);
 }
 
 #[test]
 fn candump_line_corpus_replays() {
-    replay("fuzz/corpus/candump_line", harness::candump_line::check, 10);
+    replay_corpus("candump_line", harness::candump_line::check, 10);
 }
 
 #[test]
 fn decoder_corpus_replays() {
-    replay("fuzz/corpus/decoder", harness::decoder::check, 3);
+    replay_corpus("decoder", harness::decoder::check, 3);
 }
 
 #[test]
 fn dbc_config_corpus_replays() {
-    replay("fuzz/corpus/dbc_config", harness::dbc_config::check, 5);
+    replay_corpus("dbc_config", harness::dbc_config::check, 5);
 }
 
 #[test]
 fn predict_corpus_replays() {
-    replay("fuzz/corpus/predict", harness::predict::check, 5);
+    replay_corpus("predict", harness::predict::check, 5);
 }
