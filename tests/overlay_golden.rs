@@ -4,8 +4,10 @@
 //! The comparison is exact: the frame's pixels, decoded from the device
 //! bytes of its format, must equal the golden PNG's pixels byte for byte.
 //! `UPDATE_GOLDEN=1 cargo test --release --test overlay_golden` rewrites
-//! them; a failing comparison writes the actual frame to
-//! `target/tmp/golden/NAME.actual.png` for inspection.
+//! them (on a workstation only: with `CI` set the tests refuse, as does
+//! `scripts/test`, since a rewrite passes whatever is drawn); a failing
+//! comparison writes the actual frame to `target/tmp/golden/NAME.actual.png`
+//! for inspection.
 
 // Helpers outside #[test] functions are test code too: a panic is the report.
 #![allow(clippy::unwrap_used)]
@@ -50,10 +52,27 @@ fn frame(scene: &Scene, w: u32, h: u32, format: PixelFormat, rotation: Rotation)
     fb
 }
 
+/// Set to 1, makes `check_golden` rewrite the goldens instead of comparing.
+const UPDATE_VAR: &str = "UPDATE_GOLDEN";
+
+/// Whether to rewrite the goldens; panics when asked to under CI, where a
+/// rewrite would make every comparison pass.
+fn updating_goldens() -> bool {
+    let Some(value) = std::env::var_os(UPDATE_VAR) else {
+        return false;
+    };
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "{UPDATE_VAR}={value:?} while CI is set: CI compares the golden frames, \
+         it never rewrites them; unset {UPDATE_VAR}"
+    );
+    value == "1"
+}
+
 /// Compares the frame with `tests/golden/NAME.png`, or rewrites it.
 fn check_golden(name: &str, fb: &Framebuffer) {
     let golden = manifest().join("tests/golden").join(format!("{name}.png"));
-    if std::env::var_os("UPDATE_GOLDEN").is_some_and(|v| v == "1") {
+    if updating_goldens() {
         png::save(fb, &golden).unwrap();
         return;
     }
