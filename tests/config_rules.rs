@@ -4,6 +4,8 @@
 //! a standstill speed no speed can pass, and numbers printed as a person
 //! reads them.
 
+#![allow(clippy::unwrap_used)]
+
 mod bad_input_support;
 use bad_input_support as bi;
 

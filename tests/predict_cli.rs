@@ -185,12 +185,12 @@ fn bad_arguments_fail_with_one_clear_line() {
                 "0",
                 "--steer-deg",
                 "0",
-                "--trailer-length-m",
-                "0.9",
+                "--wheelbase-m",
+                "2.0",
                 "--hitch-offset-m",
-                "1.0",
+                "-2.5",
             ],
-            "trailer.length_m",
+            "vehicle.hitch_offset_m",
         ),
         (
             &[
