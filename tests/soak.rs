@@ -110,8 +110,11 @@ fn an_hour_at_full_bus_load_with_random_faults_stays_consistent() {
         "{per_s} frames/s"
     );
 
-    // The overlay drawn once per simulated second.
-    assert_eq!(u(&r["renders"]), 3600);
+    // The overlay drawn once per simulated second by the daemon's frame
+    // pacer, which takes a frame a quarter period early: at t = 0, then at
+    // the first 50 Hz cycle at or after k - 0.25 s (k - 0.24 s) for
+    // k = 1..=3600, all before the hour's last cycle at 3599.98 s.
+    assert_eq!(u(&r["renders"]), 3601);
     assert_eq!(u(&r["render_errors"]), 0);
 
     // Memory: a sample per simulated minute, flat after the warm-up.

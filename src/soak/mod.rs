@@ -1,7 +1,9 @@
 //! The soak test: hours of simulated driving at full bus load with
 //! random faults, through exactly the calls the daemon makes
-//! ([`Pipeline::ingest`] for every frame, [`Pipeline::cycle`] at
-//! `daemon.cycle_hz`), on the simulated clock and as fast as the CPU goes.
+//! ([`Pipeline::ingest`] for every frame, [`Pipeline::cycle_on_timer`] on
+//! the pipeline's `daemon.cycle_hz` grid, the overlay drawn when the
+//! daemon's [`FramePacer`] says so), on the simulated clock and as fast as
+//! the CPU goes.
 //!
 //! Everything is made in-process from one seed: the drive (`soak/drive.rs`:
 //! forward and reverse moves; reversing follows a virtual trailer steer
@@ -39,6 +41,7 @@ pub use traffic::{BITRATE_BPS, FD_DATA_RATIO, FrameCounts, frame_bits};
 use crate::config::Config;
 use crate::core::pipeline::{CycleOutput, Pipeline};
 use crate::core::steering::SteeringTable;
+use crate::daemon::pacer::FramePacer;
 use crate::overlay::scene_builder::SceneBuilder;
 use crate::sim::scenario::FaultKind;
 use crate::sink::renderer::Renderer;
@@ -358,18 +361,17 @@ fn rss_kib() -> (u64, u64) {
 struct SoakDisplay {
     renderer: Renderer,
     builder: SceneBuilder,
-    period_ns: i64,
-    next_ns: i64,
+    /// When to draw: the daemon's frame pacer at `render_fps`.
+    pacer: FramePacer,
     frames: u64,
     errors: u64,
 }
 
 impl SoakDisplay {
     fn render(&mut self, out: &CycleOutput) {
-        if out.advisory.time_ns < self.next_ns {
+        if !self.pacer.due(out.advisory.time_ns) {
             return;
         }
-        self.next_ns += self.period_ns;
         // As the daemon's display does it each frame.
         self.builder.observe(&out.advisory);
         let status = crate::overlay::status::status_messages(out);
@@ -397,7 +399,6 @@ struct Run {
     expected_cycles: u64,
     cycles: u64,
     sample_ns: i64,
-    next_cycle_ns: i64,
     /// What the last intact frame of each plan message carried.
     last_sent: [Option<SentTruth>; 8],
     active: Vec<Option<ScheduledFault>>,
@@ -439,8 +440,7 @@ impl Run {
             Some(SoakDisplay {
                 renderer: Renderer::offscreen(&display_config)?,
                 builder: config.scene_builder()?,
-                period_ns: (1e9 / options.render_fps).round().max(1.0) as i64,
-                next_ns: 0,
+                pacer: FramePacer::new(options.render_fps),
                 frames: 0,
                 errors: 0,
             })
@@ -461,7 +461,6 @@ impl Run {
             expected_cycles,
             cycles: 0,
             sample_ns: 0,
-            next_cycle_ns: 0,
             last_sent: [None; 8],
             active: Vec::with_capacity(4),
             fault_intervals: [0; SoakFault::ALL.len()],
@@ -495,8 +494,14 @@ impl Run {
         let sent = SentTruth::of(&truth, &self.table);
         for i in 0..self.traffic.frames.len() {
             let frame = self.traffic.frames[i];
-            while !self.done() && self.next_cycle_ns < frame.timestamp_ns {
-                self.cycle();
+            // The daemon's timer schedule: cycles on the pipeline's grid
+            // from t = 0, each before the frames stamped after it.
+            loop {
+                let due = self.pipeline.next_timer_ns(0);
+                if self.done() || due >= frame.timestamp_ns {
+                    break;
+                }
+                self.cycle(due);
             }
             self.pipeline.ingest(&frame);
             self.ingested += 1;
@@ -509,11 +514,9 @@ impl Run {
         self.sample_ns += p;
     }
 
-    fn cycle(&mut self) {
-        let now = self.next_cycle_ns;
-        let out = self.pipeline.cycle(now);
+    fn cycle(&mut self, now: i64) {
+        let out = self.pipeline.cycle_on_timer(now);
         self.cycles += 1;
-        self.next_cycle_ns += self.timing.cycle_ns;
         let expect = self.schedule.expect_at(now);
         let m = self.messages;
         let truth = TruthView {
@@ -557,7 +560,7 @@ impl Run {
             }
         }
         self.checker.mismatches.decoder_counters += wrong.len() as u64;
-        let now = self.next_cycle_ns;
+        let now = self.pipeline.next_timer_ns(0);
         for w in wrong {
             self.checker.note(now, || format!("decoder counters: {w}"));
         }
