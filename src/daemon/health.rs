@@ -211,20 +211,9 @@ impl HealthEncoder {
             config: config.source.clone(),
             reason,
         };
-        let dbc_path = config
-            .output_dbc_path(dbc_override)
-            .map_err(|e| fail(e.to_string()))?
-            .ok_or_else(|| fail("needs a [can] section with a dbc".into()))?;
-        let dbc = crate::can::DbcFile::load(&dbc_path).map_err(|e| fail(e.to_string()))?;
-        let encoder = MessageEncoder::new(
-            &dbc,
-            name,
-            crate::can::E2eKind::Crc8SaeJ1850,
-            Some("HealthCounter"),
-            Some("HealthCrc"),
-            0x0202,
-        )
-        .map_err(|e| fail(e.reason))?;
+        let encoder = config
+            .message_encoder(name, dbc_override)
+            .map_err(|e| fail(e.to_string()))?;
         let find = |signal: &str| {
             encoder.signal(signal).ok_or_else(|| {
                 fail(format!(
