@@ -252,11 +252,6 @@ impl DaemonState {
         self.pipeline.synced()
     }
 
-    /// The wait before the next reopen attempt, should the next one fail.
-    pub fn backoff(&self) -> Duration {
-        self.link.backoff
-    }
-
     /// When the loop must wake next (the first cycle is due at `now_ns`).
     pub fn deadlines(&mut self, now_ns: i64) -> Deadlines {
         Deadlines {
