@@ -1,6 +1,6 @@
 //! The `run` daemon: a thin tokio loop around [`DaemonState`].
 //!
-//! The loop ([`run`]) waits in one `select!` for a signal, the cycle and
+//! The loop ([`run()`]) waits in one `select!` for a signal, the cycle and
 //! summary deadlines, a frame (when a sync message starts cycles) and the
 //! bus's reopen time; it turns what happened into [`Event`]s for the state
 //! and carries out the [`Action`]s the state returns: frames to send, a

@@ -1,4 +1,4 @@
-//! The daemon as a state machine. The loop ([`super::run`]) turns I/O into
+//! The daemon as a state machine. The loop ([`super::run()`]) turns I/O into
 //! [`Event`]s, each stamped with the daemon's clock, and carries out the
 //! [`Action`]s [`DaemonState::handle`] returns; [`DaemonState::deadlines`]
 //! says when it must wake next. Everything the daemon decides lives here —
