@@ -54,6 +54,11 @@ impl LiveDisplay {
         })
     }
 
+    /// Frames that could not be drawn or presented.
+    pub fn errors(&self) -> u64 {
+        self.errors
+    }
+
     /// The frame as last drawn.
     pub fn frame(&self) -> &Framebuffer {
         self.renderer.frame()

@@ -42,9 +42,8 @@ use crate::config::Config;
 use crate::core::pipeline::{CycleOutput, Pipeline};
 use crate::core::steering::SteeringTable;
 use crate::daemon::pacer::FramePacer;
-use crate::overlay::scene_builder::SceneBuilder;
 use crate::sim::scenario::FaultKind;
-use crate::sink::renderer::Renderer;
+use crate::sink::screen::{Display, LiveDisplay};
 use drive::Driver;
 use schedule::Messages;
 use std::time::Instant;
@@ -95,7 +94,7 @@ pub enum SoakError {
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
     #[error(transparent)]
-    Render(#[from] crate::sink::renderer::RenderError),
+    Render(#[from] crate::sink::screen::LiveDisplayError),
     #[error("{0}")]
     Setup(String),
 }
@@ -356,15 +355,14 @@ fn rss_kib() -> (u64, u64) {
     (m.rss_kib.unwrap_or(0), m.peak_rss_kib.unwrap_or(0))
 }
 
-/// The overlay at the soak's rate, into memory only.
+/// The overlay at the soak's rate, into memory only: the daemon's display
+/// (scene builder, renderer) drawn when the daemon's frame pacer says.
 #[derive(Debug)]
 struct SoakDisplay {
-    renderer: Renderer,
-    builder: SceneBuilder,
+    display: LiveDisplay,
     /// When to draw: the daemon's frame pacer at `render_fps`.
     pacer: FramePacer,
     frames: u64,
-    errors: u64,
 }
 
 impl SoakDisplay {
@@ -372,14 +370,9 @@ impl SoakDisplay {
         if !self.pacer.due(out.advisory.time_ns) {
             return;
         }
-        // As the daemon's display does it each frame.
-        self.builder.observe(&out.advisory);
         let status = crate::overlay::status::status_messages(out);
-        let scene = self.builder.scene(&out.advisory, &status);
-        match self.renderer.render(&scene) {
-            Ok(_) => self.frames += 1,
-            Err(_) => self.errors += 1,
-        }
+        self.display.render(&out.advisory, &status);
+        self.frames += 1;
     }
 }
 
@@ -437,12 +430,12 @@ impl Run {
         display_config.rotation_deg = 0;
         display_config.dump_dir = None;
         let display = if options.render_fps > 0.0 {
+            let mut drawn = config.clone();
+            drawn.display = display_config.clone();
             Some(SoakDisplay {
-                renderer: Renderer::offscreen(&display_config)?,
-                builder: config.scene_builder()?,
+                display: LiveDisplay::offscreen(&drawn)?,
                 pacer: FramePacer::new(options.render_fps),
                 frames: 0,
-                errors: 0,
             })
         } else {
             None
@@ -661,10 +654,9 @@ pub fn run(config: &Config, options: &SoakOptions) -> Result<SoakReport, SoakErr
         }
     }
     let counts = run.traffic.counts;
-    let (renders, render_errors) = run
-        .display
-        .as_ref()
-        .map_or((0, 0), |d| (d.frames, d.errors));
+    let (renders, render_errors) = run.display.as_ref().map_or((0, 0), |d| {
+        (d.frames - d.display.errors(), d.display.errors())
+    });
     let mismatches = run.checker.mismatches;
     let mut failures = Vec::new();
     if panics > 0 {
