@@ -13,7 +13,7 @@
 //! ```
 //! use embedded_graphics::prelude::*;
 //! use trailer_advisor::config::Config;
-//! use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation, Scene};
+//! use trailer_advisor::overlay::{Framebuffer, Overlay, PixelFormat, Rotation, StillState};
 //!
 //! let config = Config::load("firmware-config/default.toml".as_ref())?;
 //! let scene = config.still_scene(StillState::new(Some(20.0), 5.0, -1.0))?;
