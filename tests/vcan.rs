@@ -1353,11 +1353,28 @@ fn framebuffer_shows_render_of_the_bus_state_and_sigusr1_dumps() {
         "render of the bus state",
     );
     let expected = std::fs::read(&expected_raw).unwrap();
-    let differing = shown.iter().zip(&expected).filter(|(a, b)| a != b).count();
+    let differ = |shown: &[u8]| shown.iter().zip(&expected).filter(|(a, b)| a != b).count();
+    let mut differing = differ(&shown);
+    let mut shown = shown;
     println!(
-        "MEASURED framebuffer: {} bytes read back from /dev/fb0 (daemon in groups {groups}), {differing} differ from render --raw",
-        shown.len()
+        "MEASURED framebuffer: {} bytes read back from /dev/fb0 (daemon in groups {groups}), {differing} differ from render --raw \
+         ({} zero bytes shown, {} expected)",
+        shown.len(),
+        shown.iter().filter(|&&b| b == 0).count(),
+        expected.iter().filter(|&&b| b == 0).count(),
     );
+    if differing > 0 {
+        // The daemon paints and presents the whole frame at least once a
+        // second (in case something else drew on the device): read again
+        // after that, and say what the first read was.
+        std::thread::sleep(Duration::from_millis(1500));
+        shown = read_fb0(800, 480, 2);
+        differing = differ(&shown);
+        println!(
+            "MEASURED framebuffer read again 1.5 s later: {differing} bytes differ; daemon log:\n{}",
+            daemon.log()
+        );
+    }
     if differing > 0
         && let Some(keep) = std::env::var_os("TA_VCAN_KEEP")
     {
@@ -1500,16 +1517,27 @@ fn sync_cycle_latency_and_health_report() {
         "advisories per second {per_second:?}"
     );
     // In sync mode the advisory follows a HITCH_ANGLE frame: on the bus, every
-    // advisory's nearest earlier input is a hitch frame.
+    // advisory's nearest earlier input is a hitch frame. Before the sensor's
+    // first frame the timer runs the cycle (the advisory says "unavailable"),
+    // so the count starts at that frame.
     let adv_id = AdvisoryLayout::of(&config).id();
     let hitch_id = 0x18FF_2A42;
+    let is_hitch = |f: &LoggedFrame| f.frame.id == hitch_id && f.frame.extended;
+    let first_hitch = frames
+        .iter()
+        .position(&is_hitch)
+        .expect("no HITCH_ANGLE frame on the bus");
+    let before_sensor = frames[..first_hitch]
+        .iter()
+        .filter(|f| f.frame.id == adv_id && !f.frame.extended)
+        .count();
     let mut after_hitch = 0;
     let mut advisories = 0;
     let mut previous: Option<&LoggedFrame> = None;
-    for f in &frames {
+    for f in &frames[first_hitch..] {
         if f.frame.id == adv_id && !f.frame.extended {
             advisories += 1;
-            if previous.is_some_and(|p| p.frame.id == hitch_id && p.frame.extended) {
+            if previous.is_some_and(is_hitch) {
                 after_hitch += 1;
             }
         } else if f.frame.id != 0x3C1 {
@@ -1517,7 +1545,8 @@ fn sync_cycle_latency_and_health_report() {
         }
     }
     println!(
-        "MEASURED sync: {after_hitch} of {advisories} advisories right after a HITCH_ANGLE frame"
+        "MEASURED sync: {after_hitch} of {advisories} advisories from the sensor's first frame on \
+         right after a HITCH_ANGLE frame ({before_sensor} timer advisories before it)"
     );
     assert!(advisories > 100, "{advisories} advisories");
     assert!(
