@@ -313,6 +313,34 @@ fn num(line: &str, name: &str) -> f64 {
     field(line, name).parse().unwrap()
 }
 
+/// The daemon on the configuration at `path`, over `bus`, as a future to
+/// join with the test's script, and the sender of its signals.
+fn start(
+    clock: TokioClock,
+    path: &Path,
+    bus: FakeBus,
+    notifier: Notes,
+    display: Option<Box<dyn Display + Send>>,
+) -> (
+    impl std::future::Future<Output = Result<(), daemon::DaemonError>>,
+    UnboundedSender<Signal>,
+) {
+    let config = Config::load(path).unwrap();
+    let (signals, signal_rx) = unbounded_channel();
+    let io = Io {
+        bus,
+        clock,
+        signals: signal_rx,
+        notifier,
+        display,
+    };
+    let options = RunOptions {
+        config_path: path.to_owned(),
+        dbc_override: None,
+    };
+    (daemon::run(config, options, io), signals)
+}
+
 /// Sleeps until `ms` on the daemon's clock.
 async fn at(clock: &TokioClock, ms: i64) {
     tokio::time::sleep_until(clock.instant_at(ms * MS)).await;
@@ -331,28 +359,16 @@ async fn reopen_back_off_doubles_from_100_ms_to_5_s_and_restarts_after_an_open()
     let (journal, _guard) = Journal::capture(clock);
     let dir = tempfile::tempdir().unwrap();
     let path = write_config(dir.path(), str::to_owned);
-    let config = Config::load(&path).unwrap();
     let (mut bus, bus_log, _frames) = FakeBus::new(clock);
     bus.refuse_open = Box::new(|t| t < 12_000 * MS);
     bus.gone = Box::new(|t| t == 20_000 * MS);
     let notes = Notes::new(clock, None);
-    let (signals, signal_rx) = unbounded_channel();
-    let io = Io {
-        bus,
-        clock,
-        signals: signal_rx,
-        notifier: notes.clone(),
-        display: None,
-    };
-    let options = RunOptions {
-        config_path: path,
-        dbc_override: None,
-    };
+    let (daemon, signals) = start(clock, &path, bus, notes.clone(), None);
     let script = async {
         at(&clock, 21_000).await;
         signals.send(Signal::Terminate).unwrap();
     };
-    let (result, ()) = tokio::join!(daemon::run(config, options, io), script);
+    let (result, ()) = tokio::join!(daemon, script);
     result.unwrap();
 
     let log = bus_log.borrow();
@@ -421,21 +437,9 @@ async fn sighup_refuses_a_broken_config_and_applies_a_good_one() {
     let (journal, _guard) = Journal::capture(clock);
     let dir = tempfile::tempdir().unwrap();
     let path = write_config(dir.path(), with_daemon("summary_interval_s = 1.0"));
-    let config = Config::load(&path).unwrap();
     let (bus, bus_log, _frames) = FakeBus::new(clock);
     let notes = Notes::new(clock, None);
-    let (signals, signal_rx) = unbounded_channel();
-    let io = Io {
-        bus,
-        clock,
-        signals: signal_rx,
-        notifier: notes.clone(),
-        display: None,
-    };
-    let options = RunOptions {
-        config_path: path.clone(),
-        dbc_override: None,
-    };
+    let (daemon, signals) = start(clock, &path, bus, notes.clone(), None);
     let script = async {
         at(&clock, 2_500).await;
         write_config(dir.path(), |t| {
@@ -450,7 +454,7 @@ async fn sighup_refuses_a_broken_config_and_applies_a_good_one() {
         at(&clock, 10_500).await;
         signals.send(Signal::Interrupt).unwrap();
     };
-    let (result, ()) = tokio::join!(daemon::run(config, options, io), script);
+    let (result, ()) = tokio::join!(daemon, script);
     result.unwrap();
 
     assert_eq!(
@@ -580,27 +584,15 @@ async fn watchdog_pings_at_half_the_period_on_the_cycle() {
         let clock = TokioClock::start();
         let dir = tempfile::tempdir().unwrap();
         let path = write_config(dir.path(), str::to_owned);
-        let config = Config::load(&path).unwrap();
         let (mut bus, bus_log, _frames) = FakeBus::new(clock);
         bus.refuse_open = Box::new(move |_| refuse_open);
         let notes = Notes::new(clock, Some(Duration::from_millis(period_ms)));
-        let (signals, signal_rx) = unbounded_channel();
-        let io = Io {
-            bus,
-            clock,
-            signals: signal_rx,
-            notifier: notes.clone(),
-            display: None,
-        };
-        let options = RunOptions {
-            config_path: path,
-            dbc_override: None,
-        };
+        let (daemon, signals) = start(clock, &path, bus, notes.clone(), None);
         let script = async {
             at(&clock, 3_010).await;
             signals.send(Signal::Terminate).unwrap();
         };
-        let (result, ()) = tokio::join!(daemon::run(config, options, io), script);
+        let (result, ()) = tokio::join!(daemon, script);
         result.unwrap();
         assert_eq!(
             notes.times_of(Notice::Watchdog),
@@ -627,21 +619,9 @@ async fn a_summary_and_a_health_frame_every_interval() {
         dir.path(),
         with_daemon("summary_interval_s = 1.0\nhealth_message = \"ADVISOR_HEALTH\""),
     );
-    let config = Config::load(&path).unwrap();
     let (bus, bus_log, frames) = FakeBus::new(clock);
     let notes = Notes::new(clock, None);
-    let (signals, signal_rx) = unbounded_channel();
-    let io = Io {
-        bus,
-        clock,
-        signals: signal_rx,
-        notifier: notes.clone(),
-        display: None,
-    };
-    let options = RunOptions {
-        config_path: path,
-        dbc_override: None,
-    };
+    let (daemon, signals) = start(clock, &path, bus, notes.clone(), None);
     let unmapped = CanFrame::classical(0x123, false, &[0; 8]).unwrap();
     let script = async {
         // Every 10 ms from 5 ms on (between the cycles), stamped when sent.
@@ -658,7 +638,7 @@ async fn a_summary_and_a_health_frame_every_interval() {
         at(&clock, 4_250).await;
         signals.send(Signal::Terminate).unwrap();
     };
-    let (result, ()) = tokio::join!(daemon::run(config, options, io), script);
+    let (result, ()) = tokio::join!(daemon, script);
     result.unwrap();
 
     let summaries = journal.with(" summary ");
@@ -762,25 +742,19 @@ async fn frames_around_a_reload(edit: impl Fn(&str) -> String) -> Vec<(i64, u64)
     let clock = TokioClock::start();
     let dir = tempfile::tempdir().unwrap();
     let path = write_config(dir.path(), str::to_owned);
-    let config = Config::load(&path).unwrap();
     let recorder = SharedDisplay(Arc::new(Mutex::new(Recorder {
-        display: LiveDisplay::offscreen(&config).unwrap(),
+        display: LiveDisplay::offscreen(&Config::load(&path).unwrap()).unwrap(),
         clock,
         frames: Vec::new(),
     })));
     let (bus, _bus_log, _frames) = FakeBus::new(clock);
-    let (signals, signal_rx) = unbounded_channel();
-    let io = Io {
-        bus,
+    let (daemon, signals) = start(
         clock,
-        signals: signal_rx,
-        notifier: Notes::new(clock, None),
-        display: Some(Box::new(recorder.clone())),
-    };
-    let options = RunOptions {
-        config_path: path,
-        dbc_override: None,
-    };
+        &path,
+        bus,
+        Notes::new(clock, None),
+        Some(Box::new(recorder.clone())),
+    );
     let script = async {
         at(&clock, 1_500).await;
         write_config(dir.path(), &edit);
@@ -788,7 +762,7 @@ async fn frames_around_a_reload(edit: impl Fn(&str) -> String) -> Vec<(i64, u64)
         at(&clock, 1_990).await;
         signals.send(Signal::Terminate).unwrap();
     };
-    let (result, ()) = tokio::join!(daemon::run(config, options, io), script);
+    let (result, ()) = tokio::join!(daemon, script);
     result.unwrap();
     recorder.0.lock().unwrap().frames.clone()
 }
