@@ -5,6 +5,7 @@
 //! passed in, and nothing here reads a file or a socket.
 
 pub mod advisor;
+pub mod learn;
 pub mod model;
 pub mod pipeline;
 pub mod predict;
