@@ -7,72 +7,9 @@
 
 mod common;
 
-use common::reference::{Rig, State, step};
-use trailer_advisor::core::learn::{LearnParams, LearnSample, LearnState, TrailerEstimator};
-
-/// xorshift64* and Box-Muller: noise independent of the crate's RNG.
-struct Noise(u64);
-
-impl Noise {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn gaussian(&mut self) -> f64 {
-        let u1 = self.uniform().max(1e-300);
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
-}
-
-struct Sensor {
-    offset_deg: f64,
-    noise_deg: f64,
-    quantum_deg: f64,
-    noise: Noise,
-}
-
-impl Sensor {
-    fn read(&mut self, hitch_rad: f64) -> f64 {
-        let deg = hitch_rad.to_degrees() + self.offset_deg + self.noise_deg * self.noise.gaussian();
-        ((deg / self.quantum_deg).round() * self.quantum_deg).to_radians()
-    }
-}
-
-/// Drives `distance_m` forward at `speed` with the steering `steer(s)`
-/// (s the distance so far), feeding the estimator at 50 Hz.
-fn drive(
-    rig: &Rig,
-    sensor: &mut Sensor,
-    estimator: &mut TrailerEstimator,
-    speed: f64,
-    distance_m: f64,
-    steer: impl Fn(f64) -> f64,
-) {
-    let mut state = State::start(rig, 0.0);
-    let steps_per_sample = 20;
-    let dt = 0.02 / steps_per_sample as f64;
-    let samples = (distance_m / speed / 0.02).ceil() as i64;
-    for k in 0..=samples {
-        let s = k as f64 * 0.02 * speed;
-        estimator.observe(LearnSample {
-            time_ns: k * 20_000_000,
-            speed_mps: speed,
-            road_wheel_angle_rad: steer(s),
-            hitch_measured_rad: sensor.read(state.hitch_angle(rig)),
-        });
-        for j in 0..steps_per_sample {
-            let sj = s + (j as f64 + 0.5) * dt * speed;
-            state = step(rig, &state, speed, steer(sj), dt);
-        }
-    }
-}
-
-fn weave(amplitude_deg: f64, period_m: f64) -> impl Fn(f64) -> f64 {
-    move |s| amplitude_deg.to_radians() * (std::f64::consts::TAU * s / period_m).sin()
-}
+use common::plant::{Sensor, drive, weave};
+use common::reference::Rig;
+use trailer_advisor::core::learn::{LearnParams, LearnState, TrailerEstimator};
 
 /// 50 m of ±10° weave: the length within 3 % and inside the 2σ band, for
 /// trailers from 1.5 m to 12 m with the profile 40 % long or short.
@@ -100,22 +37,12 @@ fn fifty_metres_of_weave_learn_the_length_within_3_percent() {
             let mut params = LearnParams::for_rig(wheelbase, hitch_offset, length * share);
             params.length_sigma_share = 0.5;
             let mut estimator = TrailerEstimator::new(params);
-            let mut sensor = Sensor {
-                offset_deg: 1.5,
-                noise_deg: 0.3,
-                quantum_deg: 0.1,
-                noise: Noise(0x9E37_79B9_7F4A_7C15 ^ (k * 2 + j) as u64),
-            };
+            let mut sensor = Sensor::new(1.5, (k * 2 + j) as u64);
             // A weave a few trailer lengths long, so the trailer follows.
             let period = (4.0 * length).max(12.0);
-            drive(
-                &rig,
-                &mut sensor,
-                &mut estimator,
-                1.5,
-                50.0,
-                weave(10.0, period),
-            );
+            drive(&rig, &mut sensor, 1.5, 50.0, weave(10.0, period), |s, _| {
+                estimator.observe(s)
+            });
             let e = estimator.estimate();
             let error = (e.trailer_length_m - length) / length;
             println!(
@@ -161,20 +88,10 @@ fn straight_driving_learns_the_offset_not_the_length() {
     for (seed, offset_deg) in [(1u64, 2.0), (2, -1.0), (3, 0.0)] {
         let params = LearnParams::for_rig(3.0, 1.0, 5.0);
         let mut estimator = TrailerEstimator::new(params);
-        let mut sensor = Sensor {
-            offset_deg,
-            noise_deg: 0.3,
-            quantum_deg: 0.1,
-            noise: Noise(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) | 1),
-        };
-        drive(
-            &rig,
-            &mut sensor,
-            &mut estimator,
-            2.0,
-            100.0,
-            weave(0.5, 30.0),
-        );
+        let mut sensor = Sensor::new(offset_deg, seed);
+        drive(&rig, &mut sensor, 2.0, 100.0, weave(0.5, 30.0), |s, _| {
+            estimator.observe(s)
+        });
         let e = estimator.estimate();
         println!(
             "MEASURED straight 100 m, offset {offset_deg}°: learned {:.3}° ± {:.3} (2σ); L_T {:.2} ± {:.2} m, {:?}",

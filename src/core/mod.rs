@@ -7,6 +7,7 @@
 pub mod advisor;
 pub mod learn;
 pub mod model;
+pub mod monitor;
 pub mod pipeline;
 pub mod predict;
 pub mod steering;

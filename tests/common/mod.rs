@@ -1,4 +1,5 @@
 //! Shared test helpers: an independent reference simulation of the rig.
 #![allow(dead_code)]
 
+pub mod plant;
 pub mod reference;
