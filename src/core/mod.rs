@@ -10,5 +10,6 @@ pub mod model;
 pub mod monitor;
 pub mod pipeline;
 pub mod predict;
+pub mod score;
 pub mod steering;
 pub mod warning;
