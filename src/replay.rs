@@ -42,7 +42,8 @@ pub struct ReplayStats {
     pub bad_line_examples: Vec<BadLine>,
     pub ignored_frames: u64,
     pub error_frames: u64,
-    /// Frames refused whole, by reason.
+    /// Frames refused, whole or for one role's value, by reason
+    /// ([`crate::can::Decoder::refusals_by_reason`]).
     pub rejected_frames: BTreeMap<String, u64>,
     pub cycles: u64,
     pub first_timestamp_ns: Option<i64>,
@@ -120,19 +121,19 @@ pub fn replay(
         match pipeline.feed(&timed, &mut forward) {
             IngestOutcome::Ignored(_) => stats.ignored_frames += 1,
             IngestOutcome::ErrorFrame { .. } => stats.error_frames += 1,
-            IngestOutcome::Rejected { reason, .. } => {
-                *stats
-                    .rejected_frames
-                    .entry(reason.name().to_owned())
-                    .or_default() += 1;
-            }
-            IngestOutcome::Decoded { .. } => {}
+            IngestOutcome::Rejected { .. } | IngestOutcome::Decoded { .. } => {}
         }
     }
     if last_ns > i64::MIN {
         stats.last_timestamp_ns = Some(last_ns);
         pipeline.finish(last_ns, &mut forward);
     }
+    stats.rejected_frames = pipeline
+        .decoder
+        .refusals_by_reason()
+        .into_iter()
+        .map(|(reason, count)| (reason.to_owned(), count))
+        .collect();
     stats.cycles = cycles;
     progress(1.0);
     Ok(stats)

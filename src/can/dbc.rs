@@ -89,6 +89,7 @@ impl DbcFile {
             }
         };
         let (message_lines, signal_lines) = index_lines(text);
+        check_unambiguous(text, path)?;
         Ok(Self {
             path: path.to_owned(),
             dbc,
@@ -237,6 +238,11 @@ fn numeric(v: &can_dbc::NumericValue) -> f64 {
     }
 }
 
+/// The signal's `[min|max]` as written.
+pub fn dbc_min_max(signal: &Signal) -> (f64, f64) {
+    (numeric(&signal.min), numeric(&signal.max))
+}
+
 /// The signal's `[min|max]`, or `None` when the DBC leaves it open (0|0).
 pub fn dbc_range(signal: &Signal) -> Option<(f64, f64)> {
     let (lo, hi) = (numeric(&signal.min), numeric(&signal.max));
@@ -314,6 +320,70 @@ pub fn is_bare_message_comment(line: &str) -> bool {
     let rest = rest.trim_start();
     let digits = rest.bytes().take_while(u8::is_ascii_digit).count();
     digits > 0 && rest[digits..].trim_start().starts_with('"')
+}
+
+/// Refuses what two readers could take two ways: two messages with one id
+/// or one name (this loader would use the first, cantools the last). (A
+/// `[min|max]` with max below min, which real DBCs carry on signals nobody
+/// maps, is refused where a config maps the signal.)
+fn check_unambiguous(text: &str, path: &Path) -> Result<(), DbcError> {
+    let refuse = |line: Option<usize>, message: String| DbcError::Parse {
+        path: path.to_owned(),
+        line,
+        message,
+    };
+    let lines = message_statements(text);
+    let mut by_key: HashMap<u32, (&str, usize)> = HashMap::new();
+    let mut by_name: HashMap<&str, (u32, usize)> = HashMap::new();
+    for &(key, name, line) in &lines {
+        if let Some(&(first, first_line)) = by_key.get(&key) {
+            return Err(refuse(
+                Some(line),
+                format!(
+                    "message {name} has id {} like message {first} at line {first_line}; expected one message per id",
+                    id_text(key)
+                ),
+            ));
+        }
+        if let Some(&(first_key, first_line)) = by_name.get(name) {
+            return Err(refuse(
+                Some(line),
+                format!(
+                    "message {name} (id {}) has the name of the message at line {first_line} (id {}); expected one message per name",
+                    id_text(key),
+                    id_text(first_key)
+                ),
+            ));
+        }
+        by_key.insert(key, (name, line));
+        by_name.insert(name, (key, line));
+    }
+    Ok(())
+}
+
+/// `0x110`, or `0x18FF2A42 (extended)` for a 29-bit id.
+fn id_text(key: u32) -> String {
+    if key & 0x8000_0000 != 0 {
+        format!("0x{:X} (extended)", key & 0x1FFF_FFFF)
+    } else {
+        format!("0x{key:X}")
+    }
+}
+
+/// Every `BO_ <id> <name>:` statement: key, name and line.
+fn message_statements(text: &str) -> Vec<(u32, &str, usize)> {
+    text.lines()
+        .enumerate()
+        .filter_map(|(i, line)| {
+            let mut words = line.trim_start().split_whitespace();
+            if words.next() != Some("BO_") {
+                return None;
+            }
+            let key = words.next()?.parse::<u32>().ok()?;
+            let name = words.next()?.trim_end_matches(':');
+            Some((key, name, i + 1))
+        })
+        .collect()
 }
 
 type LineMaps = (HashMap<u32, usize>, HashMap<(u32, String), usize>);

@@ -25,6 +25,13 @@
 //! against the last accepted value (`ImplausibleRate`; after a gap the rate
 //! is computed over the gap, so a real step is accepted once it has held
 //! long enough), then the gear map or status `ok` list.
+//!
+//! A role whose rate check refuses half or more of its last
+//! [`RATE_WINDOW_FRAMES`] frames is invalid (`MostlyImplausibleRate`) even
+//! while its latest frame passed: a signal flipping between two values on
+//! alternate frames passes every other frame against the last accepted
+//! value. Refusals that the next accepted value bears out (a real step,
+//! accepted once it has held long enough) are forgiven.
 
 use super::e2e::crc8;
 use super::frame::{FrameKind, TimedFrame};
@@ -68,6 +75,12 @@ pub enum InvalidReason {
     ImplausibleRate {
         rate_per_s: f64,
     },
+    /// The rate check refused `refused` of the role's last `frames` frames
+    /// (at least half), the latest frame perhaps passing.
+    MostlyImplausibleRate {
+        refused: u8,
+        frames: u8,
+    },
     /// Hitch status not in the `ok` list.
     StatusNotOk {
         raw: i64,
@@ -86,6 +99,7 @@ impl InvalidReason {
             InvalidReason::Sna { .. } => "sna",
             InvalidReason::OutOfRange { .. } => "out_of_range",
             InvalidReason::ImplausibleRate { .. } => "implausible_rate",
+            InvalidReason::MostlyImplausibleRate { .. } => "mostly_implausible_rate",
             InvalidReason::StatusNotOk { .. } => "status_not_ok",
             InvalidReason::BadFrame(_) => "bad_frame",
         }
@@ -111,6 +125,10 @@ impl std::fmt::Display for InvalidReason {
             InvalidReason::ImplausibleRate { rate_per_s } => {
                 write!(f, "implausible rate of change ({rate_per_s:.1}/s)")
             }
+            InvalidReason::MostlyImplausibleRate { refused, frames } => write!(
+                f,
+                "implausible rate of change in {refused} of the last {frames} frames"
+            ),
             InvalidReason::StatusNotOk { raw } => write!(f, "status not OK (raw {raw})"),
             InvalidReason::BadFrame(BadFrame::Short { len, expected }) => {
                 write!(f, "short frame ({len} bytes, expected {expected})")
@@ -293,6 +311,45 @@ impl InputSnapshot {
     }
 }
 
+/// Frames of a role the rate-refusal share is taken over.
+pub const RATE_WINDOW_FRAMES: u8 = 16;
+
+/// The last [`RATE_WINDOW_FRAMES`] outcomes of a role's rate check.
+#[derive(Debug, Clone, Copy, Default)]
+struct RateWindow {
+    /// Bit 0 the latest frame; a set bit: refused for its rate.
+    refused_bits: u16,
+    /// Frames recorded, up to the window.
+    frames: u8,
+    /// The latest refused value and its time.
+    last_refused: Option<(f64, i64)>,
+}
+
+impl RateWindow {
+    fn record(&mut self, refused: bool) {
+        self.refused_bits = (self.refused_bits << 1) | u16::from(refused);
+        self.frames = (self.frames + 1).min(RATE_WINDOW_FRAMES);
+    }
+
+    /// An accepted value that the latest refused one could have led to at
+    /// the plausible rate: the refusals were a real step arriving early.
+    fn forgive_if_borne_out(&mut self, value: f64, now: i64, max_rate: f64) {
+        if let Some((refused_value, at)) = self.last_refused {
+            let dt_s = now.saturating_sub(at) as f64 * 1e-9;
+            if (value - refused_value).abs() <= max_rate * dt_s.max(0.0) {
+                *self = Self::default();
+            }
+        }
+    }
+
+    /// `(refused, frames)` when half or more of at least 4 frames were
+    /// refused.
+    fn mostly_refused(&self) -> Option<(u8, u8)> {
+        let refused = self.refused_bits.count_ones() as u8;
+        (self.frames >= 4 && 2 * refused >= self.frames).then_some((refused, self.frames))
+    }
+}
+
 #[derive(Debug, Clone, Copy, Default)]
 struct RoleState {
     value: f64,
@@ -301,6 +358,7 @@ struct RoleState {
     /// Why the last frame's value was refused (`None`: it was accepted).
     reason: Option<InvalidReason>,
     gear: Option<Gear>,
+    rate_window: RateWindow,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -459,6 +517,15 @@ impl Decoder {
                 Validity::Invalid(InvalidReason::NeverReceived)
             } else if stale(message.last_frame_ns, now_ns, timeout) {
                 Validity::Invalid(InvalidReason::Timeout)
+            } else if let Some((refused, frames)) =
+                state.rate_window.mostly_refused().filter(|_| {
+                    matches!(
+                        state.reason,
+                        None | Some(InvalidReason::ImplausibleRate { .. })
+                    )
+                })
+            {
+                Validity::Invalid(InvalidReason::MostlyImplausibleRate { refused, frames })
             } else if let Some(reason) = state.reason {
                 Validity::Invalid(reason)
             } else if stale(message.last_accept_ns, now_ns, timeout) {
@@ -494,6 +561,31 @@ impl Decoder {
             .iter()
             .zip(&self.messages)
             .map(|(p, s)| (p.name.as_str(), s.counters))
+    }
+
+    /// Frames refused, whole (bad frame, CRC, counter) or for one role's
+    /// value (SNA, out of range, implausible rate, status not OK), summed
+    /// over the messages by reason ([`InvalidReason::name`]); reasons never
+    /// met are left out.
+    pub fn refusals_by_reason(&self) -> std::collections::BTreeMap<&'static str, u64> {
+        let mut by_reason = std::collections::BTreeMap::new();
+        for m in &self.messages {
+            let c = &m.counters;
+            for (name, count) in [
+                ("bad_frame", c.bad_frame),
+                ("crc_mismatch", c.crc_mismatch),
+                ("counter_jump", c.counter_jump),
+                ("sna", c.sna),
+                ("out_of_range", c.out_of_range),
+                ("implausible_rate", c.implausible_rate),
+                ("status_not_ok", c.status_not_ok),
+            ] {
+                if count > 0 {
+                    *by_reason.entry(name).or_insert(0) += count;
+                }
+            }
+        }
+        by_reason
     }
 
     pub fn bus_counters(&self) -> BusCounters {
@@ -629,9 +721,13 @@ fn judge(
         if dt_s > 0.0 {
             let rate = (value - state.value).abs() / dt_s;
             if rate > max_rate {
+                state.rate_window.record(true);
+                state.rate_window.last_refused = Some((value, now));
                 return Err(InvalidReason::ImplausibleRate { rate_per_s: rate });
             }
         }
+        state.rate_window.forgive_if_borne_out(value, now, max_rate);
+        state.rate_window.record(false);
     }
     set(state, value, now);
     Ok(())

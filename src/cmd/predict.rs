@@ -112,6 +112,8 @@ pub fn run(args: &Args) -> Result<()> {
         "trailer_heading_change_deg": deg(p.trailer_heading_change_rad),
         "hitch_after_deg": deg(p.hitch_after_rad),
         "equilibrium_hitch_deg": opt_deg(p.equilibrium_hitch_rad),
+        "hitch_limit_reached": p.hitch_limit_reached,
+        "equilibrium_beyond_limit": p.equilibrium_beyond_limit,
         "jackknife_hitch_deg": deg(p.jackknife.angle_rad),
         "jackknife_source": p.jackknife.source,
         "distance_to_jackknife_m": p.distance_to_jackknife_m,

@@ -11,7 +11,7 @@ use super::Config;
 use super::can::{
     CanConfig, ConfigLocator, DirectionSignal, MessageConfig, RoleSignal, StatusSignal,
 };
-use crate::can::dbc::{DbcFile, dbc_range, is_sna_description, key_of, layout_of};
+use crate::can::dbc::{DbcFile, dbc_min_max, dbc_range, is_sna_description, key_of, layout_of};
 use crate::can::e2e::E2eKind;
 use crate::can::plan::*;
 use crate::can::signal::SignalLayout;
@@ -474,6 +474,18 @@ impl<'a> Compiler<'a> {
                 format!(
                     "{key}: signal {}.{} has factor {}; expected a finite, non-zero factor (every raw value would decode alike)",
                     message.name, signal.name, signal.factor
+                ),
+            );
+            return None;
+        }
+        let (min, max) = dbc_min_max(signal);
+        if max < min {
+            self.err(
+                PlanErrorKind::Unsupported,
+                at,
+                format!(
+                    "{key}: signal {}.{} has range [{min}|{max}], max below min; expected [min|max] with min <= max, or [0|0] for none",
+                    message.name, signal.name
                 ),
             );
             return None;

@@ -51,6 +51,35 @@ impl Direction {
     }
 }
 
+/// Why the advisor does not use an input the decoder read as valid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SetAside {
+    /// Faster than `prediction.max_speed_mps`: outside the kinematic model.
+    AboveMaxSpeed,
+    /// NaN or infinite.
+    NotFinite,
+    /// Park while the wheels roll faster than the standstill speed.
+    RollingInPark,
+    /// Neutral while rolling: it tells no direction.
+    RollingInNeutral,
+    /// Park or neutral and no valid speed to tell whether the rig stands.
+    NoSpeedForGear,
+}
+
+impl SetAside {
+    /// Short name for the review's `invalid` column and logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            SetAside::AboveMaxSpeed => "above_max_speed",
+            SetAside::NotFinite => "not_finite",
+            SetAside::RollingInPark => "rolling_in_park",
+            SetAside::RollingInNeutral => "rolling_in_neutral",
+            SetAside::NoSpeedForGear => "no_speed_for_gear",
+        }
+    }
+}
+
 /// One cycle's inputs, each `None` when missing or invalid. (The
 /// `TRAILER_ADVISORY.InputsValid` field carries the decoder's per-role
 /// mask, [`InputSnapshot::valid_mask`], not these.)
@@ -127,6 +156,42 @@ pub struct Advisory {
 }
 
 impl Advisory {
+    /// The inputs `snapshot` (this cycle's) holds as valid that the advisory
+    /// does not use, with why: a speed above `prediction.max_speed_mps` or
+    /// not finite, park or neutral while rolling (or with no speed to tell).
+    /// Named `speed`, `direction`, `steering_wheel_angle`, `hitch_angle`.
+    pub fn set_aside(&self, snapshot: &InputSnapshot) -> Vec<(&'static str, SetAside)> {
+        let i = &self.inputs;
+        let finite = |v: f64| {
+            if v.is_finite() {
+                SetAside::AboveMaxSpeed
+            } else {
+                SetAside::NotFinite
+            }
+        };
+        let mut set_aside = Vec::new();
+        if let (Some(v), None) = (snapshot.speed_magnitude_mps(), i.speed_abs_mps) {
+            set_aside.push(("speed", finite(v)));
+        }
+        if let (Some(gear), None) = (snapshot.gear, i.direction) {
+            // The direction was judged on the decoder's speed, before the
+            // advisor's own speed limit.
+            let why = match (gear, snapshot.speed_magnitude_mps()) {
+                (_, None) => SetAside::NoSpeedForGear,
+                (Gear::Park, Some(_)) => SetAside::RollingInPark,
+                _ => SetAside::RollingInNeutral,
+            };
+            set_aside.push(("direction", why));
+        }
+        if snapshot.steering_wheel_angle_deg().is_some() && i.steering_wheel_rad.is_none() {
+            set_aside.push(("steering_wheel_angle", SetAside::NotFinite));
+        }
+        if snapshot.hitch_angle_deg().is_some() && i.hitch_angle_rad.is_none() {
+            set_aside.push(("hitch_angle", SetAside::NotFinite));
+        }
+        set_aside
+    }
+
     /// What this advisory's prediction is made from ([`prediction_input`]),
     /// e.g. to predict it again with paths.
     pub fn prediction_input(&self) -> Option<PredictionInput> {

@@ -89,14 +89,21 @@ pub struct CycleOutput {
 }
 
 impl CycleOutput {
-    /// `role: reason` for each invalid role, `; `-separated.
+    /// `role: reason` for each invalid role, then `input: reason` for each
+    /// input the advisor set aside ([`Advisory::set_aside`]),
+    /// `; `-separated.
     pub fn invalid_summary(&self) -> String {
-        self.inputs
+        let decoder = self
+            .inputs
             .invalid_roles()
-            .iter()
-            .map(|(role, why)| format!("{}: {}", role.name(), why.name()))
-            .collect::<Vec<_>>()
-            .join("; ")
+            .into_iter()
+            .map(|(role, why)| format!("{}: {}", role.name(), why.name()));
+        let advisor = self
+            .advisory
+            .set_aside(&self.inputs)
+            .into_iter()
+            .map(|(input, why)| format!("{input}: {}", why.name()));
+        decoder.chain(advisor).collect::<Vec<_>>().join("; ")
     }
 }
 

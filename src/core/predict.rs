@@ -136,9 +136,21 @@ pub struct Prediction {
     pub trailer_yaw_rate_rad_s: f64,
     /// The paper's advisory quantity: trailer yaw change over the horizon.
     pub trailer_heading_change_rad: f64,
-    /// Hitch angle at the end of the horizon.
+    /// Hitch angle at the end of the horizon, capped at the mechanical
+    /// hitch limit (see [`Self::hitch_limit_reached`]).
     pub hitch_after_rad: f64,
+    /// The preview reached the mechanical hitch limit (cab or drawbar
+    /// contact), where the kinematic model no longer holds: `hitch_after_rad`
+    /// is the limit, and `trailer_heading_change_rad` that of a trailer
+    /// stopped there against the vehicle (turning with it).
+    pub hitch_limit_reached: bool,
+    /// `phi_e` for the current steering; `None` where there is none, or
+    /// where it lies beyond the mechanical limit (see
+    /// [`Self::equilibrium_beyond_limit`]).
     pub equilibrium_hitch_rad: Option<f64>,
+    /// The kinematic equilibrium lies beyond the mechanical hitch limit: the
+    /// rig cannot reach it, and `equilibrium_hitch_rad` is `None`.
+    pub equilibrium_beyond_limit: bool,
     pub jackknife: JackknifeLimit,
     /// Reverse distance with the current steering before `|phi|` reaches the
     /// jackknife angle; `None` if not within the search limit.
@@ -205,7 +217,14 @@ impl Predictor {
         // under MAX_HEADING_STEPS) must not loop for ever.
         let heading_steps = step_count(h.duration_s * preview_speed.abs(), self.step_m())
             .clamp(1, MAX_HEADING_STEPS);
-        let hitch_after = g.hitch_angle_after(phi, controls, h.duration_s, heading_steps);
+        let limit = g.mechanical_hitch_limit_rad;
+        let kinematic_after = g.hitch_angle_after(phi, controls, h.duration_s, heading_steps);
+        // Past the limit the trailer rests against the vehicle and turns
+        // with it: the hitch angle stays at the limit.
+        let hitch_limit_reached = kinematic_after.abs() > limit;
+        let hitch_after = kinematic_after.clamp(-limit, limit);
+        let equilibrium = g.equilibrium_hitch_angle(delta);
+        let equilibrium_beyond_limit = equilibrium.is_some_and(|e| e.abs() > limit);
         // psi2 = psi1 - phi, and psi1 turns at a constant rate.
         let vehicle_yaw_change = g.vehicle_yaw_rate(controls) * h.duration_s;
 
@@ -225,7 +244,9 @@ impl Predictor {
             ),
             trailer_heading_change_rad: vehicle_yaw_change - (hitch_after - phi),
             hitch_after_rad: hitch_after,
-            equilibrium_hitch_rad: g.equilibrium_hitch_angle(delta),
+            hitch_limit_reached,
+            equilibrium_hitch_rad: equilibrium.filter(|_| !equilibrium_beyond_limit),
+            equilibrium_beyond_limit,
             jackknife,
             distance_to_jackknife_m: g.distance_to_hitch_angle(
                 phi,

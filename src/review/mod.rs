@@ -131,7 +131,7 @@ pub const CSV_HEADER: &str = "time_s,steering_wheel_deg,road_wheel_deg,speed_mps
 valid_steering,valid_wheel_speed,valid_direction,valid_hitch,invalid,\
 pred_heading_change_deg,hitch_after_deg,equilibrium_hitch_deg,jackknife_deg,jackknife_margin_deg,\
 distance_to_jackknife_m,warning_level,advice,advice_road_wheel_deg,advice_steering_wheel_deg,advice_clamped,\
-rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg\n";
+rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg,past_hitch_limit\n";
 
 /// Appends `value` with `digits` decimals (rounded half away from zero),
 /// or nothing for `None` / non-finite. Integer arithmetic: several times
@@ -247,6 +247,16 @@ pub fn csv_row(cycle: &ReviewCycle<'_>) -> String {
     push_fixed(r, Some(a.pose.vehicle_yaw_rad().to_degrees()), 3);
     r.push(',');
     push_fixed(r, Some(a.pose.trailer_yaw_rad().to_degrees()), 3);
+    r.push(',');
+    // What the prediction capped or left out at the mechanical hitch limit.
+    if let Some(p) = p {
+        match (p.hitch_limit_reached, p.equilibrium_beyond_limit) {
+            (true, true) => r.push_str("hitch_after;equilibrium"),
+            (true, false) => r.push_str("hitch_after"),
+            (false, true) => r.push_str("equilibrium"),
+            (false, false) => {}
+        }
+    }
     r.push('\n');
     row
 }
