@@ -375,7 +375,7 @@ fn message_statements(text: &str) -> Vec<(u32, &str, usize)> {
     text.lines()
         .enumerate()
         .filter_map(|(i, line)| {
-            let mut words = line.trim_start().split_whitespace();
+            let mut words = line.split_whitespace();
             if words.next() != Some("BO_") {
                 return None;
             }
