@@ -39,6 +39,7 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    quiet_when_stdout_closes();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
@@ -57,9 +58,53 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            eprintln!("error: {error:#}");
-            ExitCode::from(2)
-        }
+        Err(error) => report(&error),
     }
+}
+
+/// One `error:` line with the whole reason, then any details (a TOML
+/// snippet, further problems) indented on the lines after it; exit 2. A
+/// reader that closed stdout is no error: exit 0, nothing printed.
+fn report(error: &anyhow::Error) -> ExitCode {
+    if error.chain().any(|e| e.is::<cmd::StdoutClosed>()) {
+        return ExitCode::SUCCESS;
+    }
+    let text = format!("{error:#}");
+    let mut lines = text
+        .lines()
+        .map(str::trim_end)
+        .filter(|l| !l.trim().is_empty());
+    let first = lines.next().unwrap_or("failed");
+    match cmd::missing_default_hint(first) {
+        Some(hint) => eprintln!("error: {first}; {hint}"),
+        None => eprintln!("error: {first}"),
+    }
+    for line in lines {
+        eprintln!("  {line}");
+    }
+    ExitCode::from(2)
+}
+
+/// Commands print through [`cmd::print_stdout`], which reports a closed or
+/// full stdout as an error; `println!` anywhere else would panic (exit 101)
+/// instead. This hook turns that panic into the same outcome: a closed pipe
+/// exits 0 quietly, any other write failure exits 2 with one `error:` line.
+fn quiet_when_stdout_closes() {
+    const PREFIX: &str = "failed printing to stdout: ";
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let message = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied());
+        match message.and_then(|m| m.strip_prefix(PREFIX)) {
+            Some(reason) if reason.contains("Broken pipe") => std::process::exit(0),
+            Some(reason) => {
+                eprintln!("error: stdout: cannot write: {reason}");
+                std::process::exit(2)
+            }
+            None => default_hook(info),
+        }
+    }));
 }

@@ -335,12 +335,12 @@ impl DecodePlan {
         let _ = writeln!(out, "\nmessages:");
         let _ = writeln!(
             out,
-            "  {:<22} {:>12} {:>4} {:>5} {:>8} {:>10}  e2e",
+            "  {:<22} {:>21} {:>4} {:>5} {:>8} {:>10}  e2e",
             "message", "id", "len", "fd", "cycle", "timeout"
         );
         for m in &self.messages {
             let id = if m.extended {
-                format!("0x{:08X}x", m.id)
+                format!("0x{:08X} (extended)", m.id)
             } else {
                 format!("0x{:03X}", m.id)
             };
@@ -357,7 +357,7 @@ impl DecodePlan {
             }
             let _ = writeln!(
                 out,
-                "  {:<22} {:>12} {:>4} {:>5} {:>6}ms {:>8}ms  {e2e}",
+                "  {:<22} {:>21} {:>4} {:>5} {:>6}ms {:>8}ms  {e2e}",
                 m.name,
                 id,
                 m.len,

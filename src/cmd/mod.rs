@@ -1,4 +1,5 @@
-//! One module per subcommand.
+//! One module per subcommand, and what they share: the range check of
+//! numeric flags, the default configuration, and stdout.
 pub mod check;
 pub mod predict;
 pub mod render;
@@ -7,13 +8,69 @@ pub mod run;
 pub mod sim;
 
 use anyhow::{Result, bail};
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use trailer_advisor::config::short_number;
 
 /// Refuses NaN, infinity and values outside `lo..=hi`, naming the flag.
 pub fn check_arg(flag: &str, value: f64, lo: f64, hi: f64, unit: &str) -> Result<f64> {
     if !value.is_finite() || value < lo || value > hi {
-        bail!("{flag} {value}: expected a number in {lo}..={hi} {unit}");
+        bail!(
+            "{flag} {}: expected a number in {}..={} {unit}",
+            short_number(&value.to_string()),
+            short_number(&lo.to_string()),
+            short_number(&hi.to_string())
+        );
     }
     Ok(value)
+}
+
+/// The default configuration in a clone (relative to the current folder).
+pub const CLONE_CONFIG: &str = "firmware-config/default.toml";
+/// Where `deploy/install` puts the configuration (the unit's `--config`).
+pub const INSTALLED_CONFIG: &str = "/etc/trailer-advisor/config.toml";
+
+/// The configuration used when no `--config` is given: the clone's
+/// [`CLONE_CONFIG`] when the current folder holds one, else the installed
+/// [`INSTALLED_CONFIG`] when it exists, else [`CLONE_CONFIG`] (whose read
+/// then fails, and [`missing_default_hint`] says what was tried).
+pub fn default_config() -> PathBuf {
+    [CLONE_CONFIG, INSTALLED_CONFIG]
+        .into_iter()
+        .map(PathBuf::from)
+        .find(|p| p.is_file())
+        .unwrap_or_else(|| PathBuf::from(CLONE_CONFIG))
+}
+
+/// For an error reading the default configuration: where it was looked
+/// for and how to give another.
+pub fn missing_default_hint(message: &str) -> Option<String> {
+    let missing = message.starts_with(&format!("{CLONE_CONFIG}: cannot read:"))
+        && !Path::new(CLONE_CONFIG).exists();
+    missing.then(|| {
+        format!(
+            "the default configuration is {CLONE_CONFIG} in the current folder (a clone) or \
+             {INSTALLED_CONFIG} (deploy/install); neither exists: pass --config FILE"
+        )
+    })
+}
+
+/// Stdout was closed by its reader (`| head -1`): the command stops
+/// quietly, with exit status 0, as a filter is expected to.
+#[derive(Debug, thiserror::Error)]
+#[error("stdout closed by its reader")]
+pub struct StdoutClosed;
+
+/// Writes `text` to stdout and flushes it, so that a failure is seen here,
+/// not lost at exit: a closed pipe is [`StdoutClosed`], anything else (a
+/// full disk) an error naming stdout.
+pub fn print_stdout(text: &str) -> Result<()> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Err(StdoutClosed.into()),
+        Err(e) => bail!("stdout: cannot write: {e}"),
+    }
 }
 
 /// `--hitch-deg`, `--steer-deg` and `--speed` checked against the rig's

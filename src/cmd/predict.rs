@@ -1,17 +1,22 @@
 //! `trailer-advisor predict`: the model's answer for one instant, as JSON or a
-//! table.
+//! table: the prediction, the warning the daemon would send for it, and the
+//! steering advice as road-wheel and steering-wheel angles.
 
-use super::check_arg;
+use super::{check_arg, print_stdout};
 use anyhow::{Context, Result};
-use serde_json::{Value, json};
+use serde_json::{Map, Value, json};
 use std::path::PathBuf;
-use trailer_advisor::config::Config;
-use trailer_advisor::core::predict::{PredictionInput, SteerAdvice};
+use trailer_advisor::config::{Config, round_noise};
+use trailer_advisor::core::predict::{Prediction, PredictionInput, SteerAdvice};
+use trailer_advisor::core::steering::SteeringTable;
+use trailer_advisor::core::warning::{jackknife_margin_rad, warning_level};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Vehicle configuration (TOML).
-    #[arg(long, default_value = "firmware-config/default.toml")]
+    /// Vehicle configuration (TOML); default: firmware-config/default.toml
+    /// in the current folder, else the installed
+    /// /etc/trailer-advisor/config.toml.
+    #[arg(long, default_value_os_t = super::default_config())]
     config: PathBuf,
     /// Hitch angle phi = vehicle yaw - trailer yaw, degrees, left positive.
     // `allow_hyphen_values`, not `allow_negative_numbers`: the latter takes
@@ -20,8 +25,18 @@ pub struct Args {
     #[arg(long, allow_hyphen_values = true)]
     hitch_deg: f64,
     /// Front road-wheel angle, degrees, left positive.
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        required_unless_present = "steering_wheel_deg",
+        conflicts_with = "steering_wheel_deg"
+    )]
+    steer_deg: Option<f64>,
+    /// Steering-wheel angle, degrees, left positive (instead of
+    /// --steer-deg): turned into the road-wheel angle by the config's
+    /// vehicle.steering_table_deg.
     #[arg(long, allow_hyphen_values = true)]
-    steer_deg: f64,
+    steering_wheel_deg: Option<f64>,
     /// Signed rear-axle speed, m/s (negative = reversing).
     #[arg(long, default_value_t = -1.0, allow_hyphen_values = true)]
     speed: f64,
@@ -46,19 +61,18 @@ pub struct Args {
     json: bool,
 }
 
+/// Degrees as printed: without the last-bit noise of the trip through
+/// radians (30, not 29.999999999999996).
 fn deg(rad: f64) -> f64 {
-    rad.to_degrees()
+    round_noise(rad.to_degrees())
 }
 
 fn opt_deg(rad: Option<f64>) -> Value {
     rad.map_or(Value::Null, |r| json!(deg(r)))
 }
 
-fn advice_deg(advice: &SteerAdvice) -> Value {
-    opt_deg(advice.road_wheel_angle_rad())
-}
-
-pub fn run(args: &Args) -> Result<()> {
+/// The config with the geometry and horizon overrides applied, validated.
+fn load_config(args: &Args) -> Result<Config> {
     let mut config = Config::load(&args.config)?;
     let overridden = args.wheelbase_m.is_some()
         || args.hitch_offset_m.is_some()
@@ -80,9 +94,39 @@ pub fn run(args: &Args) -> Result<()> {
             "--wheelbase-m / --hitch-offset-m / --trailer-length-m give an invalid geometry",
         )?;
     }
+    Ok(config)
+}
+
+/// The road-wheel angle in degrees, from `--steer-deg` or, through the
+/// steering table, from `--steering-wheel-deg` (whose range is the steering
+/// wheel at the lock).
+fn road_wheel_deg(args: &Args, config: &Config, table: &SteeringTable) -> Result<f64> {
+    let state = super::StateArgs::of(config);
+    match (args.steer_deg, args.steering_wheel_deg) {
+        (Some(steer), _) => state.steer_deg(steer),
+        (None, Some(wheel)) => {
+            let lock_rad = config.vehicle.max_road_wheel_angle_deg.to_radians();
+            let at_lock = deg(table.steering_wheel_from_road_wheel(lock_rad));
+            let wheel = check_arg(
+                "--steering-wheel-deg",
+                wheel,
+                -at_lock,
+                at_lock,
+                "deg (the steering wheel at vehicle.max_road_wheel_angle_deg, by vehicle.steering_table_deg)",
+            )?;
+            Ok(deg(table.road_wheel_from_steering_wheel(wheel.to_radians())))
+        }
+        // clap requires one of the two.
+        (None, None) => state.steer_deg(f64::NAN),
+    }
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    let config = load_config(args)?;
+    let table = config.steering_table()?;
     let state = super::StateArgs::of(&config);
     let hitch = state.hitch_deg(args.hitch_deg)?;
-    let steer = state.steer_deg(args.steer_deg)?;
+    let steer = road_wheel_deg(args, &config, &table)?;
     let speed = state.speed(args.speed)?;
     let requested = args
         .virtual_steer_deg
@@ -101,9 +145,10 @@ pub fn run(args: &Args) -> Result<()> {
         "wheelbase_m": g.wheelbase_m,
         "hitch_offset_m": g.hitch_offset_m,
         "trailer_length_m": g.trailer_length_m,
-        "max_steer_deg": deg(g.max_road_wheel_angle_rad),
+        "max_steer_deg": config.vehicle.max_road_wheel_angle_deg,
         "hitch_deg": hitch,
         "steer_deg": steer,
+        "steering_wheel_deg": deg(table.steering_wheel_from_road_wheel(steer.to_radians())),
         "speed_mps": speed,
         "horizon_s": predictor.horizon.duration_s,
         "preview_speed_mps": p.preview_speed_mps,
@@ -114,29 +159,63 @@ pub fn run(args: &Args) -> Result<()> {
         "equilibrium_hitch_deg": opt_deg(p.equilibrium_hitch_rad),
         "jackknife_hitch_deg": deg(p.jackknife.angle_rad),
         "jackknife_source": p.jackknife.source,
-        "distance_to_jackknife_m": p.distance_to_jackknife_m,
-        "hold_steer_deg": advice_deg(&p.hold_steer),
-        "hold_steer_clamped": p.hold_steer.clamped(),
-        "straight_back_steer_deg": advice_deg(&p.straight_back_steer),
-        "straight_back_steer_clamped": p.straight_back_steer.clamped(),
+        "jackknife_margin_deg": deg(jackknife_margin_rad(&p.jackknife, hitch.to_radians())),
+        "distance_to_jackknife_m": p.distance_to_jackknife_m.map(round_noise),
+        "max_jackknife_search_m": predictor.horizon.max_jackknife_search_m,
+        "warning": warning_level(&p, hitch.to_radians(), speed, &config.warning_thresholds()),
     });
-    if let (Some(required), Some(map)) = (p.required_steer, object.as_object_mut()) {
-        map.insert("required_steer_deg".into(), advice_deg(&required));
-        map.insert("required_steer_clamped".into(), json!(required.clamped()));
+    if let Some(map) = object.as_object_mut() {
+        insert_advice(map, &p, &table);
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&object)?);
-    } else if let Some(map) = object.as_object() {
-        for (key, value) in map {
-            let shown = match value {
-                Value::Null => "undefined".to_owned(),
-                Value::Number(n) => n
-                    .as_f64()
-                    .map_or_else(|| n.to_string(), |f| format!("{f:.4}")),
-                other => other.to_string().trim_matches('"').to_owned(),
-            };
-            println!("{key:<30} {shown}");
-        }
+        print_stdout(&format!("{}\n", serde_json::to_string_pretty(&object)?))
+    } else {
+        print_stdout(&table_text(&object))
     }
-    Ok(())
+}
+
+/// Each advice as a road-wheel angle, a steering-wheel angle (by the
+/// steering table, as the daemon sends it) and whether it is clamped.
+fn insert_advice(map: &mut Map<String, Value>, p: &Prediction, table: &SteeringTable) {
+    let advice = [
+        ("hold", Some(p.hold_steer)),
+        ("straight_back", Some(p.straight_back_steer)),
+        ("required", p.required_steer),
+    ];
+    for (name, advice) in advice {
+        let Some(advice) = advice else { continue };
+        let road_wheel = advice.road_wheel_angle_rad();
+        map.insert(format!("{name}_steer_deg"), opt_deg(road_wheel));
+        map.insert(
+            format!("{name}_steering_wheel_deg"),
+            opt_deg(road_wheel.map(|r| table.steering_wheel_from_road_wheel(r))),
+        );
+        map.insert(
+            format!("{name}_steer_clamped"),
+            json!(SteerAdvice::clamped(&advice)),
+        );
+    }
+}
+
+/// The object as `key value` lines; a `null` says what it means.
+fn table_text(object: &Value) -> String {
+    let search_m = object["max_jackknife_search_m"]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    let mut text = String::new();
+    for (key, value) in object.as_object().into_iter().flatten() {
+        let shown = match (key.as_str(), value) {
+            ("distance_to_jackknife_m", Value::Null) => {
+                format!("beyond {search_m} m (prediction.max_jackknife_search_m)")
+            }
+            ("equilibrium_hitch_deg", Value::Null) => "none at this steering".to_owned(),
+            (_, Value::Null) => "undefined".to_owned(),
+            (_, Value::Number(n)) => n
+                .as_f64()
+                .map_or_else(|| n.to_string(), |f| format!("{f:.4}")),
+            (_, other) => other.to_string().trim_matches('"').to_owned(),
+        };
+        text.push_str(&format!("{key:<32} {shown}\n"));
+    }
+    text
 }

@@ -465,14 +465,43 @@ pub fn resolve_path(
     }
     out.push_str(rest);
     let path = PathBuf::from(out);
-    Ok(if path.is_absolute() {
+    Ok(tidy_path(&if path.is_absolute() {
         path
     } else {
         config_path
             .parent()
             .unwrap_or_else(|| Path::new(""))
             .join(path)
-    })
+    }))
+}
+
+/// `dir/../x` as `x` and `./x` as `x`, so that a path in a message reads as
+/// a person would write it. A `..` stays after a symlink (its parent is
+/// elsewhere) and where there is nothing to step back over.
+pub fn tidy_path(path: &Path) -> PathBuf {
+    use std::path::Component;
+    let mut out = PathBuf::new();
+    for component in path.components() {
+        match component {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                let real_folder =
+                    matches!(out.components().next_back(), Some(Component::Normal(_)))
+                        && std::fs::symlink_metadata(&out).is_ok_and(|m| m.is_dir());
+                if real_folder {
+                    out.pop();
+                } else {
+                    out.push("..");
+                }
+            }
+            other => out.push(other),
+        }
+    }
+    if out.as_os_str().is_empty() {
+        PathBuf::from(".")
+    } else {
+        out
+    }
 }
 
 /// Turns TOML byte offsets into line numbers, reading the config file once.

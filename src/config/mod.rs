@@ -32,30 +32,58 @@ pub fn short_number(text: &str) -> String {
     if !x.is_finite() || text.contains(['[', '"']) {
         return text.to_owned();
     }
+    let x = round_noise(x);
     let magnitude = x.abs();
-    if magnitude != 0.0 && !(1e-4..1e9).contains(&magnitude) {
+    if magnitude != 0.0 && !(1e-4..1e15).contains(&magnitude) {
         return format!("{x:e}");
     }
-    // Twelve significant digits hide the last-bit noise of a computed
-    // value; trailing zeros go.
-    let rounded = format!(
-        "{:.*}",
-        (11 - magnitude.log10().floor().max(-4.0) as i32).max(0) as usize,
-        x
-    );
-    let trimmed = if rounded.contains('.') {
-        rounded
-            .trim_end_matches('0')
-            .trim_end_matches('.')
-            .to_owned()
-    } else {
-        rounded
-    };
-    if trimmed == "-0" {
+    if x == 0.0 {
         "0".to_owned()
     } else {
-        trimmed
+        x.to_string()
     }
+}
+
+/// `x` to twelve significant digits: the last-bit noise of a computed value
+/// goes (`30°` through radians and back is `29.999999999999996`), every
+/// digit a measurement or a configuration holds stays.
+pub fn round_noise(x: f64) -> f64 {
+    if !x.is_finite() {
+        return x;
+    }
+    let rounded = format!("{x:.11e}").parse().unwrap_or(x);
+    if rounded == 0.0 { 0.0 } else { rounded }
+}
+
+/// A TOML error as one line with the whole reason,
+/// `TOML parse error at line L, column C: reason`, then the line it is on
+/// (at most 120 characters) with a caret under the column.
+pub fn toml_error_text(error: &toml::de::Error, text: &str) -> String {
+    let reason = error.message().trim().replace('\n', "; ");
+    let Some(start) = error.span().map(|s| s.start.min(text.len())) else {
+        return reason;
+    };
+    let before = text.get(..start).unwrap_or(text);
+    let line_no = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let column = before[line_start..].chars().count() + 1;
+    let line: String = text[line_start..]
+        .lines()
+        .next()
+        .unwrap_or("")
+        .chars()
+        .take(120)
+        .map(|c| if c.is_control() { ' ' } else { c })
+        .collect();
+    let gutter = " ".repeat(line_no.to_string().len());
+    let caret = if column <= 120 {
+        format!("\n{gutter} | {}^", " ".repeat(column - 1))
+    } else {
+        String::new()
+    };
+    format!(
+        "TOML parse error at line {line_no}, column {column}: {reason}\n{line_no} | {line}{caret}"
+    )
 }
 
 /// A configuration problem, naming the file and what was expected.
@@ -250,7 +278,7 @@ impl Config {
     pub fn from_toml(text: &str, path: &Path) -> Result<Self, ConfigError> {
         let mut config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: path.to_owned(),
-            message: e.to_string().trim_end().replace('\n', "\n  "),
+            message: toml_error_text(&e, text),
         })?;
         config.source = path.to_owned();
         config.validate()?;
@@ -328,8 +356,8 @@ impl Config {
                 "vehicle.steering_table_deg",
                 format!(
                     "[.., [{}, {}]]",
-                    table.max_steering_wheel_rad().to_degrees(),
-                    table.max_road_wheel_rad().to_degrees()
+                    short_number(&table.max_steering_wheel_rad().to_degrees().to_string()),
+                    short_number(&table.max_road_wheel_rad().to_degrees().to_string())
                 ),
                 format!(
                     "a last road-wheel angle of at least vehicle.max_road_wheel_angle_deg = {}",

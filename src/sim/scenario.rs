@@ -4,7 +4,7 @@
 //! drive they produce: the true motion, sampled for the ground-truth CSV and
 //! for the bus frames.
 
-use crate::config::{Config, ConfigError};
+use crate::config::{Config, ConfigError, short_number};
 use crate::core::model::{Controls, RigState};
 use nalgebra::Point2;
 use serde::Deserialize;
@@ -125,6 +125,25 @@ fn default_steer_rate() -> f64 {
     40.0
 }
 
+/// How far from the origin a start pose or a slot may lie, m.
+pub const MAX_WORLD_M: f64 = 10_000.0;
+/// The longest segment, s.
+pub const MAX_SEGMENT_S: f64 = 3600.0;
+
+/// `key = value: expected a number in lo..=hi unit` unless `value` is a
+/// finite number in the range.
+fn in_range(key: &str, value: f64, lo: f64, hi: f64, unit: &str) -> Result<(), String> {
+    if value.is_finite() && (lo..=hi).contains(&value) {
+        return Ok(());
+    }
+    Err(format!(
+        "{key} = {}: expected a number in {}..={} {unit}",
+        short_number(&value.to_string()),
+        short_number(&lo.to_string()),
+        short_number(&hi.to_string())
+    ))
+}
+
 /// A scenario problem, naming the file.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
@@ -150,7 +169,7 @@ impl Scenario {
             message,
         };
         let mut scenario: Scenario = toml::from_str(&text)
-            .map_err(|e| invalid(e.to_string().trim_end().replace('\n', "\n  ")))?;
+            .map_err(|e| invalid(crate::config::toml_error_text(&e, &text)))?;
         scenario.source = path.to_owned();
         let config_path = path
             .parent()
@@ -162,48 +181,8 @@ impl Scenario {
     }
 
     fn validate(&self, config: &Config) -> Result<(), String> {
-        let finite = |key: &str, v: f64| {
-            if v.is_finite() {
-                Ok(())
-            } else {
-                Err(format!("{key} = {v}: expected a finite number"))
-            }
-        };
-        finite("start.x_m", self.start.x_m)?;
-        finite("start.y_m", self.start.y_m)?;
-        finite("start.heading_deg", self.start.heading_deg)?;
-        let limit = config.trailer.mechanical_hitch_limit_deg;
-        if !(-limit..=limit).contains(&self.start.hitch_deg) {
-            return Err(format!(
-                "start.hitch_deg = {}: expected -{limit}..={limit} deg",
-                self.start.hitch_deg
-            ));
-        }
-        if self.segments.is_empty() {
-            return Err("expected at least one [[segment]]".into());
-        }
-        let lock = config.vehicle.max_road_wheel_angle_deg;
-        let vmax = config.prediction.max_speed_mps;
-        for (i, s) in self.segments.iter().enumerate() {
-            if !(s.duration_s > 0.0 && s.duration_s <= 3600.0) {
-                return Err(format!(
-                    "segment[{i}].duration_s = {}: expected 0..=3600 s",
-                    s.duration_s
-                ));
-            }
-            if !(-vmax..=vmax).contains(&s.speed_mps) {
-                return Err(format!(
-                    "segment[{i}].speed_mps = {}: expected -{vmax}..={vmax} m/s",
-                    s.speed_mps
-                ));
-            }
-            if !(-lock..=lock).contains(&s.steer_deg) {
-                return Err(format!(
-                    "segment[{i}].steer_deg = {}: expected -{lock}..={lock} deg",
-                    s.steer_deg
-                ));
-            }
-        }
+        self.validate_start(config)?;
+        self.validate_segments(config)?;
         for (i, f) in self.faults.iter().enumerate() {
             if !(f.start_s >= 0.0
                 && f.duration_s > 0.0
@@ -215,21 +194,85 @@ impl Scenario {
                 ));
             }
         }
-        if !(1.0..=1000.0).contains(&self.steer_rate_deg_s) {
-            return Err(format!(
-                "steer_rate_deg_s = {}: expected 1..=1000 deg/s",
-                self.steer_rate_deg_s
-            ));
-        }
+        in_range(
+            "steer_rate_deg_s",
+            self.steer_rate_deg_s,
+            1.0,
+            1000.0,
+            "deg/s",
+        )?;
         let n = &self.noise;
-        for (key, v) in [
-            ("noise.steering_wheel_deg", n.steering_wheel_deg),
-            ("noise.hitch_deg", n.hitch_deg),
-            ("noise.wheel_speed_mps", n.wheel_speed_mps),
-        ] {
-            if !(0.0..=10.0).contains(&v) {
-                return Err(format!("{key} = {v}: expected 0..=10"));
+        in_range(
+            "noise.steering_wheel_deg",
+            n.steering_wheel_deg,
+            0.0,
+            10.0,
+            "deg",
+        )?;
+        in_range("noise.hitch_deg", n.hitch_deg, 0.0, 10.0, "deg")?;
+        in_range("noise.wheel_speed_mps", n.wheel_speed_mps, 0.0, 10.0, "m/s")?;
+        Ok(())
+    }
+
+    /// The start pose and the slot lie within [`MAX_WORLD_M`] of the origin:
+    /// the world frame of a manoeuvre, where a metre still has its
+    /// millimetres in an f64.
+    fn validate_start(&self, config: &Config) -> Result<(), String> {
+        let w = MAX_WORLD_M;
+        in_range("start.x_m", self.start.x_m, -w, w, "m")?;
+        in_range("start.y_m", self.start.y_m, -w, w, "m")?;
+        in_range(
+            "start.heading_deg",
+            self.start.heading_deg,
+            -360.0,
+            360.0,
+            "deg",
+        )?;
+        let limit = config.trailer.mechanical_hitch_limit_deg;
+        in_range(
+            "start.hitch_deg",
+            self.start.hitch_deg,
+            -limit,
+            limit,
+            "deg (trailer.mechanical_hitch_limit_deg)",
+        )?;
+        if let Some(slot) = &self.slot {
+            in_range("slot.x_m", slot.x_m, -w, w, "m")?;
+            in_range("slot.y_m", slot.y_m, -w, w, "m")?;
+            in_range("slot.heading_deg", slot.heading_deg, -360.0, 360.0, "deg")?;
+            in_range("slot.length_m", slot.length_m, 0.1, 100.0, "m")?;
+            in_range("slot.width_m", slot.width_m, 0.1, 100.0, "m")?;
+        }
+        Ok(())
+    }
+
+    fn validate_segments(&self, config: &Config) -> Result<(), String> {
+        if self.segments.is_empty() {
+            return Err("expected at least one [[segment]]".into());
+        }
+        let lock = config.vehicle.max_road_wheel_angle_deg;
+        let vmax = config.prediction.max_speed_mps;
+        for (i, s) in self.segments.iter().enumerate() {
+            if !(s.duration_s > 0.0 && s.duration_s <= MAX_SEGMENT_S) {
+                return Err(format!(
+                    "segment[{i}].duration_s = {}: expected more than 0 and at most {MAX_SEGMENT_S} s",
+                    short_number(&s.duration_s.to_string())
+                ));
             }
+            in_range(
+                &format!("segment[{i}].speed_mps"),
+                s.speed_mps,
+                -vmax,
+                vmax,
+                "m/s (prediction.max_speed_mps)",
+            )?;
+            in_range(
+                &format!("segment[{i}].steer_deg"),
+                s.steer_deg,
+                -lock,
+                lock,
+                "deg (vehicle.max_road_wheel_angle_deg)",
+            )?;
         }
         Ok(())
     }
