@@ -111,7 +111,9 @@ fn shipped_configs_print_their_plan() {
         .find(|l| l.trim_start().starts_with("HITCH_ANGLE"))
         .unwrap();
     assert!(
-        msg.contains("0x18FF2A42x") && msg.contains("crc8h2f") && msg.contains("data id 0x0103"),
+        msg.contains("0x18FF2A42 (extended)")
+            && msg.contains("crc8h2f")
+            && msg.contains("data id 0x0103"),
         "{msg}"
     );
     let (_, stdout, _) = check(&["--config", "firmware-config/ford-trailer-aid.toml"], true);

@@ -117,7 +117,7 @@ pub fn run(args: &Args) -> Result<()> {
             scene
         }
     };
-    scene.status.extend(args.status.iter().cloned());
+    scene.status.extend(status_texts(&args.status)?);
 
     let sink = args
         .fb
@@ -150,4 +150,19 @@ pub fn run(args: &Args) -> Result<()> {
         png::save(&frame, out)?;
     }
     Ok(())
+}
+
+/// The `--status` texts, each drawn as one message of the one status line:
+/// a newline or another control character (which would draw a clipped
+/// second line) is refused, naming the text.
+fn status_texts(texts: &[String]) -> Result<Vec<String>> {
+    for text in texts {
+        if text.chars().any(char::is_control) {
+            bail!(
+                "--status {text:?}: expected one line of text without control characters; \
+                 give --status once per message"
+            );
+        }
+    }
+    Ok(texts.to_vec())
 }
