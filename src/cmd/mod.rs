@@ -48,10 +48,18 @@ pub fn missing_default_hint(message: &str) -> Option<String> {
     let missing = message.starts_with(&format!("{CLONE_CONFIG}: cannot read:"))
         && !Path::new(CLONE_CONFIG).exists();
     missing.then(|| {
-        format!(
-            "the default configuration is {CLONE_CONFIG} in the current folder (a clone) or \
-             {INSTALLED_CONFIG} (deploy/install); neither exists: pass --config FILE"
-        )
+        if Path::new(INSTALLED_CONFIG).is_file() {
+            format!(
+                "the default configuration is {CLONE_CONFIG} in the current folder (a clone); \
+                 the installed one is {INSTALLED_CONFIG} (deploy/install): pass --config {INSTALLED_CONFIG} \
+                 or another FILE"
+            )
+        } else {
+            format!(
+                "the default configuration is {CLONE_CONFIG} in the current folder (a clone) or \
+                 {INSTALLED_CONFIG} (deploy/install); neither exists: pass --config FILE"
+            )
+        }
     })
 }
 

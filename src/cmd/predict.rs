@@ -210,9 +210,14 @@ fn table_text(object: &Value) -> String {
             }
             ("equilibrium_hitch_deg", Value::Null) => "none at this steering".to_owned(),
             (_, Value::Null) => "undefined".to_owned(),
-            (_, Value::Number(n)) => n
-                .as_f64()
-                .map_or_else(|| n.to_string(), |f| format!("{f:.4}")),
+            // A value that rounds to zero prints without a sign.
+            (_, Value::Number(n)) => n.as_f64().map_or_else(
+                || n.to_string(),
+                |f| match format!("{f:.4}") {
+                    zero if zero == "-0.0000" => "0.0000".to_owned(),
+                    shown => shown,
+                },
+            ),
             (_, other) => other.to_string().trim_matches('"').to_owned(),
         };
         text.push_str(&format!("{key:<32} {shown}\n"));
