@@ -99,7 +99,7 @@ fn quiet_when_stdout_closes() {
             .map(String::as_str)
             .or_else(|| payload.downcast_ref::<&str>().copied());
         match message.and_then(|m| m.strip_prefix(PREFIX)) {
-            Some(reason) if reason.contains("Broken pipe") => std::process::exit(0),
+            Some(reason) if reason.contains("(os error 32)") => std::process::exit(0),
             Some(reason) => {
                 eprintln!("error: stdout: cannot write: {reason}");
                 std::process::exit(2)
