@@ -2,17 +2,22 @@
 //! review folder per log.
 
 use anyhow::{Result, bail};
+use std::fmt::Write as _;
 use std::fs::File;
-use std::io::{BufWriter, IsTerminal, Write};
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use trailer_advisor::can::frame::FrameKind;
 use trailer_advisor::config::Config;
 use trailer_advisor::core::model::Geometry;
 use trailer_advisor::core::pipeline::CycleOutput;
 use trailer_advisor::core::warning::WarningLevel;
-use trailer_advisor::files::{MAX_LOG_BYTES, error_chain, read_capped, read_capped_to_string};
+use trailer_advisor::files::{
+    MAX_CONFIG_BYTES, MAX_LOG_BYTES, error_chain, read_capped, read_capped_to_string,
+};
+use trailer_advisor::overlay::hitchview::scene_hint_lines;
 use trailer_advisor::overlay::scene_builder::SceneBuilder;
-use trailer_advisor::replay::{ReplaySink, ReplayStats, replay};
+use trailer_advisor::replay::{ReplayOptions, ReplaySink, ReplayStats, replay};
 use trailer_advisor::review::{
     self, CSV_HEADER, EventTracker, PlotExtras, PlotRow, ReviewCycle, StagedDir, io_error,
 };
@@ -28,8 +33,10 @@ pub struct Args {
     /// candump logs (`candump -l` format). Default: the bundled drive.
     logs: Vec<PathBuf>,
     /// Vehicle configuration (its [can] section maps the DBC's signals).
-    #[arg(long, default_value = "firmware-config/default.toml")]
-    config: PathBuf,
+    /// Default: the scenario's (`config` in `X.toml` beside `X.log`), else
+    /// firmware-config/default.toml.
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// DBC overriding the config's `can.dbc`.
     #[arg(long)]
     dbc: Option<PathBuf>,
@@ -42,21 +49,38 @@ pub struct Args {
     /// Logs replayed in parallel.
     #[arg(long, default_value_t = 1)]
     jobs: usize,
-    /// Write an overlay frame (PNG) every N cycles; 0: none.
+    /// Write an overlay frame (PNG) every N cycles; 0: no frames and no
+    /// animation.
     #[arg(long, default_value_t = 50)]
     frames_every: usize,
     /// No overlay frames and no animation (fastest: plots and tables only).
     #[arg(long)]
     no_render: bool,
+    /// Only the frames of this interface (a log recorded on several buses).
+    #[arg(long, value_name = "NAME")]
+    iface: Option<String>,
+    /// Only frames at or after this log time (seconds, as the log writes them).
+    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
+    from: Option<f64>,
+    /// Only frames at or before this log time (seconds, as the log writes them).
+    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
+    to: Option<f64>,
+    /// Seconds between progress lines on stderr (0: at every percent).
+    #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+    progress_every: f64,
 }
+
+/// The configuration used where neither `--config` nor a scenario names one.
+pub const DEFAULT_CONFIG: &str = "firmware-config/default.toml";
 
 /// At most this many overlay PNGs per log; the summary says when the cap hit.
 const MAX_FRAMES: usize = 1000;
 /// The animation keeps at most this many (half-size) frames, thinning
 /// evenly when a long log would give more.
 const MAX_ANIMATION_FRAMES: usize = 300;
-/// One animation frame per this many cycles at first (2.5 per second at 50 Hz).
-const ANIMATION_EVERY: usize = 20;
+/// Animation frames per second of the drive (and of the animation: it
+/// plays at the drive's pace until long logs thin it).
+const ANIMATION_FPS: f64 = 2.5;
 
 /// Overlay frames and the animation, drawn as cycles arrive.
 struct FrameWriter {
@@ -66,13 +90,21 @@ struct FrameWriter {
     dir: PathBuf,
     every: usize,
     written: usize,
-    capped: bool,
+    /// Frames asked for beyond [`MAX_FRAMES`].
+    capped: usize,
     animation: Vec<Vec<u8>>,
     animation_every: usize,
     animation_size: (u32, u32),
     index: usize,
+    /// `frames/hints.csv`: the steering hint each written frame shows.
+    hints: String,
+    /// The first cycle's time: the hints' times are relative to it.
+    t0_ns: Option<i64>,
     error: Option<String>,
 }
+
+/// The header of `frames/hints.csv`.
+const HINTS_HEADER: &str = "frame,time_s,hint,detail\n";
 
 impl FrameWriter {
     fn cycle(&mut self, advisory: &trailer_advisor::core::advisor::Advisory, status: &[String]) {
@@ -82,9 +114,14 @@ impl FrameWriter {
             return;
         }
         self.builder.observe(advisory);
+        let t0 = *self.t0_ns.get_or_insert(advisory.time_ns);
         let i = self.index;
         self.index += 1;
         let want_frame = self.every > 0 && i.is_multiple_of(self.every);
+        if want_frame && self.written >= MAX_FRAMES {
+            self.capped += 1;
+        }
+        let want_frame = want_frame && self.written < MAX_FRAMES;
         let want_animation = i.is_multiple_of(self.animation_every);
         if !want_frame && !want_animation {
             return;
@@ -105,39 +142,62 @@ impl FrameWriter {
         let rgb = frame.to_rgb8();
         let (w, h) = (frame.width(), frame.height());
         if want_frame {
-            if self.written < MAX_FRAMES {
-                let path = self.dir.join(format!("frame-{i:06}.png"));
-                match png::encode_rgb8(w, h, &rgb)
-                    .and_then(|bytes| png::write_atomically(&path, &bytes))
-                {
-                    Ok(()) => self.written += 1,
-                    Err(e) => {
-                        self.error.get_or_insert(error_chain(&e));
-                    }
+            let name = format!("frame-{i:06}.png");
+            let path = self.dir.join(&name);
+            match png::encode_rgb8(w, h, &rgb)
+                .and_then(|bytes| png::write_atomically(&path, &bytes))
+            {
+                Ok(()) => self.written += 1,
+                Err(e) => {
+                    self.error.get_or_insert(error_chain(&e));
                 }
-            } else {
-                self.capped = true;
             }
+            let (hint, detail, _, _) = scene_hint_lines(&scene);
+            let mut row = format!("{name},");
+            review::push_fixed(&mut row, Some((advisory.time_ns - t0) as f64 * 1e-9), 3);
+            let _ = writeln!(row, ",{hint},{detail}");
+            self.hints.push_str(&row);
         }
         if want_animation {
-            let (aw, ah, small) = png::half_size(w, h, &rgb);
-            self.animation_size = (aw, ah);
-            self.animation.push(small);
-            if self.animation.len() > MAX_ANIMATION_FRAMES {
-                // Keep every other frame and sample half as often from now on.
-                let kept: Vec<Vec<u8>> = std::mem::take(&mut self.animation)
-                    .into_iter()
-                    .step_by(2)
-                    .collect();
-                self.animation = kept;
-                self.animation_every *= 2;
-            }
+            self.animation_frame(w, h, &rgb);
         }
+    }
+
+    fn animation_frame(&mut self, w: u32, h: u32, rgb: &[u8]) {
+        let (aw, ah, small) = png::half_size(w, h, rgb);
+        self.animation_size = (aw, ah);
+        self.animation.push(small);
+        if self.animation.len() > MAX_ANIMATION_FRAMES {
+            // Keep every other frame and sample half as often from now on.
+            let kept: Vec<Vec<u8>> = std::mem::take(&mut self.animation)
+                .into_iter()
+                .step_by(2)
+                .collect();
+            self.animation = kept;
+            self.animation_every *= 2;
+        }
+    }
+
+    /// The animation's frame delay as a fraction of a second: one frame per
+    /// `animation_every` cycles of `cycle_hz`, so it plays at the drive's
+    /// pace (whatever the cycle rate).
+    fn animation_delay(&self, cycle_hz: f64) -> (u16, u16) {
+        let mut num = self.animation_every as u64 * 100;
+        let mut den = ((cycle_hz * 100.0).round() as u64).max(1);
+        let divisor = gcd(num, den);
+        (num, den) = (num / divisor, den / divisor);
+        while num > u64::from(u16::MAX) || den > u64::from(u16::MAX) {
+            (num, den) = (num.div_ceil(2), den.div_ceil(2).max(1));
+        }
+        (num as u16, den as u16)
     }
 }
 
+fn gcd(a: u64, b: u64) -> u64 {
+    if b == 0 { a.max(1) } else { gcd(b, a % b) }
+}
+
 pub fn run(args: &Args) -> Result<()> {
-    let config = Config::load(&args.config)?;
     let logs = if args.logs.is_empty() {
         vec![PathBuf::from(BUNDLED_DRIVE)]
     } else {
@@ -146,8 +206,11 @@ pub fn run(args: &Args) -> Result<()> {
     if args.jobs == 0 || args.jobs > 256 {
         bail!("--jobs {}: expected 1..=256", args.jobs);
     }
+    check_flags(args)?;
     // Fail early, before any work, on a broken config or DBC.
-    config.pipeline(args.dbc.as_deref())?;
+    if let Some(path) = &args.config {
+        Config::load(path)?.pipeline(args.dbc.as_deref())?;
+    }
     let targets: Vec<(PathBuf, PathBuf)> = if logs.len() == 1 {
         vec![(logs[0].clone(), args.out.clone())]
     } else {
@@ -167,9 +230,8 @@ pub fn run(args: &Args) -> Result<()> {
             })
             .collect()
     };
-    let show_progress = std::io::stderr().is_terminal() && targets.len() == 1;
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<(usize, Result<String>)> = std::thread::scope(|scope| {
+    let results: Vec<(usize, Finished)> = std::thread::scope(|scope| {
         let workers: Vec<_> = (0..args.jobs.min(targets.len()))
             .map(|_| {
                 scope.spawn(|| {
@@ -179,7 +241,12 @@ pub fn run(args: &Args) -> Result<()> {
                         let Some((log, out)) = targets.get(i) else {
                             break;
                         };
-                        done.push((i, replay_named(log, out, &config, args, show_progress)));
+                        let progress = Progress {
+                            every_s: args.progress_every,
+                            log_number: i + 1,
+                            logs: targets.len(),
+                        };
+                        done.push((i, replay_named(log, out, args, &progress)));
                     }
                     done
                 })
@@ -192,27 +259,102 @@ pub fn run(args: &Args) -> Result<()> {
     });
     let mut results = results;
     results.sort_by_key(|(i, _)| *i);
+    report(&results, targets.len())
+}
+
+/// One log's outcome: the result line or the error, and the warnings.
+type Finished = (Result<String>, Vec<String>);
+
+/// Prints the errors first (the first line of stderr is an error when
+/// there is one), then each review's line and its warnings.
+fn report(results: &[(usize, Finished)], targets: usize) -> Result<()> {
     let mut failed = 0;
-    for (_, result) in &results {
-        match result {
-            Ok(line) => println!("{line}"),
-            Err(e) => {
-                failed += 1;
-                eprintln!("error: {e:#}");
+    for (_, (result, warnings)) in results {
+        if let Err(e) = result {
+            failed += 1;
+            eprintln!("error: {e:#}");
+            for w in warnings {
+                eprintln!("warning: {w}");
             }
         }
     }
-    if results.len() != targets.len() {
+    for (_, (result, warnings)) in results {
+        if let Ok(line) = result {
+            println!("{line}");
+            for w in warnings {
+                eprintln!("warning: {w}");
+            }
+        }
+    }
+    if results.len() != targets {
         bail!(
             "{} of {} replays did not finish",
-            targets.len() - results.len(),
-            targets.len()
+            targets - results.len(),
+            targets
         );
     }
     if failed > 0 {
-        bail!("{failed} of {} logs failed", targets.len());
+        bail!("{failed} of {targets} logs failed");
     }
     Ok(())
+}
+
+/// The flags checked before any work.
+fn check_flags(args: &Args) -> Result<()> {
+    for (flag, value) in [("--from", args.from), ("--to", args.to)] {
+        if let Some(v) = value
+            && !(0.0..=9_223_372_036.0).contains(&v)
+        {
+            bail!("{flag} {v}: expected a log time in 0..=9223372036 s (as the log writes it)");
+        }
+    }
+    if let (Some(from), Some(to)) = (args.from, args.to)
+        && from > to
+    {
+        bail!("--from {from} --to {to}: expected --from at most --to");
+    }
+    if !(0.0..=3600.0).contains(&args.progress_every) {
+        bail!(
+            "--progress-every {}: expected 0..=3600 s",
+            args.progress_every
+        );
+    }
+    if args.iface.as_ref().is_some_and(|i| i.is_empty()) {
+        bail!("--iface \"\": expected an interface name as the log writes it (can0)");
+    }
+    Ok(())
+}
+
+/// Progress lines on stderr for one log of a run.
+struct Progress {
+    every_s: f64,
+    log_number: usize,
+    logs: usize,
+}
+
+impl Progress {
+    /// The callback of one replay: a line every `every_s` seconds with the
+    /// share of the log done, and a last one at 100 % once any was shown.
+    fn reporter(&self, name: &str) -> impl FnMut(f64) + use<'_> {
+        let started = Instant::now();
+        let mut last_shown: Option<f64> = None;
+        let of = if self.logs > 1 {
+            format!(" (log {} of {})", self.log_number, self.logs)
+        } else {
+            String::new()
+        };
+        let name = name.to_owned();
+        move |fraction: f64| {
+            let elapsed = started.elapsed().as_secs_f64();
+            let due = elapsed - last_shown.unwrap_or(0.0) >= self.every_s;
+            let done = fraction >= 1.0;
+            if (due && !done) || (done && last_shown.is_some()) {
+                last_shown = Some(elapsed);
+                let pct = (fraction * 100.0).floor().min(100.0);
+                eprintln!("progress: {name}: {pct:.0}% replayed ({elapsed:.1} s){of}");
+            }
+        }
+    }
 }
 
 /// Writes the review folder's streaming parts as cycles arrive.
@@ -222,7 +364,8 @@ struct ReviewSink {
     rows: Vec<PlotRow>,
     events: EventTracker,
     warning_cycles: [u64; 4],
-    max_abs_hitch_deg: f64,
+    /// `None` while no hitch angle was valid.
+    max_abs_hitch_deg: Option<f64>,
     min_margin_deg: Option<f64>,
     first_imminent_s: Option<f64>,
     /// Places the trailer axle of the plotted rows.
@@ -251,7 +394,8 @@ impl ReplaySink for ReviewSink {
         self.events.observe(t, a.warning, &invalid);
         self.warning_cycles[usize::from(a.warning.code())] += 1;
         if let Some(h) = a.inputs.hitch_angle_rad {
-            self.max_abs_hitch_deg = self.max_abs_hitch_deg.max(h.to_degrees().abs());
+            let h = h.to_degrees().abs();
+            self.max_abs_hitch_deg = Some(self.max_abs_hitch_deg.map_or(h, |x: f64| x.max(h)));
         }
         if let Some(m) = a.jackknife_margin_rad {
             let m = m.to_degrees();
@@ -278,14 +422,22 @@ impl ReplaySink for ReviewSink {
     }
 }
 
-/// What the replay compares of one ground-truth sample (the samples are
-/// 10 ms apart, found by index).
+/// What the replay compares of one ground-truth sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct TruthRow {
+    time_s: f64,
     hitch_deg: f64,
     trailer_yaw_deg: f64,
     trailer_x_m: f64,
     trailer_y_m: f64,
+}
+
+/// The ground truth beside a log, and where it came from.
+#[derive(Debug, Clone)]
+struct Truth {
+    path: PathBuf,
+    /// In time order, at least one row.
+    rows: Vec<TruthRow>,
 }
 
 /// Columns of [`super::sim::TRUTH_CSV_HEADER`] up to the last one read,
@@ -293,17 +445,16 @@ struct TruthRow {
 const TRUTH_COLUMNS_READ: usize = 8;
 
 /// The ground truth beside a simulated log (`X.truth.csv` for `X.log`).
-fn load_truth(log: &Path) -> Result<Option<Vec<TruthRow>>> {
-    let path = log.with_extension("truth.csv");
-    if !path.exists() {
+fn load_truth(log: &Path) -> Result<Option<Truth>> {
+    let Some(path) = side_file(&log.with_extension("truth.csv"), "a ground-truth CSV")? else {
         return Ok(None);
-    }
+    };
     let text = read_capped_to_string(&path, MAX_LOG_BYTES, "a ground-truth CSV")?;
-    let mut rows = Vec::new();
+    let mut rows: Vec<TruthRow> = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let f: Vec<f64> = line
             .split(',')
-            .map(|x| x.parse().unwrap_or(f64::NAN))
+            .map(|x| x.trim().parse().unwrap_or(f64::NAN))
             .collect();
         if f.len() < TRUTH_COLUMNS_READ || f.iter().take(TRUTH_COLUMNS_READ).any(|x| !x.is_finite())
         {
@@ -319,26 +470,167 @@ fn load_truth(log: &Path) -> Result<Option<Vec<TruthRow>>> {
                 columns.join(", ")
             );
         }
+        if let Some(last) = rows.last()
+            && f[0] < last.time_s
+        {
+            bail!(
+                "{}:{}: time_s = {}: expected times in order (the line before has {})",
+                path.display(),
+                i + 1,
+                f[0],
+                last.time_s
+            );
+        }
         rows.push(TruthRow {
+            time_s: f[0],
             hitch_deg: f[5],
             trailer_yaw_deg: f[4],
             trailer_x_m: f[6],
             trailer_y_m: f[7],
         });
     }
-    Ok(Some(rows))
+    if rows.is_empty() {
+        bail!(
+            "{}: no rows after the header: expected the drive's ground truth",
+            path.display()
+        );
+    }
+    Ok(Some(Truth { path, rows }))
+}
+
+/// `path` when a regular file is there, `None` when nothing is; anything
+/// else is refused before it is opened (a FIFO would block the read for
+/// ever, a folder or a device is no side file).
+fn side_file(path: &Path, what: &str) -> Result<Option<PathBuf>> {
+    use std::os::unix::fs::FileTypeExt;
+    let metadata = match std::fs::metadata(path) {
+        Ok(m) => m,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => bail!("{}: cannot read {what}: {e}", path.display()),
+    };
+    let t = metadata.file_type();
+    let kind = if t.is_file() {
+        return Ok(Some(path.to_owned()));
+    } else if t.is_fifo() {
+        "a FIFO"
+    } else if t.is_dir() {
+        "a folder"
+    } else if t.is_char_device() || t.is_block_device() {
+        "a device"
+    } else if t.is_socket() {
+        "a socket"
+    } else {
+        "not a regular file"
+    };
+    bail!(
+        "{}: {kind}, not a file: expected {what} beside the log (or nothing there)",
+        path.display()
+    )
+}
+
+/// `a/b/../c` as `a/c`, for messages: the scenario's config path is
+/// relative to the scenario's folder.
+fn tidy(path: &Path) -> PathBuf {
+    use std::path::Component;
+    let mut out = PathBuf::new();
+    for part in path.components() {
+        match part {
+            Component::CurDir => {}
+            Component::ParentDir
+                if matches!(out.components().next_back(), Some(Component::Normal(_))) =>
+            {
+                out.pop();
+            }
+            other => out.push(other),
+        }
+    }
+    if out.as_os_str().is_empty() {
+        PathBuf::from(".")
+    } else {
+        out
+    }
+}
+
+/// What one log is replayed with: the vehicle config and the files beside
+/// the log.
+struct LogInputs {
+    config: Config,
+    scenario: Option<Scenario>,
+    truth: Option<Truth>,
+}
+
+impl LogInputs {
+    /// `X.toml` (the scenario, whose `config` is used unless `--config` is
+    /// given) and `X.truth.csv` beside `X.log`. A file there that cannot be
+    /// used is an error, never skipped.
+    fn load(log: &Path, args: &Args, warnings: &mut Vec<String>) -> Result<Self> {
+        let scenario = match side_file(&log.with_extension("toml"), "a scenario")? {
+            Some(path) => {
+                let size = std::fs::metadata(&path).map_or(0, |m| m.len());
+                if size > MAX_CONFIG_BYTES {
+                    bail!(
+                        "{}: {size} bytes: expected at most {MAX_CONFIG_BYTES} bytes (1 MiB) for a scenario",
+                        path.display()
+                    );
+                }
+                Some(Scenario::load(&path)?)
+            }
+            None => None,
+        };
+        let config = match (&args.config, scenario.as_ref()) {
+            (Some(path), scenario) => {
+                let config = Config::load(path)?;
+                if let Some((s, own)) = scenario
+                    && !same_file(&own.source, path)
+                {
+                    warnings.push(format!(
+                        "{}: --config {} differs from the scenario's config {} ({}); replayed with --config",
+                        log.display(),
+                        path.display(),
+                        tidy(&own.source).display(),
+                        s.source.display()
+                    ));
+                }
+                config
+            }
+            (None, Some((_, own))) => {
+                let mut own = own.clone();
+                own.source = tidy(&own.source);
+                own
+            }
+            (None, None) => Config::load(Path::new(DEFAULT_CONFIG))?,
+        };
+        Ok(Self {
+            config,
+            scenario: scenario.map(|(s, _)| s),
+            truth: load_truth(log)?,
+        })
+    }
+
+    /// `config C, scenario S, truth T` for the result line.
+    fn describe(&self) -> String {
+        let name = |p: Option<&Path>| p.map_or("none".to_owned(), |p| p.display().to_string());
+        format!(
+            "config {}, scenario {}, truth {}",
+            self.config.source.display(),
+            name(self.scenario.as_ref().map(|s| s.source.as_path())),
+            name(self.truth.as_ref().map(|t| t.path.as_path()))
+        )
+    }
+}
+
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => tidy(a) == tidy(b),
+    }
 }
 
 /// [`replay_one`] with its error naming the log once, the review by its
 /// final name (not the staging folder's), and saying nothing was kept.
-fn replay_named(
-    log: &Path,
-    out: &Path,
-    config: &Config,
-    args: &Args,
-    show_progress: bool,
-) -> Result<String> {
-    replay_one(log, out, config, args, show_progress).map_err(|e| {
+fn replay_named(log: &Path, out: &Path, args: &Args, progress: &Progress) -> Finished {
+    let mut warnings = Vec::new();
+    let result = replay_one(log, out, args, progress, &mut warnings).map_err(|e| {
         let staging = StagedDir::staging_path(out).display().to_string();
         let text = format!("{e:#}").replace(&staging, &out.display().to_string());
         let name = log.display().to_string();
@@ -348,25 +640,25 @@ fn replay_named(
             format!("{name}: {text}")
         };
         anyhow::anyhow!("{text}; {} left as it was", out.display())
-    })
+    });
+    (result, warnings)
 }
 
 fn replay_one(
     log: &Path,
     out: &Path,
-    config: &Config,
     args: &Args,
-    show_progress: bool,
+    progress: &Progress,
+    warnings: &mut Vec<String>,
 ) -> Result<String> {
     let started = Instant::now();
     // Refused from its size before reading; a stream is read up to the cap.
     let bytes = read_capped(log, MAX_LOG_BYTES, "a candump log (split it)")?;
+    let inputs = LogInputs::load(log, args, warnings)?;
+    let config = &inputs.config;
     let mut pipeline = config.pipeline(args.dbc.as_deref())?;
     pipeline.advisor.set_paths(false);
-    let scenario = Scenario::load(&log.with_extension("toml"))
-        .ok()
-        .map(|(s, _)| s);
-    if let Some(s) = &scenario {
+    if let Some(s) = &inputs.scenario {
         let start = s.start_state();
         pipeline.advisor.set_pose(
             start.rear_axle(),
@@ -374,10 +666,53 @@ fn replay_one(
             start.trailer_yaw_rad(),
         );
     }
-    let truth = load_truth(log)?;
 
     let staged = StagedDir::new(out)?;
     let dir = staged.path().to_owned();
+    let mut sink = review_sink(&dir, &inputs, args)?;
+    let name = log.display().to_string();
+    let options = ReplayOptions {
+        strict: args.strict,
+        iface: args.iface.clone(),
+        from_ns: args.from.map(|s| (s * 1e9).round() as i64),
+        to_ns: args.to.map(|s| (s * 1e9).round() as i64),
+    };
+    let stats = replay(
+        &bytes,
+        &mut pipeline,
+        &options,
+        &mut sink,
+        progress.reporter(&name),
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", log.display()))?;
+    check_frames(log, &bytes, &stats, args, config)?;
+    time_warnings(log, &stats, warnings);
+    if let Some((path, e)) = sink.io_error.take() {
+        return Err(io_error(&path)(e).into());
+    }
+    sink.csv
+        .flush()
+        .map_err(io_error(&dir.join("advisory.csv")))?;
+    sink.log
+        .flush()
+        .map_err(io_error(&dir.join("advisory.log")))?;
+    write_review(&dir, log, &inputs, &stats, sink, warnings)?;
+    let target = staged.commit()?;
+    Ok(format!(
+        "{name}: {} frames, {} cycles, {} bad lines -> {} ({:.2} s; {})",
+        stats.frames,
+        stats.cycles,
+        stats.bad_lines,
+        target.display(),
+        started.elapsed().as_secs_f64(),
+        inputs.describe()
+    ))
+}
+
+/// The sink writing `advisory.csv`, `advisory.log` and (unless off) the
+/// overlay frames into `dir`.
+fn review_sink(dir: &Path, inputs: &LogInputs, args: &Args) -> Result<ReviewSink> {
+    let config = &inputs.config;
     let create = |path: &Path| -> Result<BufWriter<File>> {
         Ok(BufWriter::new(File::create(path).map_err(io_error(path))?))
     };
@@ -389,7 +724,7 @@ fn replay_one(
         rows: Vec::new(),
         events: EventTracker::default(),
         warning_cycles: [0; 4],
-        max_abs_hitch_deg: 0.0,
+        max_abs_hitch_deg: None,
         min_margin_deg: None,
         first_imminent_s: None,
         geometry: config.geometry(),
@@ -399,12 +734,13 @@ fn replay_one(
         log_path,
         frames: None,
     };
-    if !args.no_render {
+    if !args.no_render && args.frames_every > 0 {
         let frames_dir = dir.join("frames");
         std::fs::create_dir_all(&frames_dir).map_err(io_error(&frames_dir))?;
         let mut display = config.display.clone();
         display.dump_dir = None;
-        let slot = scenario
+        let slot = inputs
+            .scenario
             .as_ref()
             .and_then(|s| s.slot.as_ref().map(|slot| slot.corners()));
         sink.frames = Some(FrameWriter {
@@ -414,74 +750,196 @@ fn replay_one(
             dir: frames_dir,
             every: args.frames_every,
             written: 0,
-            capped: false,
+            capped: 0,
             animation: Vec::new(),
-            animation_every: ANIMATION_EVERY,
+            animation_every: ((config.daemon.cycle_hz / ANIMATION_FPS).round() as usize).max(1),
             animation_size: (0, 0),
             index: 0,
+            hints: HINTS_HEADER.to_owned(),
+            t0_ns: None,
             error: None,
         });
     }
     sink.csv
         .write_all(CSV_HEADER.as_bytes())
-        .map_err(io_error(&dir.join("advisory.csv")))?;
-    let name = log.display().to_string();
-    let mut last_shown = 0usize;
-    let stats = replay(&bytes, &mut pipeline, args.strict, &mut sink, |fraction| {
-        if show_progress {
-            let pct = (fraction * 100.0) as usize;
-            if pct != last_shown || pct == 0 {
-                last_shown = pct;
-                let bar = "#".repeat(pct / 4);
-                eprint!("\r{name} [{bar:<25}] {pct:3}%");
-                if pct >= 100 {
-                    eprintln!();
-                }
-            }
-        }
-    })
-    .map_err(|e| anyhow::anyhow!("{}: {e}", log.display()))?;
-    if let Some((path, e)) = sink.io_error.take() {
-        return Err(io_error(&path)(e).into());
-    }
-    sink.csv
-        .flush()
-        .map_err(io_error(&dir.join("advisory.csv")))?;
-    sink.log
-        .flush()
-        .map_err(io_error(&dir.join("advisory.log")))?;
+        .map_err(io_error(&sink.csv_path))?;
+    Ok(sink)
+}
 
+/// Refuses a replay that read nothing a review could show: no frame at all,
+/// no frame the configuration maps, or the same ids on several buses.
+fn check_frames(
+    log: &Path,
+    bytes: &[u8],
+    stats: &ReplayStats,
+    args: &Args,
+    config: &Config,
+) -> Result<()> {
+    let name = log.display();
+    let interfaces = || {
+        let list: Vec<String> = stats
+            .interfaces
+            .iter()
+            .map(|i| format!("{} ({} frames)", i.name, i.frames))
+            .collect();
+        list.join(", ")
+    };
+    if stats.frames == 0 && stats.skipped_frames > 0 {
+        bail!(
+            "{name}: none of its {} frames is within --iface/--from/--to; its interfaces: {}; its times: {}",
+            stats.skipped_frames,
+            interfaces(),
+            log_times(bytes)
+        );
+    }
+    if stats.frames == 0 {
+        let example = match (&stats.bad_line_examples.first(), &stats.first_bad_line_text) {
+            (Some(bad), Some(text)) => {
+                format!("; line {} looks like {text:?} ({})", bad.line, bad.error)
+            }
+            _ => String::new(),
+        };
+        bail!(
+            "{name}: no CAN frame to replay: 0 of {} lines are candump -L frames `(seconds) iface id#data`{example}",
+            stats.lines
+        );
+    }
+    if stats.mapped_frames == 0 {
+        bail!(
+            "{name}: none of its {} frames has an id {} maps (ids seen: {}): expected a log of this vehicle's bus (another --config or --dbc?)",
+            stats.frames,
+            config.source.display(),
+            ids_seen(bytes)
+        );
+    }
+    let mapped = stats.mapped_interfaces();
+    if mapped.len() > 1 && args.iface.is_none() {
+        let list: Vec<String> = mapped
+            .iter()
+            .map(|i| format!("{} ({} mapped frames)", i.name, i.mapped_frames))
+            .collect();
+        bail!(
+            "{name}: mapped frames on {} interfaces: {}: expected one bus (their counters and times interleave); choose one with --iface NAME",
+            mapped.len(),
+            list.join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// The most frequent ids of a log (for a message: rare, so a second pass).
+fn ids_seen(bytes: &[u8]) -> String {
+    let mut counts: std::collections::BTreeMap<String, u64> = Default::default();
+    for record in trailer_advisor::logs::candump::records(bytes).flatten() {
+        let f = &record.frame;
+        let id = if f.kind == FrameKind::Error {
+            "error frames".to_owned()
+        } else if f.extended {
+            format!("0x{:08X}", f.id)
+        } else {
+            format!("0x{:03X}", f.id)
+        };
+        *counts.entry(id).or_default() += 1;
+    }
+    let mut by_count: Vec<(String, u64)> = counts.into_iter().collect();
+    by_count.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+    let mut shown: Vec<String> = by_count
+        .iter()
+        .take(5)
+        .map(|(id, n)| format!("{id} ({n} frames)"))
+        .collect();
+    if by_count.len() > 5 {
+        shown.push(format!("{} more", by_count.len() - 5));
+    }
+    shown.join(", ")
+}
+
+/// The first and last frame time of a log, as the log writes them.
+fn log_times(bytes: &[u8]) -> String {
+    let mut times = trailer_advisor::logs::candump::records(bytes)
+        .flatten()
+        .map(|r| r.timestamp_ns);
+    let first = times.next();
+    let last = times.last().or(first);
+    match (first, last) {
+        (Some(a), Some(b)) => format!("{}..{} s", log_seconds(a), log_seconds(b)),
+        _ => "none".to_owned(),
+    }
+}
+
+/// A log time as candump writes it.
+fn log_seconds(ns: i64) -> String {
+    format!(
+        "{}.{:06}",
+        ns.div_euclid(1_000_000_000),
+        ns.rem_euclid(1_000_000_000) / 1000
+    )
+}
+
+/// Frames that went back in time, said on the console; a large step back
+/// is most likely two captures in one file.
+fn time_warnings(log: &Path, stats: &ReplayStats, warnings: &mut Vec<String>) {
+    let Some(step) = stats.largest_reversal else {
+        return;
+    };
+    let mut text = format!(
+        "{}: {} of {} frames go back in time (replayed in file order); the largest step is {:.6} s back at line {} ({} -> {})",
+        log.display(),
+        stats.time_reversals,
+        stats.frames,
+        step.seconds(),
+        step.line,
+        log_seconds(step.from_ns),
+        log_seconds(step.to_ns)
+    );
+    if step.seconds() >= LIKELY_CONCATENATED_S {
+        let _ = write!(
+            text,
+            ": this looks like two captures in one file; split it at line {l} (`head -n {b}`, `tail -n +{l}`), or, where their times do not overlap, replay one with --from/--to (log seconds, e.g. --to {})",
+            log_seconds(step.from_ns),
+            l = step.line,
+            b = step.line - 1
+        );
+    }
+    warnings.push(text);
+}
+
+/// A step back in time at least this long is taken for two captures.
+const LIKELY_CONCATENATED_S: f64 = 1.0;
+
+/// The plots, the animation, `summary.json` and `report.html`.
+fn write_review(
+    dir: &Path,
+    log: &Path,
+    inputs: &LogInputs,
+    stats: &ReplayStats,
+    mut sink: ReviewSink,
+    warnings: &mut Vec<String>,
+) -> Result<()> {
     let extras = PlotExtras {
-        slot: scenario
+        slot: inputs
+            .scenario
             .as_ref()
             .and_then(|s| s.slot.as_ref().map(|slot| slot.corners())),
-        true_trailer_path: truth.as_ref().map_or_else(Vec::new, |t| {
-            t.iter().map(|r| (r.trailer_x_m, r.trailer_y_m)).collect()
+        true_trailer_path: inputs.truth.as_ref().map_or_else(Vec::new, |t| {
+            t.rows
+                .iter()
+                .map(|r| (r.trailer_x_m, r.trailer_y_m))
+                .collect()
         }),
     };
-    let images = review::plots(&dir, &sink.rows, &extras)?;
+    let images = review::plots(dir, &sink.rows, &extras)?;
     let mut animation = None;
     let mut frames_summary = serde_json::Value::Null;
     if let Some(frames) = sink.frames.take() {
-        if let Some(e) = frames.error {
-            bail!("{}: cannot draw the overlay frames: {e}", dir.display());
-        }
-        let (w, h) = frames.animation_size;
-        let fps = (50 / frames.animation_every.max(1)).max(1) as u16;
-        let bytes = png::encode_apng(w, h, &frames.animation, fps)?;
-        let path = dir.join("animation.png");
-        std::fs::write(&path, bytes).map_err(io_error(&path))?;
+        frames_summary = write_frames(dir, log, &frames, &inputs.config, warnings)?;
         animation = Some("animation.png");
-        frames_summary = serde_json::json!({
-            "every_cycles": frames.every,
-            "written": frames.written,
-            "capped_at": frames.capped.then_some(MAX_FRAMES),
-            "animation_frames": frames.animation.len(),
-            "animation_every_cycles": frames.animation_every,
-        });
     }
-    let truth_check = truth.as_ref().map(|t| compare_with_truth(t, &sink.rows));
-    let mut summary = summary_json(log, config, &stats, &sink, truth_check);
+    let truth_check = inputs
+        .truth
+        .as_ref()
+        .map(|t| compare_with_truth(t, &sink.rows, warnings));
+    let mut summary = summary_json(log, inputs, stats, &sink, truth_check);
     if let Some(map) = summary.as_object_mut() {
         map.insert("overlay_frames".into(), frames_summary);
     }
@@ -489,7 +947,7 @@ fn replay_one(
     let summary_path = dir.join("summary.json");
     std::fs::write(&summary_path, format!("{summary_text}\n")).map_err(io_error(&summary_path))?;
     let html = review::report_html(
-        &format!("trailer-advisor replay: {name}"),
+        &format!("trailer-advisor replay: {}", log.display()),
         &summary_text,
         &images,
         animation,
@@ -497,38 +955,108 @@ fn replay_one(
     );
     let html_path = dir.join("report.html");
     std::fs::write(&html_path, html).map_err(io_error(&html_path))?;
-    let target = staged.commit()?;
-    Ok(format!(
-        "{name}: {} frames, {} cycles, {} bad lines -> {} ({:.2} s)",
-        stats.frames,
-        stats.cycles,
-        stats.bad_lines,
-        target.display(),
-        started.elapsed().as_secs_f64()
-    ))
+    Ok(())
+}
+
+/// `animation.png` and `frames/hints.csv`; the summary's `overlay_frames`.
+fn write_frames(
+    dir: &Path,
+    log: &Path,
+    frames: &FrameWriter,
+    config: &Config,
+    warnings: &mut Vec<String>,
+) -> Result<serde_json::Value> {
+    if let Some(e) = &frames.error {
+        bail!("{}: cannot draw the overlay frames: {e}", dir.display());
+    }
+    let (w, h) = frames.animation_size;
+    let (num, den) = frames.animation_delay(config.daemon.cycle_hz);
+    let bytes = png::encode_apng(w, h, &frames.animation, (num, den))?;
+    let path = dir.join("animation.png");
+    std::fs::write(&path, bytes).map_err(io_error(&path))?;
+    let hints_path = frames.dir.join("hints.csv");
+    std::fs::write(&hints_path, &frames.hints).map_err(io_error(&hints_path))?;
+    if frames.capped > 0 {
+        let asked = frames.written + frames.capped;
+        let every = frames.index.div_ceil(MAX_FRAMES).max(frames.every + 1);
+        warnings.push(format!(
+            "{}: --frames-every {} asks for {asked} overlay frames; wrote the first {MAX_FRAMES} (the cap), up to cycle {}: --frames-every {every} covers the whole drive",
+            log.display(),
+            frames.every,
+            (MAX_FRAMES - 1) * frames.every
+        ));
+    }
+    Ok(serde_json::json!({
+        "every_cycles": frames.every,
+        "written": frames.written,
+        "capped_at": (frames.capped > 0).then_some(MAX_FRAMES),
+        "asked": frames.written + frames.capped,
+        "animation_frames": frames.animation.len(),
+        "animation_every_cycles": frames.animation_every,
+        "animation_frame_delay_s": f64::from(num) / f64::from(den),
+    }))
 }
 
 /// Largest differences between the replayed and the true hitch angle and
-/// trailer heading, at the cycle times (truth at 10 ms, nearest sample).
-fn compare_with_truth(truth: &[TruthRow], rows: &[PlotRow]) -> serde_json::Value {
+/// trailer heading, at the cycle times within the truth's time span
+/// (nearest sample); a truth that covers less than the log is said.
+fn compare_with_truth(
+    truth: &Truth,
+    rows: &[PlotRow],
+    warnings: &mut Vec<String>,
+) -> serde_json::Value {
+    let t = &truth.rows;
+    let (first, last) = (t[0].time_s, t[t.len() - 1].time_s);
+    // Half the typical sample step either side of the span.
+    let slack = if t.len() > 1 {
+        (last - first) / (t.len() - 1) as f64 / 2.0
+    } else {
+        0.005
+    };
     let mut max_hitch: f64 = 0.0;
     let mut max_heading: f64 = 0.0;
     let mut max_position: f64 = 0.0;
     let mut compared = 0usize;
     for r in rows {
-        let index = ((r.time_s / 0.01).round() as usize).min(truth.len().saturating_sub(1));
-        let Some(t) = truth.get(index) else { continue };
+        if r.time_s < first - slack || r.time_s > last + slack {
+            continue;
+        }
+        let after = t.partition_point(|s| s.time_s < r.time_s);
+        let nearest = [after.saturating_sub(1), after.min(t.len() - 1)]
+            .into_iter()
+            .min_by(|&a, &b| {
+                (t[a].time_s - r.time_s)
+                    .abs()
+                    .total_cmp(&(t[b].time_s - r.time_s).abs())
+            })
+            .unwrap_or(0);
+        let s = &t[nearest];
         compared += 1;
         if let Some(h) = r.hitch_deg {
-            max_hitch = max_hitch.max((h - t.hitch_deg).abs());
+            max_hitch = max_hitch.max((h - s.hitch_deg).abs());
         }
-        max_heading = max_heading.max((r.trailer_yaw_deg - t.trailer_yaw_deg).abs());
+        max_heading = max_heading.max((r.trailer_yaw_deg - s.trailer_yaw_deg).abs());
         max_position = max_position
-            .max((r.trailer_axle.0 - t.trailer_x_m).hypot(r.trailer_axle.1 - t.trailer_y_m));
+            .max((r.trailer_axle.0 - s.trailer_x_m).hypot(r.trailer_axle.1 - s.trailer_y_m));
     }
-    let round = |v: f64| (v * 1e4).round() / 1e4;
+    let log_span = rows
+        .first()
+        .zip(rows.last())
+        .map(|(a, b)| (a.time_s, b.time_s));
+    if compared < rows.len() {
+        let (a, b) = log_span.unwrap_or((0.0, 0.0));
+        warnings.push(format!(
+            "{}: covers {first:.2}..{last:.2} s of the log's {a:.2}..{b:.2} s: compared {compared} of {} cycles (those within its span)",
+            truth.path.display(),
+            rows.len()
+        ));
+    }
+    let round = |v: f64| (compared > 0).then_some((v * 1e4).round() / 1e4);
     serde_json::json!({
+        "file": truth.path.display().to_string(),
+        "span_s": [first, last],
         "cycles_compared": compared,
+        "cycles_outside_truth": rows.len() - compared,
         "max_hitch_error_deg": round(max_hitch),
         "max_trailer_heading_error_deg": round(max_heading),
         "max_trailer_axle_error_m": round(max_position),
@@ -537,7 +1065,7 @@ fn compare_with_truth(truth: &[TruthRow], rows: &[PlotRow]) -> serde_json::Value
 
 fn summary_json(
     log: &Path,
-    config: &Config,
+    inputs: &LogInputs,
     stats: &ReplayStats,
     sink: &ReviewSink,
     truth: Option<serde_json::Value>,
@@ -546,28 +1074,38 @@ fn summary_json(
         (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
         _ => 0.0,
     };
+    let round3 = |v: f64| (v * 1000.0).round() / 1000.0;
     serde_json::json!({
         "complete": true,
         "log": log.display().to_string(),
-        "config": config.source.display().to_string(),
+        "config": inputs.config.source.display().to_string(),
+        "scenario": inputs.scenario.as_ref().map(|s| s.source.display().to_string()),
         "lines": stats.lines,
         "frames": stats.frames,
         "bad_lines": stats.bad_lines,
         "bad_line_examples": stats.bad_line_examples,
+        "interfaces": stats.interfaces,
+        "skipped_frames": stats.skipped_frames,
         "ignored_frames": stats.ignored_frames,
         "error_frames": stats.error_frames,
         "rejected_frames": stats.rejected_frames,
         "time_reversals": stats.time_reversals,
+        "largest_time_reversal": stats.largest_reversal.map(|r| serde_json::json!({
+            "line": r.line,
+            "back_s": r.seconds(),
+            "from": log_seconds(r.from_ns),
+            "to": log_seconds(r.to_ns),
+        })),
         "cycles": stats.cycles,
-        "duration_s": (duration_s * 1000.0).round() / 1000.0,
+        "duration_s": round3(duration_s),
         "warning_cycles": {
             "none": sink.warning_cycles[0],
             "caution": sink.warning_cycles[1],
             "jackknife_imminent": sink.warning_cycles[2],
             "unavailable": sink.warning_cycles[3],
         },
-        "max_abs_hitch_deg": (sink.max_abs_hitch_deg * 1000.0).round() / 1000.0,
-        "min_jackknife_margin_deg": sink.min_margin_deg.map(|m| (m * 1000.0).round() / 1000.0),
+        "max_abs_hitch_deg": sink.max_abs_hitch_deg.map(round3),
+        "min_jackknife_margin_deg": sink.min_margin_deg.map(round3),
         "first_jackknife_imminent_s": sink.first_imminent_s,
         "events": sink.events.events.len(),
         "truth": truth,

@@ -181,6 +181,10 @@ pub enum AdviceKind {
     /// Equilibrium: the hitch angle stays as it is (used where
     /// straight-back is undefined, a hitch on the axle).
     Hold,
+    /// The hitch angle is at or past the jackknife angle: no steering backs
+    /// out of it, only pulling forward straightens the rig. The angles are
+    /// those of the advice the rig would get inside the limit.
+    PullForward,
 }
 
 /// What an advisor is built from (the config module builds it from a
@@ -262,7 +266,7 @@ impl Advisor {
             (Some(p), Some(hitch)) => (
                 warning_level(p, hitch, speed.unwrap_or(0.0), &self.warning),
                 Some(jackknife_margin_rad(&p.jackknife, hitch)),
-                self.advice(p),
+                self.advice(p, hitch),
             ),
             // Hitch angle without steering: no prediction, but the margin to
             // the jackknife angle (a property of the rig) still warns.
@@ -286,12 +290,19 @@ impl Advisor {
         }
     }
 
-    fn advice(&self, prediction: &Prediction) -> Option<SteeringAdviceOut> {
+    /// The one steering advice of a cycle: what `TRAILER_ADVISORY` sends,
+    /// the review records and the overlay's steering hint says.
+    fn advice(&self, prediction: &Prediction, hitch_rad: f64) -> Option<SteeringAdviceOut> {
         let (kind, advice) = match prediction.straight_back_steer {
             SteerAdvice::Defined { .. } => {
                 (AdviceKind::StraightBack, prediction.straight_back_steer)
             }
             SteerAdvice::Undefined => (AdviceKind::Hold, prediction.hold_steer),
+        };
+        let kind = if hitch_rad.abs() >= prediction.jackknife.angle_rad {
+            AdviceKind::PullForward
+        } else {
+            kind
         };
         match advice {
             SteerAdvice::Defined {

@@ -385,10 +385,23 @@ fn raw_dlc(c: &mut Cursor<'_>) -> Result<u8, LineError> {
     }
 }
 
+/// The UTF-8 byte-order mark some editors put at the start of a text file.
+pub const UTF8_BOM: &[u8] = b"\xEF\xBB\xBF";
+
+/// `log` without a leading UTF-8 byte-order mark: it belongs to the file,
+/// not to its first line.
+pub fn strip_bom(log: &[u8]) -> &[u8] {
+    log.strip_prefix(UTF8_BOM).unwrap_or(log)
+}
+
 /// Iterates over the records of a whole log in memory, skipping blank
-/// lines; each item is a record or the error of its line.
+/// lines (and a leading byte-order mark); each item is a record or the
+/// error of its line.
 pub fn records(log: &[u8]) -> Records<'_> {
-    Records { rest: log, line: 0 }
+    Records {
+        rest: strip_bom(log),
+        line: 0,
+    }
 }
 
 /// See [`records`].
@@ -453,8 +466,12 @@ impl<R: BufRead> Reader<R> {
                 return Ok(None);
             }
             self.line += 1;
-            if !self
-                .buf
+            let text = if self.line == 1 {
+                strip_bom(&self.buf)
+            } else {
+                &self.buf
+            };
+            if !text
                 .iter()
                 .all(|b| matches!(b, b' ' | b'\t' | b'\r' | b'\n'))
             {
@@ -462,6 +479,11 @@ impl<R: BufRead> Reader<R> {
             }
         }
         let line = self.buf.strip_suffix(b"\n").unwrap_or(&self.buf);
+        let line = if self.line == 1 {
+            strip_bom(line)
+        } else {
+            line
+        };
         match parse_line(line) {
             Ok(Some(record)) => Ok(Some(record)),
             // Not reached: blank lines were skipped above.

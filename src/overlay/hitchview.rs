@@ -99,6 +99,20 @@ pub fn hint_lines(hint: &SteeringHint) -> (String, String, i32, Rgb888) {
     )
 }
 
+/// The steering hint as a scene's frame shows it ([`hint_lines`], or "NO
+/// STEERING ADVICE" without a prediction).
+pub fn scene_hint_lines(scene: &Scene) -> (String, String, i32, Rgb888) {
+    match &scene.steering_hint {
+        Some(h) if scene.prediction.is_some() => hint_lines(h),
+        _ => (
+            "NO STEERING ADVICE".into(),
+            String::new(),
+            0,
+            palette::TEXT_MISSING,
+        ),
+    }
+}
+
 impl HitchView<'_> {
     fn readout_lines(&self) -> [(&'static str, Option<String>); 3] {
         let r = &self.scene.readouts;
@@ -358,15 +372,7 @@ impl HitchView<'_> {
         let value = self.fonts.value;
         let small = self.fonts.small;
         let value_h = value.character_size.height;
-        let (first, second, arrow, color) = match &self.scene.steering_hint {
-            Some(h) if self.scene.prediction.is_some() => hint_lines(h),
-            _ => (
-                "NO STEERING ADVICE".into(),
-                String::new(),
-                0,
-                palette::TEXT_MISSING,
-            ),
-        };
+        let (first, second, arrow, color) = scene_hint_lines(self.scene);
         let mut x = left;
         if arrow != 0 {
             let arrow_w = value_h * 3 / 2;

@@ -8,6 +8,7 @@
 //! Every input is an `Option`: what is not valid is `None`, and the overlay
 //! draws nothing for it rather than a stale or made-up value.
 
+use crate::core::advisor::{AdviceKind, SteeringAdviceOut};
 use crate::core::model::{Geometry, HitchType, JackknifeLimit, RigState};
 use crate::core::predict::{Prediction, SteerAdvice};
 use crate::core::steering::SteeringTable;
@@ -115,12 +116,14 @@ pub struct SteeringHint {
 }
 
 impl SteeringHint {
-    /// The prediction's road-wheel advice, converted with the steering table.
+    /// The prediction's road-wheel advice, converted with the steering table;
+    /// "pull forward" when the cycle's advice (the advisory's, which the
+    /// review records and the bus carries) says so.
     pub fn from_prediction(
         prediction: &Prediction,
         table: &SteeringTable,
         road_wheel_rad: f64,
-        hitch_angle_rad: f64,
+        advice: Option<&SteeringAdviceOut>,
     ) -> Self {
         let wheel = |a: &SteerAdvice| {
             a.road_wheel_angle_rad()
@@ -134,7 +137,7 @@ impl SteeringHint {
             straight_back_at_lock: prediction.straight_back_steer.clamped() == Some(true),
             hold_wheel_deg: wheel(&prediction.hold_steer),
             hold_at_lock: prediction.hold_steer.clamped() == Some(true),
-            pull_forward: hitch_angle_rad.abs() >= prediction.jackknife.angle_rad,
+            pull_forward: advice.is_some_and(|a| a.kind == AdviceKind::PullForward),
         }
     }
 }

@@ -93,9 +93,12 @@ impl SceneBuilder {
         };
         scene.warning = advisory.warning;
         scene.steering_hint = match (&advisory.prediction, advisory.road_wheel_rad, hitch) {
-            (Some(p), Some(delta), Some(phi)) => {
-                Some(SteeringHint::from_prediction(p, &self.table, delta, phi))
-            }
+            (Some(p), Some(delta), Some(_)) => Some(SteeringHint::from_prediction(
+                p,
+                &self.table,
+                delta,
+                advisory.advice.as_ref(),
+            )),
             _ => None,
         };
         scene.prediction = advisory.prediction.clone();

@@ -234,6 +234,7 @@ pub fn csv_row(cycle: &ReviewCycle<'_>) -> String {
     r.push_str(advice.map_or("", |x| match x.kind {
         crate::core::advisor::AdviceKind::StraightBack => "straight_back",
         crate::core::advisor::AdviceKind::Hold => "hold",
+        crate::core::advisor::AdviceKind::PullForward => "pull_forward",
     }));
     r.push(',');
     deg(r, advice.map(|x| x.road_wheel_rad));

@@ -61,12 +61,12 @@ pub fn save(frame: &Framebuffer, path: &Path) -> Result<(), PngError> {
 }
 
 /// An animated PNG (APNG) of equally sized packed RGB8 frames shown
-/// `1 / fps` s each, looping forever. Browsers show it as an `<img>`.
+/// `delay_num / delay_den` s each, looping forever. Browsers show it as an `<img>`.
 pub fn encode_apng(
     width: u32,
     height: u32,
     frames: &[Vec<u8>],
-    fps: u16,
+    (delay_num, delay_den): (u16, u16),
 ) -> Result<Vec<u8>, PngError> {
     let mut out = Vec::new();
     {
@@ -76,7 +76,7 @@ pub fn encode_apng(
         encoder.set_compression(::png::Compression::Fast);
         let count = u32::try_from(frames.len().max(1)).unwrap_or(u32::MAX);
         encoder.set_animated(count, 0)?;
-        encoder.set_frame_delay(1, fps.max(1))?;
+        encoder.set_frame_delay(delay_num, delay_den.max(1))?;
         let mut writer = encoder.write_header()?;
         for frame in frames {
             writer.write_image_data(frame)?;
