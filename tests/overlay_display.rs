@@ -69,8 +69,8 @@ dump_on_warning_change = false"#,
 #[test]
 fn bad_values_name_file_key_and_range() {
     for (line, key, expected) in [
-        ("width = 100", "display.width = 100", "240..=8192"),
-        ("height = 9000", "display.height = 9000", "240..=8192"),
+        ("width = 100", "display.width = 100", "240..=4096"),
+        ("height = 9000", "display.height = 9000", "240..=4096"),
         (
             "rotation_deg = 45",
             "display.rotation_deg = 45",

@@ -65,6 +65,11 @@ impl Default for DisplayConfig {
 pub const MIN_SHORT_SIDE_PX: u32 = 240;
 pub const MIN_LONG_SIDE_PX: u32 = 320;
 pub const MAX_SIDE_PX: u32 = crate::overlay::framebuffer::MAX_SIDE_PX;
+/// Largest side of a configured panel: 4K UHD (3840x2160) and DCI 4K
+/// (4096x2160) fit; a head unit's panel is far smaller, and a larger frame
+/// (8192x8192 is 64 Mpixel) would make every drawn frame and every replay
+/// crawl.
+pub const MAX_PANEL_SIDE_PX: u32 = 4096;
 
 impl DisplayConfig {
     /// The rotation; validation has checked the degrees.
@@ -83,11 +88,11 @@ impl DisplayConfig {
         // Portrait panels are fine: the limits apply to the shorter and the
         // longer side, whichever is the width.
         for (key, value) in [("width", self.width), ("height", self.height)] {
-            if !(MIN_SHORT_SIDE_PX..=MAX_SIDE_PX).contains(&value) {
+            if !(MIN_SHORT_SIDE_PX..=MAX_PANEL_SIDE_PX).contains(&value) {
                 return Err(invalid(
                     key,
                     value.to_string(),
-                    &format!("{MIN_SHORT_SIDE_PX}..={MAX_SIDE_PX} pixels"),
+                    &format!("{MIN_SHORT_SIDE_PX}..={MAX_PANEL_SIDE_PX} pixels"),
                 ));
             }
         }
