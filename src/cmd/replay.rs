@@ -13,7 +13,7 @@ use trailer_advisor::core::model::Geometry;
 use trailer_advisor::core::pipeline::CycleOutput;
 use trailer_advisor::core::warning::WarningLevel;
 use trailer_advisor::files::{
-    MAX_CONFIG_BYTES, MAX_LOG_BYTES, error_chain, read_capped, read_capped_to_string,
+    MAX_CONFIG_BYTES, MAX_DBC_BYTES, MAX_LOG_BYTES, error_chain, read_capped, read_capped_to_string,
 };
 use trailer_advisor::overlay::hitchview::scene_hint_lines;
 use trailer_advisor::overlay::scene_builder::SceneBuilder;
@@ -155,7 +155,12 @@ impl FrameWriter {
             let (hint, detail, _, _) = scene_hint_lines(&scene);
             let mut row = format!("{name},");
             review::push_fixed(&mut row, Some((advisory.time_ns - t0) as f64 * 1e-9), 3);
-            let _ = writeln!(row, ",{hint},{detail}");
+            let _ = writeln!(
+                row,
+                ",{},{}",
+                hint.replace(',', ";"),
+                detail.replace(',', ";")
+            );
             self.hints.push_str(&row);
         }
         if want_animation {
@@ -210,6 +215,10 @@ pub fn run(args: &Args) -> Result<()> {
     // Fail early, before any work, on a broken config or DBC.
     if let Some(path) = &args.config {
         Config::load(path)?.pipeline(args.dbc.as_deref())?;
+    } else if let Some(dbc) = &args.dbc {
+        // Each log's config is its scenario's: the DBC is parsed with it,
+        // but an unreadable one is refused once, here.
+        read_capped(dbc, MAX_DBC_BYTES, "a DBC")?;
     }
     let targets: Vec<(PathBuf, PathBuf)> = if logs.len() == 1 {
         vec![(logs[0].clone(), args.out.clone())]
