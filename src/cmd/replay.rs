@@ -4,7 +4,7 @@
 use anyhow::{Result, bail};
 use std::fmt::Write as _;
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use trailer_advisor::can::frame::FrameKind;
@@ -66,8 +66,10 @@ pub struct Args {
     #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
     to: Option<f64>,
     /// Seconds between progress lines on stderr (0: at every percent).
-    #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
-    progress_every: f64,
+    /// Default: every 2 s on a terminal, redrawn in place and erased when
+    /// done; none when stderr is not a terminal.
+    #[arg(long, value_name = "SECONDS")]
+    progress_every: Option<f64>,
 }
 
 /// The configuration used where neither `--config` nor a scenario names one.
@@ -239,6 +241,7 @@ pub fn run(args: &Args) -> Result<()> {
             })
             .collect()
     };
+    let in_place = args.progress_every.is_none() && std::io::stderr().is_terminal();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results: Vec<(usize, Finished)> = std::thread::scope(|scope| {
         let workers: Vec<_> = (0..args.jobs.min(targets.len()))
@@ -251,7 +254,9 @@ pub fn run(args: &Args) -> Result<()> {
                             break;
                         };
                         let progress = Progress {
-                            every_s: args.progress_every,
+                            every_s: args.progress_every.unwrap_or(2.0),
+                            shown: args.progress_every.is_some() || in_place,
+                            in_place,
                             log_number: i + 1,
                             logs: targets.len(),
                         };
@@ -322,11 +327,10 @@ fn check_flags(args: &Args) -> Result<()> {
     {
         bail!("--from {from} --to {to}: expected --from at most --to");
     }
-    if !(0.0..=3600.0).contains(&args.progress_every) {
-        bail!(
-            "--progress-every {}: expected 0..=3600 s",
-            args.progress_every
-        );
+    if let Some(every) = args.progress_every
+        && !(0.0..=3600.0).contains(&every)
+    {
+        bail!("--progress-every {every}: expected 0..=3600 s");
     }
     if args.iface.as_ref().is_some_and(|i| i.is_empty()) {
         bail!("--iface \"\": expected an interface name as the log writes it (can0)");
@@ -337,6 +341,11 @@ fn check_flags(args: &Args) -> Result<()> {
 /// Progress lines on stderr for one log of a run.
 struct Progress {
     every_s: f64,
+    /// Whether to show any.
+    shown: bool,
+    /// On a terminal: one line redrawn in place and erased at the end, so
+    /// that an error is still the first line left on the screen.
+    in_place: bool,
     log_number: usize,
     logs: usize,
 }
@@ -357,10 +366,18 @@ impl Progress {
             let elapsed = started.elapsed().as_secs_f64();
             let due = elapsed - last_shown.unwrap_or(0.0) >= self.every_s;
             let done = fraction >= 1.0;
-            if (due && !done) || (done && last_shown.is_some()) {
-                last_shown = Some(elapsed);
-                let pct = (fraction * 100.0).floor().min(100.0);
-                eprintln!("progress: {name}: {pct:.0}% replayed ({elapsed:.1} s){of}");
+            if !self.shown || !((due && !done) || (done && last_shown.is_some())) {
+                return;
+            }
+            last_shown = Some(elapsed);
+            let pct = (fraction * 100.0).floor().min(100.0);
+            let text = format!("progress: {name}: {pct:.0}% replayed ({elapsed:.1} s){of}");
+            if !self.in_place {
+                eprintln!("{text}");
+            } else if done {
+                eprint!("\r\x1b[2K");
+            } else {
+                eprint!("\r\x1b[2K{text}");
             }
         }
     }
