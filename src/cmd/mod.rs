@@ -1,5 +1,6 @@
 //! One module per subcommand.
 pub mod check;
+pub mod outputs;
 pub mod predict;
 pub mod render;
 pub mod replay;

@@ -6,9 +6,10 @@
 use super::check_arg;
 use anyhow::{Context, Result, bail};
 use embedded_graphics::Drawable;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use trailer_advisor::config::Config;
 use trailer_advisor::config::display::{MAX_SIDE_PX, MIN_SHORT_SIDE_PX};
+use trailer_advisor::files::outputs::{self, FileKind, OutputError};
 use trailer_advisor::overlay::StillState;
 use trailer_advisor::sink::fbdev::FbSink;
 use trailer_advisor::{
@@ -70,6 +71,16 @@ pub fn run(args: &Args) -> Result<()> {
     if args.out.is_none() && args.raw.is_none() && args.fb.is_none() {
         bail!("nothing to write: give --out FILE.png, --raw FILE or --fb DEVICE");
     }
+    let flags = [
+        ("--out", &args.out),
+        ("--raw", &args.raw),
+        ("--fb", &args.fb),
+    ];
+    let given: Vec<(&str, &Path)> = flags
+        .iter()
+        .filter_map(|(flag, path)| path.as_deref().map(|p| (*flag, p)))
+        .collect();
+    outputs::refuse_same_outputs(&given).map_err(left_as_it_was)?;
     let config = Config::load(&args.config)?;
     let mut display = config.display.clone();
     if let Some(format) = args.pixel_format {
@@ -133,6 +144,7 @@ pub fn run(args: &Args) -> Result<()> {
             display.rotation(),
         )?,
     };
+    check_outputs(args, &config, frame.bytes().len())?;
     let Ok(()) = Overlay::new(&scene).draw(&mut frame);
     if let Some(sink) = &sink {
         sink.present(&frame)?;
@@ -148,6 +160,39 @@ pub fn run(args: &Args) -> Result<()> {
     }
     if let Some(out) = &args.out {
         png::save(&frame, out)?;
+    }
+    Ok(())
+}
+
+/// `error: PATH: reason; PATH left as it was`.
+fn left_as_it_was(e: OutputError) -> anyhow::Error {
+    let path = match &e {
+        OutputError::Refused { path, .. } | OutputError::Io { path, .. } => path.clone(),
+    };
+    if std::fs::symlink_metadata(&path).is_ok() {
+        anyhow::anyhow!("{e}; {} left as it was", path.display())
+    } else {
+        anyhow::anyhow!("{e}")
+    }
+}
+
+/// The output rule (`files::outputs`) for `--out` and `--raw`: neither may
+/// be an input (the configuration, its DBCs), and an existing file is
+/// replaced only when it is a PNG we wrote (`--out`) or a raw frame of this
+/// size (`--raw`).
+fn check_outputs(args: &Args, config: &Config, frame_bytes: usize) -> Result<()> {
+    let inputs = super::outputs::config_inputs(config);
+    let raw = FileKind::RawFrame {
+        bytes: frame_bytes as u64,
+    };
+    for (flag, path, kind) in [
+        ("--out", &args.out, FileKind::OverlayPng),
+        ("--raw", &args.raw, raw),
+    ] {
+        if let Some(path) = path {
+            outputs::refuse_inputs(flag, path, false, &inputs).map_err(left_as_it_was)?;
+            outputs::check_file(flag, path, &kind).map_err(left_as_it_was)?;
+        }
     }
     Ok(())
 }

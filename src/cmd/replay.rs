@@ -46,7 +46,7 @@ pub struct Args {
     #[arg(long, default_value_t = 50)]
     frames_every: usize,
     /// No overlay frames and no animation (fastest: plots and tables only).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "frames_every")]
     no_render: bool,
 }
 
@@ -148,25 +148,8 @@ pub fn run(args: &Args) -> Result<()> {
     }
     // Fail early, before any work, on a broken config or DBC.
     config.pipeline(args.dbc.as_deref())?;
-    let targets: Vec<(PathBuf, PathBuf)> = if logs.len() == 1 {
-        vec![(logs[0].clone(), args.out.clone())]
-    } else {
-        let mut seen = std::collections::BTreeSet::new();
-        logs.iter()
-            .map(|log| {
-                let stem = log
-                    .file_stem()
-                    .map_or_else(|| "log".into(), |s| s.to_string_lossy().into_owned());
-                let mut name = stem.clone();
-                let mut n = 1;
-                while !seen.insert(name.clone()) {
-                    n += 1;
-                    name = format!("{stem}-{n}");
-                }
-                (log.clone(), args.out.join(name))
-            })
-            .collect()
-    };
+    // The output rule (files::outputs): refused before any work.
+    let targets = super::outputs::review_targets(&logs, &args.out, &config, args.dbc.as_deref())?;
     let show_progress = std::io::stderr().is_terminal() && targets.len() == 1;
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results: Vec<(usize, Result<String>)> = std::thread::scope(|scope| {
@@ -376,7 +359,7 @@ fn replay_one(
     }
     let truth = load_truth(log)?;
 
-    let staged = StagedDir::new(out)?;
+    let staged = StagedDir::new(out, trailer_advisor::files::outputs::FolderKind::Review)?;
     let dir = staged.path().to_owned();
     let create = |path: &Path| -> Result<BufWriter<File>> {
         Ok(BufWriter::new(File::create(path).map_err(io_error(path))?))

@@ -4,6 +4,7 @@ use anyhow::{Context, Result};
 use plotters::style::RGBColor;
 use std::path::{Path, PathBuf};
 use trailer_advisor::config::Config;
+use trailer_advisor::files::outputs::{self, FileKind, FolderKind, OutputError};
 use trailer_advisor::overlay::StillState;
 use trailer_advisor::review::plots::{Panel, Series, figure};
 use trailer_advisor::sim::{scenario, study};
@@ -15,9 +16,10 @@ pub struct Args {
     study: Option<StudyCommand>,
     /// Scenario file (drives/*.toml).
     scenario: Option<PathBuf>,
-    /// Output candump log; the ground-truth CSV goes beside it (.truth.csv).
+    /// Output candump log; the ground-truth CSV (X.truth.csv) and the
+    /// scenario (X.toml, what `replay X.log` reads) go beside it.
     /// With --interactive: the folder for the overlay PNGs and the scenario
-    /// of the inputs chosen.
+    /// of the inputs chosen (default `interactive`).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Play the drive onto this SocketCAN interface in real time instead.
@@ -26,8 +28,13 @@ pub struct Args {
     /// As in the paper: pause every second and ask for speed and steering.
     #[arg(long)]
     interactive: bool,
-    /// Vehicle config for --interactive without a scenario.
-    #[arg(long, default_value = "firmware-config/default.toml")]
+    /// Vehicle config for --interactive without a scenario (a scenario
+    /// names its own: giving both is refused).
+    #[arg(
+        long,
+        default_value = "firmware-config/default.toml",
+        conflicts_with = "scenario"
+    )]
     config: PathBuf,
 }
 
@@ -108,9 +115,41 @@ const DESIRED: RGBColor = RGBColor(30, 30, 30);
 const ACTUAL: RGBColor = RGBColor(214, 39, 40);
 const STEER: RGBColor = RGBColor(31, 119, 180);
 
+/// The study into `out` by the output rule: built in a staging folder and
+/// moved into place whole; `out` must be new, empty or an earlier study,
+/// and hold neither config.
 fn virtual_steer(behind: &Path, in_front: &Path, out: &Path) -> Result<()> {
-    std::fs::create_dir_all(out)
-        .with_context(|| format!("{}: cannot create output folder", out.display()))?;
+    let mut inputs = Vec::new();
+    for path in [behind, in_front] {
+        inputs.extend(super::outputs::config_inputs(&Config::load(path)?));
+    }
+    outputs::refuse_inputs("--out", out, true, &inputs).map_err(left_as_it_was)?;
+    let staged = trailer_advisor::files::staged::StagedDir::new(out, FolderKind::VirtualSteerStudy)
+        .map_err(|e| match e {
+            OutputError::Io { path, cause } => {
+                anyhow::anyhow!("{}: cannot create output folder: {cause}", path.display())
+            }
+            refused => left_as_it_was(refused),
+        })?;
+    // Messages name the files by their final path, not the staging one's.
+    let staging = staged.path().display().to_string();
+    let final_name = |e: anyhow::Error| {
+        anyhow::anyhow!(
+            "{}",
+            format!("{e:#}").replace(&staging, &out.display().to_string())
+        )
+    };
+    let written = study_files(behind, in_front, staged.path()).map_err(final_name)?;
+    staged.commit().map_err(|e| final_name(e.into()))?;
+    for name in written {
+        println!("wrote {}", out.join(name).display());
+    }
+    Ok(())
+}
+
+/// Writes the study's PNGs and CSV into `out`; returns their names.
+fn study_files(behind: &Path, in_front: &Path, out: &Path) -> Result<Vec<String>> {
+    let mut written = Vec::new();
     let mut csv = String::from(
         "figure,direction,time_s,desired_virtual_steer_deg,actual_virtual_steer_deg,road_wheel_deg,hitch_deg,clamped\n",
     );
@@ -185,14 +224,14 @@ fn virtual_steer(behind: &Path, in_front: &Path, out: &Path) -> Result<()> {
                 equal_aspect: false,
             });
         }
-        let path = out.join(format!("{figure_name}.png"));
-        figure(&path, 1400, 800, 2, &panels)?;
-        println!("wrote {}", path.display());
+        let name = format!("{figure_name}.png");
+        figure(&out.join(&name), 1400, 800, 2, &panels)?;
+        written.push(name);
     }
-    let path = out.join("virtual-steer.csv");
-    std::fs::write(&path, csv).with_context(|| format!("{}: cannot write", path.display()))?;
-    println!("wrote {}", path.display());
-    Ok(())
+    let name = "virtual-steer.csv".to_owned();
+    write_whole(&out.join(&name), csv.as_bytes())?;
+    written.push(name);
+    Ok(written)
 }
 
 fn soak(args: &SoakArgs) -> Result<()> {
@@ -210,6 +249,15 @@ fn soak(args: &SoakArgs) -> Result<()> {
         )?,
     };
     let config = Config::load(&args.config)?;
+    if let Some(path) = &args.json {
+        let kind = FileKind::Text {
+            prefix: "{\n  \"seed\": ",
+            what: "a soak report",
+        };
+        let inputs = super::outputs::config_inputs(&config);
+        outputs::refuse_inputs("--json", path, false, &inputs).map_err(left_as_it_was)?;
+        outputs::check_file("--json", path, &kind).map_err(left_as_it_was)?;
+    }
     let report = run(&config, &options)?;
     print!("{}", report.summary());
     if let Some(path) = &args.json {
@@ -251,11 +299,14 @@ pub fn truth_csv(truth: &[scenario::TruthSample], config: &Config) -> String {
 
 fn drive(path: &Path, out: Option<&Path>, to: Option<&str>) -> Result<()> {
     let (scenario, config) = scenario::Scenario::load(path)?;
+    let outputs = out
+        .map(|out| DriveOutputs::check(out, path, &config))
+        .transpose()?;
     let (truth, frames) = trailer_advisor::sim::simulate(&scenario, &config)?;
     if let Some(iface) = to {
         return play(iface, &frames);
     }
-    let Some(out) = out else {
+    let Some(outputs) = outputs else {
         if let Some(last) = truth_csv(&truth, &config).lines().last() {
             println!("{last}");
         }
@@ -265,17 +316,127 @@ fn drive(path: &Path, out: Option<&Path>, to: Option<&str>) -> Result<()> {
     for f in &frames {
         trailer_advisor::logs::candump::write_line(&mut log, f.timestamp_ns, "can0", &f.frame)?;
     }
-    write_whole(out, &log)?;
-    let truth_path = out.with_extension("truth.csv");
-    write_whole(&truth_path, truth_csv(&truth, &config).as_bytes())?;
+    write_whole(&outputs.log, &log)?;
+    write_whole(&outputs.truth, truth_csv(&truth, &config).as_bytes())?;
+    let beside = match &outputs.scenario {
+        Some(toml) => {
+            write_whole(
+                toml,
+                scenario_beside(path, &config.source, toml)?.as_bytes(),
+            )?;
+            toml.display().to_string()
+        }
+        None => format!("{} (the scenario itself)", path.display()),
+    };
     println!(
-        "wrote {} ({} frames, {:.1} s) and {}",
-        out.display(),
+        "wrote {} ({} frames, {:.1} s), {} and {beside}",
+        outputs.log.display(),
         frames.len(),
         scenario.duration_s(),
-        truth_path.display()
+        outputs.truth.display()
     );
     Ok(())
+}
+
+/// The first line of the scenario `sim --out X.log` writes as `X.toml`:
+/// how the output rule knows the file as ours.
+pub const SIM_SCENARIO_MARKER: &str = "# Written by trailer-advisor sim";
+
+/// `sim SCENARIO --out X.log`'s three files, checked by the output rule
+/// before anything is simulated: none may be an input; `X.log` is replaced
+/// only when its `X.truth.csv` is one `sim` wrote, `X.truth.csv` only when
+/// it opens with the truth header, `X.toml` only when it opens with
+/// [`SIM_SCENARIO_MARKER`]. When `X.toml` is the scenario given, it is
+/// left as it is (`scenario` is `None`).
+struct DriveOutputs {
+    log: PathBuf,
+    truth: PathBuf,
+    scenario: Option<PathBuf>,
+}
+
+impl DriveOutputs {
+    fn check(out: &Path, scenario: &Path, config: &Config) -> Result<Self> {
+        let mut inputs = super::outputs::config_inputs(config);
+        inputs.push(("the scenario", scenario.to_owned()));
+        let truth = out.with_extension("truth.csv");
+        let toml = out.with_extension("toml");
+        let toml_is_the_scenario = trailer_advisor::files::outputs::same_file(&toml, scenario);
+        let kinds = [
+            (
+                out.to_owned(),
+                FileKind::Beside {
+                    beside: truth.clone(),
+                    prefix: TRUTH_CSV_HEADER,
+                    what: "a drive log written by sim (with sim's ground-truth CSV beside it)",
+                },
+            ),
+            (
+                truth.clone(),
+                FileKind::Text {
+                    prefix: TRUTH_CSV_HEADER,
+                    what: "a ground-truth CSV sim wrote",
+                },
+            ),
+            (
+                toml.clone(),
+                FileKind::Text {
+                    prefix: SIM_SCENARIO_MARKER,
+                    what: "a scenario sim wrote (the scenario replay reads beside the log)",
+                },
+            ),
+        ];
+        for (i, (path, kind)) in kinds.iter().enumerate() {
+            if i == 2 && toml_is_the_scenario {
+                continue;
+            }
+            outputs::refuse_inputs("--out", path, false, &inputs).map_err(left_as_it_was)?;
+            outputs::check_file("--out", path, kind).map_err(left_as_it_was)?;
+        }
+        Ok(Self {
+            log: out.to_owned(),
+            truth,
+            scenario: (!toml_is_the_scenario).then_some(toml),
+        })
+    }
+}
+
+/// The scenario as `X.toml` beside the log: the same TOML with `config`
+/// pointing at the same file from the new folder.
+fn scenario_beside(scenario: &Path, config: &Path, toml: &Path) -> Result<String> {
+    let text = trailer_advisor::files::read_capped_to_string(
+        scenario,
+        trailer_advisor::files::MAX_CONFIG_BYTES,
+        "a scenario",
+    )?;
+    let mut table: toml::Table =
+        toml::from_str(&text).with_context(|| format!("{}", scenario.display()))?;
+    let folder = toml.parent().filter(|p| !p.as_os_str().is_empty());
+    let relative = outputs::relative_to(config, folder.unwrap_or(Path::new(".")));
+    let Some(relative) = relative.to_str() else {
+        anyhow::bail!(
+            "{}: cannot name the configuration in {}: its path is not UTF-8",
+            config.display(),
+            toml.display()
+        );
+    };
+    table.insert("config".into(), toml::Value::String(relative.to_owned()));
+    Ok(format!(
+        "{SIM_SCENARIO_MARKER} from {}: the scenario of the log beside it.\n{}",
+        scenario.display(),
+        toml::to_string(&table)?
+    ))
+}
+
+/// `error: PATH: reason; PATH left as it was`.
+fn left_as_it_was(e: OutputError) -> anyhow::Error {
+    let path = match &e {
+        OutputError::Refused { path, .. } | OutputError::Io { path, .. } => path.clone(),
+    };
+    if std::fs::symlink_metadata(&path).is_ok() {
+        anyhow::anyhow!("{e}; {} left as it was", path.display())
+    } else {
+        anyhow::anyhow!("{e}")
+    }
 }
 
 /// Writes a file under a temporary name and renames it into place, so a
@@ -317,24 +478,31 @@ fn play(iface: &str, frames: &[trailer_advisor::can::TimedFrame]) -> Result<()> 
     Ok(())
 }
 
+/// Where `sim --interactive` writes without `--out`.
+pub const INTERACTIVE_DIR: &str = "interactive";
+
 fn interactive(args: &Args) -> Result<()> {
-    let (config, start, config_ref) = match &args.scenario {
+    let (config, start, slot, scenario_path) = match &args.scenario {
         Some(path) => {
             let (scenario, config) = scenario::Scenario::load(path)?;
-            (config, scenario.start_state(), scenario.config.clone())
+            let slot = scenario.slot.clone();
+            (config, scenario.start_state(), slot, Some(path.clone()))
         }
         None => (
             Config::load(&args.config)?,
             trailer_advisor::core::model::RigState::at_origin(0.0),
-            std::path::absolute(&args.config)?,
+            None,
+            None,
         ),
     };
     let out = args
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from("review/interactive"));
-    std::fs::create_dir_all(&out)
-        .with_context(|| format!("{}: cannot create output folder", out.display()))?;
+        .unwrap_or_else(|| PathBuf::from(INTERACTIVE_DIR));
+    let mut inputs = super::outputs::config_inputs(&config);
+    inputs.extend(scenario_path.map(|p| ("the scenario", p)));
+    let mut session = trailer_advisor::sim::interactive::SessionFolder::open(&out, &inputs)
+        .map_err(left_as_it_was)?;
     let stdin = std::io::stdin();
     let mut input = stdin.lock();
     let mut output = std::io::stdout();
@@ -363,28 +531,24 @@ fn interactive(args: &Args) -> Result<()> {
             trail.push(geometry.key_points(&step.state).trailer_axle);
             scene.trail = trail.clone();
             let frame = renderer.render(&scene).map_err(|e| to_io(e.to_string()))?;
-            let path = out.join(format!("step-{step_no:03}.png"));
+            let name = format!("step-{step_no:03}.png");
+            let path = session.path().join(&name);
             trailer_advisor::sink::png::save(frame, &path).map_err(|e| to_io(e.to_string()))?;
+            session.wrote(&name).map_err(|e| to_io(e.to_string()))?;
             println!("  overlay: {}", path.display());
             step_no += 1;
             Ok(())
         })?;
-    let mut toml = format!(
-        "# Recorded by `trailer-advisor sim --interactive`.\nconfig = {:?}\ndescription = \"interactive session\"\n\n[start]\nx_m = {}\ny_m = {}\nheading_deg = {}\nhitch_deg = {}\n",
-        config_ref.display().to_string(),
-        start.rear_axle().x,
-        start.rear_axle().y,
-        start.vehicle_yaw_rad().to_degrees(),
-        start.hitch_angle_rad().to_degrees()
+    let config_ref = outputs::relative_to(&config.source, &out);
+    let toml = trailer_advisor::sim::interactive::scenario_toml(
+        &config_ref,
+        &start,
+        slot.as_ref(),
+        &segments,
     );
-    for s in &segments {
-        toml.push_str(&format!(
-            "\n[[segment]]\nduration_s = {}\nspeed_mps = {}\nsteer_deg = {}\n",
-            s.duration_s, s.speed_mps, s.steer_deg
-        ));
-    }
     let path = out.join("interactive.toml");
-    std::fs::write(&path, toml).with_context(|| format!("{}: cannot write", path.display()))?;
+    write_whole(&path, toml.as_bytes())?;
+    session.wrote("interactive.toml")?;
     println!("wrote {} ({} steps)", path.display(), segments.len());
     Ok(())
 }

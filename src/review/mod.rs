@@ -8,6 +8,10 @@
 
 pub mod plots;
 
+/// The review is built as a [`StagedDir`] (in `files`, with the rule of
+/// what it may replace).
+pub use crate::files::staged::StagedDir;
+
 use crate::core::advisor::{Advisory, Direction};
 use crate::core::model::Geometry;
 use crate::core::warning::WarningLevel;
@@ -115,9 +119,6 @@ pub enum ReviewError {
     },
     #[error(transparent)]
     Plot(#[from] PlotError),
-    /// The output path holds something that is not a review.
-    #[error("{path}: {reason}")]
-    Refused { path: PathBuf, reason: String },
 }
 
 pub fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> ReviewError + '_ {
@@ -462,115 +463,6 @@ table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:2px 8px;t
         "<p id=\"image-check\"></p>\n<script>\nwindow.addEventListener('load', () => {\n  const imgs = Array.from(document.images);\n  const ok = imgs.filter(i => i.complete && i.naturalWidth > 0).length;\n  document.body.setAttribute('data-images', ok + '/' + imgs.length);\n  document.getElementById('image-check').textContent = ok + ' of ' + imgs.length + ' images loaded';\n});\n</script>\n</body></html>\n",
     );
     html
-}
-
-/// Builds a folder under a temporary name and moves it into place whole.
-///
-/// Only an absent target, an empty folder or a previous review (a folder
-/// with `summary.json`) is replaced; anything else there is refused before
-/// any work, so `--out src` cannot delete a source tree and `--out
-/// /dev/full` cannot remove a device node. Until [`StagedDir::commit`] the
-/// target is left as it was; dropping the `StagedDir` removes the staging
-/// folder.
-#[derive(Debug)]
-pub struct StagedDir {
-    target: PathBuf,
-    staging: PathBuf,
-}
-
-impl StagedDir {
-    /// The staging folder for `target`: `.NAME.partial-PID` beside it.
-    pub fn staging_path(target: &Path) -> PathBuf {
-        let name = target
-            .file_name()
-            .map_or_else(|| "review".into(), |n| n.to_string_lossy().into_owned());
-        Self::parent(target).join(format!(".{name}.partial-{}", std::process::id()))
-    }
-
-    fn parent(target: &Path) -> &Path {
-        target
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."))
-    }
-
-    /// Refuses a target that is not a previous review, an empty folder or
-    /// absent.
-    fn check_replaceable(target: &Path) -> Result<(), ReviewError> {
-        let refused = |reason: &str| ReviewError::Refused {
-            path: target.to_owned(),
-            reason: reason.to_owned(),
-        };
-        let Ok(metadata) = std::fs::metadata(target) else {
-            // Absent (or not even stat-able: creating it will say why).
-            return Ok(());
-        };
-        if !metadata.is_dir() {
-            return Err(refused(
-                "exists and is not a folder: give --out a folder path",
-            ));
-        }
-        let empty = std::fs::read_dir(target)
-            .map_err(io_error(target))?
-            .next()
-            .is_none();
-        if empty || target.join("summary.json").is_file() {
-            Ok(())
-        } else {
-            Err(refused(
-                "exists and is not a review folder (no summary.json): choose another --out or remove it",
-            ))
-        }
-    }
-
-    pub fn new(target: &Path) -> Result<Self, ReviewError> {
-        Self::check_replaceable(target)?;
-        let parent = Self::parent(target);
-        std::fs::create_dir_all(parent).map_err(io_error(parent))?;
-        let staging = Self::staging_path(target);
-        if staging.exists() {
-            std::fs::remove_dir_all(&staging).map_err(io_error(&staging))?;
-        }
-        // Named by the target: the staging name means nothing to the user.
-        std::fs::create_dir_all(&staging).map_err(io_error(target))?;
-        Ok(Self {
-            target: target.to_owned(),
-            staging,
-        })
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.staging
-    }
-
-    /// Replaces the target with the finished folder. Should the final
-    /// rename fail, the previous review is put back.
-    pub fn commit(self) -> Result<PathBuf, ReviewError> {
-        if self.target.exists() {
-            Self::check_replaceable(&self.target)?;
-            let mut old = self.staging.clone().into_os_string();
-            old.push(".old");
-            let old = PathBuf::from(old);
-            std::fs::rename(&self.target, &old).map_err(io_error(&self.target))?;
-            if let Err(e) = std::fs::rename(&self.staging, &self.target) {
-                let _ = std::fs::rename(&old, &self.target);
-                return Err(io_error(&self.target)(e));
-            }
-            std::fs::remove_dir_all(&old).map_err(io_error(&old))?;
-        } else {
-            std::fs::rename(&self.staging, &self.target).map_err(io_error(&self.target))?;
-        }
-        Ok(self.target.clone())
-    }
-}
-
-impl Drop for StagedDir {
-    fn drop(&mut self) {
-        // Not committed (an error on the way): leave nothing half-written.
-        if self.staging.exists() {
-            let _ = std::fs::remove_dir_all(&self.staging);
-        }
-    }
 }
 
 #[cfg(test)]

@@ -5,12 +5,95 @@
 //!
 //! Generic over the reader and writer so it runs in a plain terminal and in
 //! tests alike; `on_step` lets the command write an overlay PNG per step.
+//!
+//! The session's folder ([`SessionFolder`]) follows the output rule of
+//! [`crate::files::outputs`]: new, empty or an earlier session's, whose
+//! files (and only those) are replaced. Its manifest is rewritten after
+//! every file, so a session ended by Ctrl-C is still known as ours.
 
 use crate::config::Config;
 use crate::core::model::{Controls, RigState};
 use crate::core::predict::{Prediction, PredictionInput};
-use crate::sim::scenario::Segment;
+use crate::files::outputs::{self, FolderKind, Input, Manifest, OutputError, io_error};
+use crate::sim::scenario::{Segment, Slot};
 use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+
+/// The folder a session writes into, with its manifest kept current.
+#[derive(Debug)]
+pub struct SessionFolder {
+    path: PathBuf,
+    files: Vec<String>,
+}
+
+impl SessionFolder {
+    /// Refuses `path` unless it is new, empty or an earlier session's
+    /// folder, and when it is or holds one of `inputs`; removes the earlier
+    /// session's files.
+    pub fn open(path: &Path, inputs: &[Input]) -> Result<Self, OutputError> {
+        outputs::refuse_inputs("--out", path, true, inputs)?;
+        let old = outputs::check_folder(path, FolderKind::InteractiveSession)?;
+        std::fs::create_dir_all(path).map_err(io_error(path))?;
+        for file in old.map(|m| m.files).unwrap_or_default() {
+            if !file.ends_with('/') {
+                let file = path.join(file);
+                std::fs::remove_file(&file).map_err(io_error(&file))?;
+            }
+        }
+        let folder = Self {
+            path: path.to_owned(),
+            files: Vec::new(),
+        };
+        folder.write_manifest()?;
+        Ok(folder)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Records `name` (written into the folder) in the manifest.
+    pub fn wrote(&mut self, name: &str) -> Result<(), OutputError> {
+        self.files.push(name.to_owned());
+        self.write_manifest()
+    }
+
+    fn write_manifest(&self) -> Result<(), OutputError> {
+        Manifest::new(FolderKind::InteractiveSession, self.files.clone()).write(&self.path)
+    }
+}
+
+/// The session as a scenario to replay: the config (a path valid from the
+/// session's folder), the start pose, the slot of the scenario it started
+/// from, and one segment per step.
+pub fn scenario_toml(
+    config: &Path,
+    start: &RigState,
+    slot: Option<&Slot>,
+    segments: &[Segment],
+) -> String {
+    let mut toml = format!(
+        "# Recorded by `trailer-advisor sim --interactive`.\nconfig = {:?}\ndescription = \"interactive session\"\n\n[start]\nx_m = {:?}\ny_m = {:?}\nheading_deg = {:?}\nhitch_deg = {:?}\n",
+        config.display().to_string(),
+        start.rear_axle().x,
+        start.rear_axle().y,
+        start.vehicle_yaw_rad().to_degrees(),
+        start.hitch_angle_rad().to_degrees()
+    );
+    if let Some(s) = slot {
+        toml.push_str(&format!(
+            "\n[slot]\nx_m = {:?}\ny_m = {:?}\nheading_deg = {:?}\nlength_m = {:?}\nwidth_m = {:?}\n",
+            s.x_m, s.y_m, s.heading_deg, s.length_m, s.width_m
+        ));
+    }
+    for s in segments {
+        toml.push_str(&format!(
+            "\n[[segment]]\nduration_s = {:?}\nspeed_mps = {:?}\nsteer_deg = {:?}\n",
+            s.duration_s, s.speed_mps, s.steer_deg
+        ));
+    }
+    toml
+}
 
 /// What one step showed.
 #[derive(Debug, Clone)]

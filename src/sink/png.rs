@@ -39,6 +39,8 @@ pub fn encode_rgb8(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, PngEr
         // fdeflate's fast mode with adaptive filtering: a fixed Up or Sub
         // filter saves a third of the time but doubles the size here.
         encoder.set_compression(::png::Compression::Fast);
+        // How the output rule knows a PNG as ours (files::outputs).
+        encoder.add_text_chunk("Software".into(), crate::files::outputs::WRITTEN_BY.into())?;
         let mut writer = encoder.write_header()?;
         writer.write_image_data(rgb)?;
         writer.finish()?;

@@ -11,6 +11,13 @@
 //! any error the temporary file is removed. A target that exists and is not
 //! a regular file (`/dev/stdout`, `/dev/null`, `/dev/full`, a FIFO) is
 //! written in place: renaming over a device node would replace it.
+//!
+//! [`outputs`] is the rule every command follows before it writes (what
+//! may be replaced, what is refused), and [`staged`] the folder built
+//! under a temporary name and moved into place whole.
+
+pub mod outputs;
+pub mod staged;
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
