@@ -1373,7 +1373,8 @@ fn missing_dbc_and_log_name_the_file_once_and_other_logs_are_kept() {
             "error: 1 of 2 logs failed".to_owned(),
         ]
     );
-    assert_eq!(bi::entries(&out), ["jackknife"]);
+    // The folder of reviews has its manifest (README "Outputs").
+    assert_eq!(bi::entries(&out), ["jackknife", "manifest.json"]);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("jackknife/summary.json")).unwrap())
             .unwrap();
@@ -1511,7 +1512,7 @@ fn an_output_path_that_is_a_device_or_a_foreign_folder_is_never_replaced() {
         ),
         (
             &foreign,
-            "exists and is not a review folder (no summary.json): choose another --out or remove it",
+            "exists and is not a review folder (no manifest.json of ours listing its files): choose another --out or remove it",
         ),
     ] {
         let t = bi::s(target);

@@ -50,7 +50,7 @@ fn render_and_sim_never_replace_a_file_they_did_not_write() {
     for flag in ["--out", "--raw"] {
         let run = render(&[flag, k]);
         let what = if flag == "--out" {
-            "a PNG trailer-advisor wrote (its `Software` text)".to_owned()
+            "a PNG trailer-advisor wrote (with its Software text chunk)".to_owned()
         } else {
             // 800 x 480 RGB565: two bytes a pixel.
             format!("a raw frame of this size ({} bytes)", 800 * 480 * 2)
@@ -316,7 +316,7 @@ fn a_250_byte_out_name_gets_a_staging_name_within_255_bytes() {
         bi::s(&out),
     ]);
     assert_eq!(run.code, Some(0), "{}", run.stderr);
-    assert_eq!(bi::entries(dir.path()), [name.clone()]);
+    assert_eq!(bi::entries(dir.path()), std::slice::from_ref(&name));
     // And over the previous one (the commit's second name is as short).
     let run = bi::bin(&[
         "replay",

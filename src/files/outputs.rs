@@ -285,7 +285,7 @@ pub enum FileKind {
 impl FileKind {
     fn describe(&self) -> String {
         match self {
-            Self::OverlayPng => format!("a PNG {WRITTEN_BY} wrote (its `Software` text)"),
+            Self::OverlayPng => format!("a PNG {WRITTEN_BY} wrote (with its Software text chunk)"),
             Self::RawFrame { bytes } => format!("a raw frame of this size ({bytes} bytes)"),
             Self::Text { what, .. } | Self::Beside { what, .. } => (*what).to_owned(),
         }
