@@ -8,6 +8,7 @@ use anyhow::{Context, Result, bail};
 use embedded_graphics::Drawable;
 use std::path::{Path, PathBuf};
 use trailer_advisor::config::Config;
+use trailer_advisor::config::display::DisplayConfig;
 use trailer_advisor::config::display::{MAX_SIDE_PX, MIN_SHORT_SIDE_PX};
 use trailer_advisor::files::outputs::{self, FileKind, OutputError};
 use trailer_advisor::overlay::StillState;
@@ -71,50 +72,8 @@ pub fn run(args: &Args) -> Result<()> {
     if args.out.is_none() && args.raw.is_none() && args.fb.is_none() {
         bail!("nothing to write: give --out FILE.png, --raw FILE or --fb DEVICE");
     }
-    let flags = [
-        ("--out", &args.out),
-        ("--raw", &args.raw),
-        ("--fb", &args.fb),
-    ];
-    let given: Vec<(&str, &Path)> = flags
-        .iter()
-        .filter_map(|(flag, path)| path.as_deref().map(|p| (*flag, p)))
-        .collect();
-    outputs::refuse_same_outputs(&given).map_err(left_as_it_was)?;
     let config = Config::load(&args.config)?;
-    let mut display = config.display.clone();
-    if let Some(format) = args.pixel_format {
-        display.pixel_format = format;
-    }
-    let side = |flag: &str, v: u32| {
-        check_arg(
-            flag,
-            f64::from(v),
-            f64::from(MIN_SHORT_SIDE_PX),
-            f64::from(MAX_SIDE_PX),
-            "pixels",
-        )
-        .map(|_| v)
-    };
-    if let Some(w) = args.width {
-        display.width = side("--width", w)?;
-    }
-    if let Some(h) = args.height {
-        display.height = side("--height", h)?;
-    }
-    if let Some(r) = args.rotation {
-        if Rotation::from_degrees(r).is_none() {
-            bail!("--rotation {r}: expected 0, 90, 180 or 270");
-        }
-        display.rotation_deg = r;
-    }
-    if let Some(device) = &args.fb {
-        display.device = device.clone();
-    }
-    display
-        .validate(&args.config)
-        .context("--width / --height / --rotation give an invalid display")?;
-
+    let display = display_of(args, &config)?;
     let state = super::StateArgs::of(&config);
     let steer = state.steer_deg(args.steer_deg)?;
     let speed = state.speed(args.speed)?;
@@ -164,6 +123,44 @@ pub fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
+/// The config's `[display]` with the flags' size, rotation, format and
+/// device.
+fn display_of(args: &Args, config: &Config) -> Result<DisplayConfig> {
+    let mut display = config.display.clone();
+    if let Some(format) = args.pixel_format {
+        display.pixel_format = format;
+    }
+    let side = |flag: &str, v: u32| {
+        check_arg(
+            flag,
+            f64::from(v),
+            f64::from(MIN_SHORT_SIDE_PX),
+            f64::from(MAX_SIDE_PX),
+            "pixels",
+        )
+        .map(|_| v)
+    };
+    if let Some(w) = args.width {
+        display.width = side("--width", w)?;
+    }
+    if let Some(h) = args.height {
+        display.height = side("--height", h)?;
+    }
+    if let Some(r) = args.rotation {
+        if Rotation::from_degrees(r).is_none() {
+            bail!("--rotation {r}: expected 0, 90, 180 or 270");
+        }
+        display.rotation_deg = r;
+    }
+    if let Some(device) = &args.fb {
+        display.device = device.clone();
+    }
+    display
+        .validate(&args.config)
+        .context("--width / --height / --rotation give an invalid display")?;
+    Ok(display)
+}
+
 /// `error: PATH: reason; PATH left as it was`.
 fn left_as_it_was(e: OutputError) -> anyhow::Error {
     let path = match &e {
@@ -181,6 +178,16 @@ fn left_as_it_was(e: OutputError) -> anyhow::Error {
 /// replaced only when it is a PNG we wrote (`--out`) or a raw frame of this
 /// size (`--raw`).
 fn check_outputs(args: &Args, config: &Config, frame_bytes: usize) -> Result<()> {
+    let flags = [
+        ("--out", &args.out),
+        ("--raw", &args.raw),
+        ("--fb", &args.fb),
+    ];
+    let given: Vec<(&str, &Path)> = flags
+        .iter()
+        .filter_map(|(flag, path)| path.as_deref().map(|p| (*flag, p)))
+        .collect();
+    outputs::refuse_same_outputs(&given).map_err(left_as_it_was)?;
     let inputs = super::outputs::config_inputs(config);
     let raw = FileKind::RawFrame {
         bytes: frame_bytes as u64,

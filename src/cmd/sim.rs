@@ -173,56 +173,7 @@ fn study_files(behind: &Path, in_front: &Path, out: &Path) -> Result<Vec<String>
                     s.clamped
                 ));
             }
-            let series =
-                |label: &str, color, f: &dyn Fn(&study::StudySample) -> f64, dashed| Series {
-                    label: label.to_owned(),
-                    color,
-                    points: samples.iter().map(|s| (s.time_s, f(s))).collect(),
-                    dashed,
-                };
-            panels.push(Panel {
-                title: format!(
-                    "{} ({direction}, L_H = {} m)",
-                    config.vehicle.name, geometry.hitch_offset_m
-                ),
-                x_label: "time [s]".into(),
-                y_label: "virtual steer angle [deg]".into(),
-                series: vec![
-                    series(
-                        "desired delta_T",
-                        DESIRED,
-                        &|s| s.desired_virtual_steer_deg,
-                        true,
-                    ),
-                    series(
-                        "actual delta_T (eq. 13)",
-                        ACTUAL,
-                        &|s| s.actual_virtual_steer_deg.clamp(-40.0, 40.0),
-                        false,
-                    ),
-                ],
-                equal_aspect: false,
-            });
-            panels.push(Panel {
-                title: format!("inputs ({direction})"),
-                x_label: "time [s]".into(),
-                y_label: "angle [deg]".into(),
-                series: vec![
-                    series(
-                        "road-wheel angle (eq. 10 [IV], clamped)",
-                        STEER,
-                        &|s| s.road_wheel_deg,
-                        false,
-                    ),
-                    series(
-                        "hitch angle",
-                        ACTUAL,
-                        &|s| s.hitch_deg.clamp(-90.0, 90.0),
-                        false,
-                    ),
-                ],
-                equal_aspect: false,
-            });
+            panels.extend(direction_panels(&config, direction, &samples));
         }
         let name = format!("{figure_name}.png");
         figure(&out.join(&name), 1400, 800, 2, &panels)?;
@@ -269,6 +220,66 @@ fn soak(args: &SoakArgs) -> Result<()> {
         anyhow::bail!("soak failed: {}", report.failures.join("; "));
     }
     Ok(())
+}
+
+/// The two panels of one direction: desired against actual, and the inputs.
+fn direction_panels(
+    config: &Config,
+    direction: &str,
+    samples: &[study::StudySample],
+) -> [Panel; 2] {
+    let geometry = config.geometry();
+    let series = |label: &str, color, f: &dyn Fn(&study::StudySample) -> f64, dashed| Series {
+        label: label.to_owned(),
+        color,
+        points: samples.iter().map(|s| (s.time_s, f(s))).collect(),
+        dashed,
+    };
+    [
+        Panel {
+            title: format!(
+                "{} ({direction}, L_H = {} m)",
+                config.vehicle.name, geometry.hitch_offset_m
+            ),
+            x_label: "time [s]".into(),
+            y_label: "virtual steer angle [deg]".into(),
+            series: vec![
+                series(
+                    "desired delta_T",
+                    DESIRED,
+                    &|s| s.desired_virtual_steer_deg,
+                    true,
+                ),
+                series(
+                    "actual delta_T (eq. 13)",
+                    ACTUAL,
+                    &|s| s.actual_virtual_steer_deg.clamp(-40.0, 40.0),
+                    false,
+                ),
+            ],
+            equal_aspect: false,
+        },
+        Panel {
+            title: format!("inputs ({direction})"),
+            x_label: "time [s]".into(),
+            y_label: "angle [deg]".into(),
+            series: vec![
+                series(
+                    "road-wheel angle (eq. 10 [IV], clamped)",
+                    STEER,
+                    &|s| s.road_wheel_deg,
+                    false,
+                ),
+                series(
+                    "hitch angle",
+                    ACTUAL,
+                    &|s| s.hitch_deg.clamp(-90.0, 90.0),
+                    false,
+                ),
+            ],
+            equal_aspect: false,
+        },
+    ]
 }
 
 /// The first line of [`truth_csv`] (the replay reads it back).
