@@ -1,6 +1,7 @@
 //! One module per subcommand, and what they share: the range check of
 //! numeric flags, the default configuration, and stdout.
 pub mod check;
+pub mod outputs;
 pub mod predict;
 pub mod render;
 pub mod replay;

@@ -54,7 +54,7 @@ pub struct Args {
     #[arg(long, default_value_t = 50)]
     frames_every: usize,
     /// No overlay frames and no animation (fastest: plots and tables only).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "frames_every")]
     no_render: bool,
     /// Only the frames of this interface (a log recorded on several buses).
     #[arg(long, value_name = "NAME")]
@@ -215,32 +215,19 @@ pub fn run(args: &Args) -> Result<()> {
     }
     check_flags(args)?;
     // Fail early, before any work, on a broken config or DBC.
+    let mut inputs = Vec::new();
     if let Some(path) = &args.config {
-        Config::load(path)?.pipeline(args.dbc.as_deref())?;
+        let config = Config::load(path)?;
+        config.pipeline(args.dbc.as_deref())?;
+        inputs = super::outputs::config_inputs(&config);
     } else if let Some(dbc) = &args.dbc {
         // Each log's config is its scenario's: the DBC is parsed with it,
         // but an unreadable one is refused once, here.
         read_capped(dbc, MAX_DBC_BYTES, "a DBC")?;
     }
-    let targets: Vec<(PathBuf, PathBuf)> = if logs.len() == 1 {
-        vec![(logs[0].clone(), args.out.clone())]
-    } else {
-        let mut seen = std::collections::BTreeSet::new();
-        logs.iter()
-            .map(|log| {
-                let stem = log
-                    .file_stem()
-                    .map_or_else(|| "log".into(), |s| s.to_string_lossy().into_owned());
-                let mut name = stem.clone();
-                let mut n = 1;
-                while !seen.insert(name.clone()) {
-                    n += 1;
-                    name = format!("{stem}-{n}");
-                }
-                (log.clone(), args.out.join(name))
-            })
-            .collect()
-    };
+    // The output rule (files::outputs): refused before any work. Each log's
+    // own scenario config is checked again once it is read.
+    let targets = super::outputs::review_targets(&logs, &args.out, inputs, args.dbc.as_deref())?;
     let in_place = args.progress_every.is_none() && std::io::stderr().is_terminal();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results: Vec<(usize, Finished)> = std::thread::scope(|scope| {
@@ -682,6 +669,13 @@ fn replay_one(
     let bytes = read_capped(log, MAX_LOG_BYTES, "a candump log (split it)")?;
     let inputs = LogInputs::load(log, args, warnings)?;
     let config = &inputs.config;
+    // The scenario's config and its DBCs are inputs too.
+    trailer_advisor::files::outputs::refuse_inputs(
+        "--out",
+        out,
+        true,
+        &super::outputs::config_inputs(config),
+    )?;
     let mut pipeline = config.pipeline(args.dbc.as_deref())?;
     pipeline.advisor.set_paths(false);
     if let Some(s) = &inputs.scenario {
@@ -693,7 +687,7 @@ fn replay_one(
         );
     }
 
-    let staged = StagedDir::new(out)?;
+    let staged = StagedDir::new(out, trailer_advisor::files::outputs::FolderKind::Review)?;
     let dir = staged.path().to_owned();
     let mut sink = review_sink(&dir, &inputs, args)?;
     let name = log.display().to_string();
