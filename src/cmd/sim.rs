@@ -162,6 +162,7 @@ fn virtual_steer(behind: &Path, in_front: &Path, out: &Path) -> Result<()> {
                         false,
                     ),
                 ],
+                shading: Vec::new(),
                 equal_aspect: false,
             });
             panels.push(Panel {
@@ -182,6 +183,7 @@ fn virtual_steer(behind: &Path, in_front: &Path, out: &Path) -> Result<()> {
                         false,
                     ),
                 ],
+                shading: Vec::new(),
                 equal_aspect: false,
             });
         }

@@ -47,7 +47,7 @@ use embedded_graphics::prelude::*;
 use embedded_graphics::primitives::Rectangle;
 use hitchview::HitchView;
 use topview::TopView;
-use widgets::{StatusLine, StatusStyle};
+use widgets::StatusLine;
 
 /// One frame of the advisory: a [`Scene`] laid out for the target's size.
 ///
@@ -158,15 +158,16 @@ impl Drawable for Overlay<'_> {
         .draw(target)?;
         let font = layout.fonts.value;
         let block_width = widgets::text_width("NO ADVICE", font) + 28;
+        let (level, style) = status::status_block(self.scene.warning, &self.scene.status);
         StatusLine {
             area: layout.status_line,
             block_width,
-            level: widgets::level_text(self.scene.warning),
+            level,
             messages: &self.scene.status,
             quiet_text: &self.scene.rig_name,
             font,
             small_font: Some(layout.fonts.small),
-            style: StatusStyle::for_level(self.scene.warning),
+            style,
         }
         .draw(target)
     }

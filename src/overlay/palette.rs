@@ -38,6 +38,8 @@ pub const ZONE_BEYOND: Rgb888 = Rgb888::new(120, 20, 24);
 pub const ZONE_UNKNOWN: Rgb888 = Rgb888::new(60, 66, 78);
 
 pub const MESSAGE: Rgb888 = Rgb888::new(255, 172, 60);
+/// Text readable on [`MESSAGE`] (the status block on degraded inputs).
+pub const ON_MESSAGE: Rgb888 = Rgb888::new(0, 0, 0);
 
 /// The colour that stands for a warning level (status block, trailer).
 pub fn warning(level: WarningLevel) -> Rgb888 {

@@ -37,3 +37,29 @@ pub fn status_messages(output: &CycleOutput) -> Vec<String> {
     }
     messages
 }
+
+/// What the status block beside the messages says, and in which colours.
+///
+/// The block names the warning level, except that a frame never says "OK"
+/// in green while the status line names a missing or invalid input: the
+/// advice then rests on fewer inputs than it should (no dead reckoning
+/// without wheel speed, a nominal preview speed without a gear), so the
+/// block reads "DEGRADED" in the messages' amber. A caution, a jackknife
+/// warning or "NO ADVICE" already says more than that and is kept.
+pub fn status_block(
+    level: crate::core::warning::WarningLevel,
+    messages: &[String],
+) -> (&'static str, super::widgets::StatusStyle) {
+    use super::palette;
+    use crate::core::warning::WarningLevel;
+    let mut style = super::widgets::StatusStyle::for_level(level);
+    if level == WarningLevel::None && !messages.is_empty() {
+        style.block = palette::MESSAGE;
+        style.block_text = palette::ON_MESSAGE;
+        return (DEGRADED, style);
+    }
+    (super::widgets::level_text(level), style)
+}
+
+/// The status block's text while the advice is given on degraded inputs.
+pub const DEGRADED: &str = "DEGRADED";

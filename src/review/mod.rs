@@ -11,7 +11,7 @@ pub mod plots;
 use crate::core::advisor::{Advisory, Direction};
 use crate::core::model::Geometry;
 use crate::core::warning::WarningLevel;
-use crate::review::plots::{Panel, PlotError, Series, figure};
+use crate::review::plots::{Panel, PlotError, Series, Shade, figure, runs};
 use nalgebra::Point2;
 use plotters::style::RGBColor;
 use std::fmt::Write as _;
@@ -37,6 +37,7 @@ pub struct PlotRow {
     pub equilibrium_deg: Option<f64>,
     pub road_wheel_deg: Option<f64>,
     pub speed_mps: Option<f64>,
+    pub warning: WarningLevel,
 }
 
 impl PlotRow {
@@ -57,6 +58,7 @@ impl PlotRow {
                 .map(f64::to_degrees),
             road_wheel_deg: advisory.road_wheel_rad.map(f64::to_degrees),
             speed_mps: advisory.speed_mps,
+            warning: advisory.warning,
         }
     }
 }
@@ -256,6 +258,49 @@ const TRAILER: RGBColor = RGBColor(214, 39, 40);
 const TRUTH: RGBColor = RGBColor(120, 120, 120);
 const LIMIT: RGBColor = RGBColor(230, 140, 0);
 const SLOT: RGBColor = RGBColor(44, 160, 44);
+/// Shading of the cycles where a panel's input was invalid (missing,
+/// timed out, CRC or counter errors, ...): its line has a gap there.
+pub const INVALID_SHADE: RGBColor = RGBColor(222, 222, 230);
+/// Shading of the cycles at warning level caution / jackknife imminent.
+pub const CAUTION_SHADE: RGBColor = RGBColor(255, 241, 196);
+pub const IMMINENT_SHADE: RGBColor = RGBColor(255, 208, 208);
+
+/// `value` of each row against its time, NaN (a gap in the line) where
+/// there is none.
+fn time_series(rows: &[PlotRow], value: impl Fn(&PlotRow) -> Option<f64>) -> Vec<(f64, f64)> {
+    rows.iter()
+        .map(|r| (r.time_s, value(r).unwrap_or(f64::NAN)))
+        .collect()
+}
+
+/// The shading of the cycles where `value` is missing.
+fn invalid_shade(rows: &[PlotRow], what: &str, value: impl Fn(&PlotRow) -> Option<f64>) -> Shade {
+    let times: Vec<f64> = rows.iter().map(|r| r.time_s).collect();
+    let missing: Vec<bool> = rows.iter().map(|r| value(r).is_none()).collect();
+    Shade {
+        label: format!("{what} invalid"),
+        color: INVALID_SHADE,
+        intervals: runs(&times, &missing),
+    }
+}
+
+fn warning_shades(rows: &[PlotRow]) -> Vec<Shade> {
+    let times: Vec<f64> = rows.iter().map(|r| r.time_s).collect();
+    let at =
+        |level: WarningLevel| -> Vec<bool> { rows.iter().map(|r| r.warning == level).collect() };
+    vec![
+        Shade {
+            label: "warning: caution".into(),
+            color: CAUTION_SHADE,
+            intervals: runs(&times, &at(WarningLevel::Caution)),
+        },
+        Shade {
+            label: "warning: jackknife imminent".into(),
+            color: IMMINENT_SHADE,
+            intervals: runs(&times, &at(WarningLevel::JackknifeImminent)),
+        },
+    ]
+}
 
 /// Optional extras for the plots.
 #[derive(Debug, Clone, Default)]
@@ -313,19 +358,17 @@ pub fn plots(
             x_label: "x [m]".into(),
             y_label: "y [m]".into(),
             series,
+            shading: Vec::new(),
             equal_aspect: true,
         }],
     )?;
 
-    let pick = |f: &dyn Fn(&PlotRow) -> Option<f64>| -> Vec<(f64, f64)> {
-        rows.iter()
-            .filter_map(|r| f(r).map(|v| (r.time_s, v)))
-            .collect()
-    };
-    let hitch = pick(&|r| r.hitch_deg);
-    let jk = pick(&|r| r.jackknife_deg);
+    let hitch = time_series(rows, |r| r.hitch_deg);
+    let jk = time_series(rows, |r| r.jackknife_deg);
     let jk_neg: Vec<(f64, f64)> = jk.iter().map(|&(x, y)| (x, -y)).collect();
-    let eq = pick(&|r| r.equilibrium_deg.map(|e| e.clamp(-90.0, 90.0)));
+    let eq = time_series(rows, |r| r.equilibrium_deg.map(|e| e.clamp(-90.0, 90.0)));
+    let mut hitch_shading = vec![invalid_shade(rows, "hitch angle", |r| r.hitch_deg)];
+    hitch_shading.extend(warning_shades(rows));
     figure(
         &dir.join("hitch.png"),
         900,
@@ -361,12 +404,13 @@ pub fn plots(
                     dashed: true,
                 },
             ],
+            shading: hitch_shading,
             equal_aspect: false,
         }],
     )?;
 
-    let steer = pick(&|r| r.road_wheel_deg);
-    let speed = pick(&|r| r.speed_mps);
+    let steer = time_series(rows, |r| r.road_wheel_deg);
+    let speed = time_series(rows, |r| r.speed_mps);
     figure(
         &dir.join("inputs.png"),
         900,
@@ -383,6 +427,7 @@ pub fn plots(
                     points: steer,
                     dashed: false,
                 }],
+                shading: vec![invalid_shade(rows, "steering", |r| r.road_wheel_deg)],
                 equal_aspect: false,
             },
             Panel {
@@ -395,6 +440,7 @@ pub fn plots(
                     points: speed,
                     dashed: false,
                 }],
+                shading: vec![invalid_shade(rows, "speed or gear", |r| r.speed_mps)],
                 equal_aspect: false,
             },
         ],

@@ -35,7 +35,9 @@ fn register_font() -> Result<(), String> {
         .clone()
 }
 
-/// One series of a panel.
+/// One series of a panel. A non-finite point is a gap: the line stops
+/// before it and starts again after it, so a missing input is never drawn
+/// as a straight line across the time it was missing.
 #[derive(Debug, Clone)]
 pub struct Series {
     pub label: String,
@@ -45,6 +47,15 @@ pub struct Series {
     pub dashed: bool,
 }
 
+/// Intervals of x shaded over the panel's whole height (faults, warning
+/// levels), with the legend's label.
+#[derive(Debug, Clone)]
+pub struct Shade {
+    pub label: String,
+    pub color: RGBColor,
+    pub intervals: Vec<(f64, f64)>,
+}
+
 /// One panel of a figure.
 #[derive(Debug, Clone)]
 pub struct Panel {
@@ -52,8 +63,63 @@ pub struct Panel {
     pub x_label: String,
     pub y_label: String,
     pub series: Vec<Series>,
-    /// Equal axis scales (for trajectories).
+    /// Drawn under the series, in order.
+    pub shading: Vec<Shade>,
+    /// Equal axis scales (for trajectories): one metre is as many pixels
+    /// on the x axis as on the y axis.
     pub equal_aspect: bool,
+}
+
+/// The runs of consecutive `flags` set, as x intervals: each from the x of
+/// its first point to the x of the first point after it (its own x at the
+/// end), so that a run spans the cycles it covers.
+pub fn runs(xs: &[f64], flags: &[bool]) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    let mut start = None;
+    for (i, (&x, &flag)) in xs.iter().zip(flags).enumerate() {
+        match (flag, start) {
+            (true, None) => start = Some(x),
+            (false, Some(from)) => {
+                out.push((from, x));
+                start = None;
+            }
+            _ => {}
+        }
+        if i + 1 == xs.len().min(flags.len())
+            && let Some(from) = start
+        {
+            out.push((from, x));
+        }
+    }
+    out
+}
+
+/// The range an axis shows for data from `lo` to `hi`: 5 % of the span
+/// added each side, and at least one unit each side of a constant series
+/// (a constant input gets ticks that differ, not ten ticks reading
+/// "-20.00178").
+pub fn axis_range(lo: f64, hi: f64) -> (f64, f64) {
+    let span = hi - lo;
+    let magnitude = lo.abs().max(hi.abs());
+    // NaN spans too: nothing better to show than one unit about the middle.
+    if span.is_nan() || span <= 1e-9 * magnitude.max(1.0) {
+        let mid = (lo + hi) / 2.0;
+        return (mid - 1.0, mid + 1.0);
+    }
+    (lo - 0.05 * span, hi + 0.05 * span)
+}
+
+/// A tick label for `value` on an axis showing `span` units: as many
+/// decimals as a tenth of the span needs (at most 6), and never "-0.0".
+pub fn tick_label(value: f64, span: f64) -> String {
+    let step = (span.abs() / 10.0).max(1e-6);
+    let decimals = (-step.log10()).ceil().clamp(0.0, 6.0) as usize;
+    let text = format!("{value:.decimals$}");
+    if text.starts_with('-') && text[1..].bytes().all(|b| b == b'0' || b == b'.') {
+        text[1..].to_owned()
+    } else {
+        text
+    }
 }
 
 fn bounds(panel: &Panel) -> ((f64, f64), (f64, f64)) {
@@ -67,14 +133,20 @@ fn bounds(panel: &Panel) -> ((f64, f64), (f64, f64)) {
             }
         }
     }
+    for shade in &panel.shading {
+        for &(from, to) in &shade.intervals {
+            if from.is_finite() && to.is_finite() {
+                x = (x.0.min(from), x.1.max(to));
+            }
+        }
+    }
     if !x.0.is_finite() {
         return ((0.0, 1.0), (0.0, 1.0));
     }
-    let pad = |r: (f64, f64)| {
-        let span = (r.1 - r.0).max(1e-6);
-        (r.0 - 0.05 * span, r.1 + 0.05 * span)
-    };
-    (pad(x), pad(y))
+    if !y.0.is_finite() {
+        y = (0.0, 0.0);
+    }
+    (axis_range(x.0, x.1), axis_range(y.0, y.1))
 }
 
 /// Draws panels in a grid of `columns` into a PNG of `width` x `height`,
@@ -97,6 +169,11 @@ pub fn figure(
     })
 }
 
+/// An axis range, (from, to).
+type Range = (f64, f64);
+
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
 fn draw(
     rgb: &mut [u8],
     path: &Path,
@@ -109,61 +186,228 @@ fn draw(
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     let rows = panels.len().div_ceil(columns.max(1));
     let areas = root.split_evenly((rows, columns.max(1)));
+    // One legend width for all: panels above each other share their x axis.
+    let mut legend_w = 0;
+    for panel in panels {
+        legend_w = legend_w.max(legend_width(&root, path, panel)?);
+    }
     for (panel, area) in panels.iter().zip(areas.iter()) {
-        let ((x0, x1), (mut y0, mut y1)) = bounds(panel);
-        let (w, h) = area.dim_in_pixel();
-        if panel.equal_aspect {
-            // Widen the y range so one metre is as long on both axes.
-            let per_px_x = (x1 - x0) / f64::from(w.saturating_sub(80).max(1));
-            let want = per_px_x * f64::from(h.saturating_sub(70).max(1));
-            if want > y1 - y0 {
-                let mid = (y0 + y1) / 2.0;
-                (y0, y1) = (mid - want / 2.0, mid + want / 2.0);
-            }
-        }
-        let mut chart = ChartBuilder::on(area)
-            .caption(&panel.title, ("sans-serif", 18))
-            .margin(8)
-            .x_label_area_size(36)
-            .y_label_area_size(52)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| err(path, e))?;
-        chart
-            .configure_mesh()
-            .x_desc(&panel.x_label)
-            .y_desc(&panel.y_label)
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(|e| err(path, e))?;
-        for s in &panel.series {
-            let style = ShapeStyle::from(&s.color).stroke_width(2);
-            let points = s
-                .points
-                .iter()
-                .copied()
-                .filter(|p| p.0.is_finite() && p.1.is_finite());
-            let drawn = if s.dashed {
-                chart.draw_series(DashedLineSeries::new(points, 6, 4, style))
-            } else {
-                chart.draw_series(LineSeries::new(points, style))
-            }
-            .map_err(|e| err(path, e))?;
-            let color = s.color;
-            drawn.label(&s.label).legend(move |(x, y)| {
-                PathElement::new(
-                    vec![(x, y), (x + 16, y)],
-                    ShapeStyle::from(&color).stroke_width(2),
-                )
-            });
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperLeft)
-            .draw()
-            .map_err(|e| err(path, e))?;
+        draw_panel(area, path, panel, legend_w)?;
     }
     root.present().map_err(|e| err(path, e))?;
+    Ok(())
+}
+
+const LEGEND_FONT: u32 = 13;
+const LEGEND_ROW_PX: i32 = 18;
+const LEGEND_SAMPLE_PX: i32 = 20;
+
+/// Legend entries: a line or a filled box, and the label.
+enum Key<'a> {
+    Line(&'a Series),
+    Box(&'a Shade),
+}
+
+fn keys(panel: &Panel) -> Vec<Key<'_>> {
+    let mut keys: Vec<Key<'_>> = panel.series.iter().map(Key::Line).collect();
+    keys.extend(
+        panel
+            .shading
+            .iter()
+            .filter(|s| !s.intervals.is_empty())
+            .map(Key::Box),
+    );
+    keys
+}
+
+fn legend_font() -> FontDesc<'static> {
+    ("sans-serif", LEGEND_FONT).into_font()
+}
+
+/// The width of the panel's legend column: the longest label and its key.
+fn legend_width(area: &Area<'_>, path: &Path, panel: &Panel) -> Result<u32, PlotError> {
+    let keys = keys(panel);
+    if keys.is_empty() {
+        return Ok(0);
+    }
+    let style = TextStyle::from(legend_font());
+    let mut text_w = 0;
+    for key in &keys {
+        let label = match key {
+            Key::Line(s) => &s.label,
+            Key::Box(s) => &s.label,
+        };
+        let (w, _) = area
+            .estimate_text_size(label, &style)
+            .map_err(|e| err(path, e))?;
+        text_w = text_w.max(w);
+    }
+    Ok(text_w + LEGEND_SAMPLE_PX as u32 + 24)
+}
+
+/// The panel: its title, then the chart, and the legend in a column of
+/// its own on the right (`legend_w` pixels), where it covers no data.
+fn draw_panel(area: &Area<'_>, path: &Path, panel: &Panel, legend_w: u32) -> Result<(), PlotError> {
+    let area = area
+        .titled(&panel.title, ("sans-serif", 18))
+        .map_err(|e| err(path, e))?;
+    let keys = keys(panel);
+    let font = legend_font();
+    let (w, _) = area.dim_in_pixel();
+    let (chart_area, legend_area) = area.split_horizontally(w.saturating_sub(legend_w));
+    let (x_range, y_range) = ranges(&chart_area, path, panel)?;
+    let mut chart = chart_builder(&chart_area)
+        .build_cartesian_2d(x_range.0..x_range.1, y_range.0..y_range.1)
+        .map_err(|e| err(path, e))?;
+    let x_span = x_range.1 - x_range.0;
+    let y_span = y_range.1 - y_range.0;
+    let x_fmt = move |v: &f64| tick_label(*v, x_span);
+    let y_fmt = move |v: &f64| tick_label(*v, y_span);
+    chart
+        .configure_mesh()
+        .x_desc(&panel.x_label)
+        .y_desc(&panel.y_label)
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| err(path, e))?;
+    for shade in &panel.shading {
+        chart
+            .draw_series(
+                shade
+                    .intervals
+                    .iter()
+                    .filter(|(a, b)| a.is_finite() && b.is_finite())
+                    .map(|&(a, b)| {
+                        Rectangle::new([(a, y_range.0), (b, y_range.1)], shade.color.filled())
+                    }),
+            )
+            .map_err(|e| err(path, e))?;
+    }
+    let (px, py) = chart.plotting_area().get_pixel_range();
+    let px_size = (
+        x_span / f64::from((px.end - px.start).max(1)),
+        y_span / f64::from((py.end - py.start).max(1)),
+    );
+    for s in &panel.series {
+        let style = ShapeStyle::from(&s.color).stroke_width(2);
+        for segment in segments(&s.points) {
+            if s.dashed {
+                chart.draw_series(DashedLineSeries::new(segment.iter().copied(), 6, 4, style))
+            } else {
+                chart.draw_series(thick_line(segment, px_size, s.color))
+            }
+            .map_err(|e| err(path, e))?;
+        }
+    }
+    draw_legend(&legend_area, path, &keys, &font)
+}
+
+fn chart_builder<'a, 'b>(area: &'a Area<'b>) -> ChartBuilder<'a, 'b, BitMapBackend<'b>> {
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .margin(8)
+        .x_label_area_size(36)
+        .y_label_area_size(52);
+    builder
+}
+
+/// The axis ranges; with `equal_aspect`, the shorter one (in metres per
+/// pixel) widened about its middle so that both axes have the same scale
+/// in the chart's actual plotting area.
+fn ranges(area: &Area<'_>, path: &Path, panel: &Panel) -> Result<(Range, Range), PlotError> {
+    let (x, y) = bounds(panel);
+    if !panel.equal_aspect {
+        return Ok((x, y));
+    }
+    // Built only to measure the plotting area: nothing is drawn.
+    let probe = chart_builder(area)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)
+        .map_err(|e| err(path, e))?;
+    let (px, py) = probe.plotting_area().get_pixel_range();
+    let w_px = f64::from((px.end - px.start).max(1));
+    let h_px = f64::from((py.end - py.start).max(1));
+    let per_px = ((x.1 - x.0) / w_px).max((y.1 - y.0) / h_px);
+    let widen = |r: (f64, f64), px: f64| {
+        let mid = (r.0 + r.1) / 2.0;
+        (mid - per_px * px / 2.0, mid + per_px * px / 2.0)
+    };
+    Ok((widen(x, w_px), widen(y, h_px)))
+}
+
+/// A 2 px line through `points` as pairs of 1 px lines, the second one
+/// pixel (`px_size`, in data units) beside the first. Plotters' polygon
+/// fill of its own thick lines spikes to the image's edge on some nearly
+/// vertical steps (the speed at a stop).
+fn thick_line(
+    points: &[(f64, f64)],
+    px_size: (f64, f64),
+    color: RGBColor,
+) -> impl Iterator<Item = PathElement<(f64, f64)>> + '_ {
+    let style = ShapeStyle::from(&color).stroke_width(1);
+    points.windows(2).flat_map(move |pair| {
+        let (a, b) = (pair[0], pair[1]);
+        let steep = ((b.1 - a.1) / px_size.1).abs() > ((b.0 - a.0) / px_size.0).abs();
+        let (dx, dy) = if steep {
+            (px_size.0, 0.0)
+        } else {
+            (0.0, px_size.1)
+        };
+        [
+            PathElement::new(vec![a, b], style),
+            PathElement::new(vec![(a.0 + dx, a.1 + dy), (b.0 + dx, b.1 + dy)], style),
+        ]
+    })
+}
+
+/// The runs of finite points, each drawn as its own line.
+fn segments(points: &[(f64, f64)]) -> Vec<&[(f64, f64)]> {
+    points
+        .split(|p| !(p.0.is_finite() && p.1.is_finite()))
+        .filter(|s| !s.is_empty())
+        .collect()
+}
+
+fn draw_legend(
+    area: &Area<'_>,
+    path: &Path,
+    keys: &[Key<'_>],
+    font: &FontDesc<'_>,
+) -> Result<(), PlotError> {
+    let x0 = 8;
+    let x1 = x0 + LEGEND_SAMPLE_PX;
+    for (row, key) in keys.iter().enumerate() {
+        let y = 40 + LEGEND_ROW_PX * row as i32;
+        let label = match key {
+            Key::Line(s) => {
+                let style = ShapeStyle::from(&s.color).stroke_width(2);
+                let pieces = if s.dashed {
+                    vec![(x0, x0 + 7), (x0 + 12, x1)]
+                } else {
+                    vec![(x0, x1)]
+                };
+                for (a, b) in pieces {
+                    area.draw(&PathElement::new(vec![(a, y), (b, y)], style))
+                        .map_err(|e| err(path, e))?;
+                }
+                &s.label
+            }
+            Key::Box(s) => {
+                area.draw(&Rectangle::new(
+                    [(x0, y - 6), (x1, y + 6)],
+                    s.color.filled(),
+                ))
+                .map_err(|e| err(path, e))?;
+                &s.label
+            }
+        };
+        area.draw(&Text::new(
+            label.clone(),
+            (x1 + 6, y - LEGEND_FONT as i32 / 2 - 1),
+            font.clone(),
+        ))
+        .map_err(|e| err(path, e))?;
+    }
     Ok(())
 }

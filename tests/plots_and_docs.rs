@@ -1,0 +1,433 @@
+//! The review's plots, the overlay's status block, the head-unit install
+//! and the README's setup facts, checked where a user meets them: the
+//! PNGs `replay` writes, the frame `render` draws, `deploy/install`'s
+//! messages and the README's text against the code and files it describes.
+//!
+//! Pixels are read back from the PNGs and measured against geometry and
+//! times taken from the drive's own files (the scenario's slot, the
+//! review's `advisory.csv`), not from the plotting code.
+
+// Helpers outside #[test] functions are test code too: a panic is the report.
+#![allow(clippy::unwrap_used)]
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn manifest(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+}
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_trailer-advisor"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+/// `replay LOG --no-render` into a new folder; the folder.
+fn replay(log: &str, tmp: &Path) -> PathBuf {
+    let out = tmp.join("review");
+    let run = bin()
+        .args(["replay", log, "--no-render", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "replay {log} failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    out
+}
+
+/// An RGB8 image.
+struct Image {
+    width: usize,
+    height: usize,
+    rgb: Vec<u8>,
+}
+
+impl Image {
+    fn load(path: &Path) -> Self {
+        let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+            .read_info()
+            .unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!(info.color_type, png::ColorType::Rgb, "{}", path.display());
+        buf.truncate(info.buffer_size());
+        Self {
+            width: info.width as usize,
+            height: info.height as usize,
+            rgb: buf,
+        }
+    }
+
+    fn at(&self, x: usize, y: usize) -> [u8; 3] {
+        let i = (y * self.width + x) * 3;
+        [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
+    }
+
+    /// The 4-connected components of the pixels of exactly `color`, each as
+    /// its pixels, largest first.
+    fn components(&self, color: [u8; 3]) -> Vec<Vec<(usize, usize)>> {
+        let mut seen = HashSet::new();
+        let mut out = Vec::new();
+        for y in 0..self.height {
+            for x in 0..self.width {
+                if self.at(x, y) != color || !seen.insert((x, y)) {
+                    continue;
+                }
+                let mut stack = vec![(x, y)];
+                let mut pixels = Vec::new();
+                while let Some((px, py)) = stack.pop() {
+                    pixels.push((px, py));
+                    let mut near = Vec::new();
+                    if px > 0 {
+                        near.push((px - 1, py));
+                    }
+                    if py > 0 {
+                        near.push((px, py - 1));
+                    }
+                    if px + 1 < self.width {
+                        near.push((px + 1, py));
+                    }
+                    if py + 1 < self.height {
+                        near.push((px, py + 1));
+                    }
+                    for n in near {
+                        if self.at(n.0, n.1) == color && seen.insert(n) {
+                            stack.push(n);
+                        }
+                    }
+                }
+                out.push(pixels);
+            }
+        }
+        out.sort_by_key(|c| std::cmp::Reverse(c.len()));
+        out
+    }
+
+    /// Runs of columns (x from, x to inclusive) holding at least
+    /// `min_pixels` pixels of `color` within `rows`.
+    fn column_runs(
+        &self,
+        rows: std::ops::Range<usize>,
+        color: [u8; 3],
+        min_pixels: usize,
+    ) -> Vec<(usize, usize)> {
+        let mut runs = Vec::new();
+        let mut start = None;
+        for x in 0..=self.width {
+            let hit = x < self.width
+                && rows.clone().filter(|&y| self.at(x, y) == color).count() >= min_pixels;
+            match (hit, start) {
+                (true, None) => start = Some(x),
+                (false, Some(s)) => {
+                    runs.push((s, x - 1));
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+        runs
+    }
+}
+
+/// Bounding box (x0, y0, x1, y1) of some pixels.
+fn bbox(pixels: &[(usize, usize)]) -> (usize, usize, usize, usize) {
+    let xs = pixels.iter().map(|p| p.0);
+    let ys = pixels.iter().map(|p| p.1);
+    (
+        xs.clone().min().unwrap(),
+        ys.clone().min().unwrap(),
+        xs.max().unwrap(),
+        ys.max().unwrap(),
+    )
+}
+
+const SLOT: [u8; 3] = [44, 160, 44];
+const VEHICLE: [u8; 3] = [31, 119, 180];
+const TRAILER: [u8; 3] = [214, 39, 40];
+const INVALID_SHADE: [u8; 3] = [222, 222, 230];
+const IMMINENT_SHADE: [u8; 3] = [255, 208, 208];
+
+#[test]
+fn trajectory_has_one_scale_for_both_axes_and_its_legend_beside_the_data() {
+    let tmp = tempfile::tempdir().unwrap();
+    let review = replay("drives/park-fig11.log", tmp.path());
+    let image = Image::load(&review.join("trajectory.png"));
+
+    // The slot from the scenario: heading 90°, so its length runs along y.
+    let scenario: toml::Value =
+        toml::from_str(&std::fs::read_to_string(manifest("drives/park-fig11.toml")).unwrap())
+            .unwrap();
+    let slot = &scenario["slot"];
+    assert_eq!(slot["heading_deg"].as_float(), Some(90.0));
+    let (along_x_m, along_y_m) = (
+        slot["width_m"].as_float().unwrap(),
+        slot["length_m"].as_float().unwrap(),
+    );
+
+    let green = image.components(SLOT);
+    assert!(green.len() >= 2, "expected the slot and its legend key");
+    let (x0, y0, x1, y1) = bbox(&green[0]);
+    // The outline is 2 px wide: its outer box is 1 px larger on each side.
+    let px_per_m_x = (x1 - x0 - 1) as f64 / along_x_m;
+    let px_per_m_y = (y1 - y0 - 1) as f64 / along_y_m;
+    println!(
+        "slot {}x{} px: {px_per_m_x:.1} px/m in x, {px_per_m_y:.1} px/m in y",
+        x1 - x0,
+        y1 - y0
+    );
+    assert!(
+        (px_per_m_x / px_per_m_y - 1.0).abs() < 0.03,
+        "trajectory.png is not equal-aspect: {px_per_m_x:.1} px/m in x against {px_per_m_y:.1} px/m in y"
+    );
+    // All four sides are there, uncovered: a closed 2 px outline.
+    let perimeter = 2 * ((x1 - x0 + 1) + (y1 - y0 + 1));
+    assert!(
+        green[0].len() * 100 >= perimeter * 2 * 95,
+        "the slot outline is broken ({} of about {} pixels): something covers it",
+        green[0].len(),
+        perimeter * 2
+    );
+
+    // The legend's keys sit right of the plotting area, whose light grid
+    // lines (235, 235, 235) reach its right edge.
+    let (key_x0, ..) = bbox(&green[1]);
+    let grid = image.column_runs(0..image.height, [235, 235, 235], 100);
+    let plot_right = grid.last().unwrap().1;
+    assert!(
+        key_x0 > plot_right && x1 < plot_right,
+        "the legend (slot key at x = {key_x0}) is not beside the plotting area (right edge x = {plot_right})"
+    );
+}
+
+/// The runs of consecutive cycles where `column` of `advisory.csv` is
+/// empty, as (first time, time of the next cycle).
+fn csv_runs(csv: &str, column: &str, missing: impl Fn(&str) -> bool) -> Vec<(f64, f64)> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let i = header.iter().position(|h| *h == column).unwrap();
+    let mut runs = Vec::new();
+    let mut start = None;
+    let mut last = 0.0;
+    for line in lines {
+        let fields: Vec<&str> = line.split(',').collect();
+        let t: f64 = fields[0].parse().unwrap();
+        match (missing(fields[i]), start) {
+            (true, None) => start = Some(t),
+            (false, Some(s)) => {
+                runs.push((s, t));
+                start = None;
+            }
+            _ => {}
+        }
+        last = t;
+    }
+    if let Some(s) = start {
+        runs.push((s, last));
+    }
+    runs
+}
+
+/// Checks one panel: a shaded column run per CSV run, each as wide as its
+/// duration at `px_per_s`, and no pixel of the panel's line inside it.
+/// Returns the pixels per second the runs give.
+fn check_shading(
+    image: &Image,
+    rows: std::ops::Range<usize>,
+    runs: &[(f64, f64)],
+    line: [u8; 3],
+    what: &str,
+) -> Vec<f64> {
+    assert!(!runs.is_empty(), "{what}: the drive has no fault to shade");
+    let shaded = image.column_runs(rows.clone(), INVALID_SHADE, 30);
+    assert_eq!(
+        shaded.len(),
+        runs.len(),
+        "{what}: shaded column runs {shaded:?}, expected one per invalid interval {runs:?}"
+    );
+    let mut scales = Vec::new();
+    for (&(c0, c1), &(t0, t1)) in shaded.iter().zip(runs) {
+        scales.push((c1 + 1 - c0) as f64 / (t1 - t0));
+        // Two pixels in from each edge: the line stops at the gap.
+        for x in c0 + 2..c1.saturating_sub(1) {
+            for y in rows.clone() {
+                assert_ne!(
+                    image.at(x, y),
+                    line,
+                    "{what}: the line is drawn across the gap {t0}..{t1} s (pixel {x},{y})"
+                );
+            }
+        }
+    }
+    scales
+}
+
+#[test]
+fn fault_intervals_are_shaded_and_lines_stop_at_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let review = replay("drives/faults.log", tmp.path());
+    let csv = std::fs::read_to_string(review.join("advisory.csv")).unwrap();
+    let empty = |v: &str| v.is_empty();
+
+    let inputs = Image::load(&review.join("inputs.png"));
+    let half = inputs.height / 2;
+    let mut scales = check_shading(
+        &inputs,
+        0..half,
+        &csv_runs(&csv, "road_wheel_deg", empty),
+        VEHICLE,
+        "inputs.png road-wheel angle",
+    );
+    scales.extend(check_shading(
+        &inputs,
+        half..inputs.height,
+        &csv_runs(&csv, "speed_mps", empty),
+        TRAILER,
+        "inputs.png speed",
+    ));
+    // Both panels share one time axis: every interval at one scale.
+    for s in &scales {
+        assert!(
+            (s / scales[0] - 1.0).abs() < 0.05,
+            "inputs.png: shaded widths do not match the intervals' durations: {scales:?} px/s"
+        );
+    }
+
+    let hitch = Image::load(&review.join("hitch.png"));
+    let scales = check_shading(
+        &hitch,
+        0..hitch.height,
+        &csv_runs(&csv, "hitch_deg", empty),
+        TRAILER,
+        "hitch.png",
+    );
+    for s in &scales {
+        assert!(
+            (s / scales[0] - 1.0).abs() < 0.05,
+            "hitch.png: shaded widths do not match the intervals' durations: {scales:?} px/s"
+        );
+    }
+}
+
+#[test]
+fn warning_levels_are_shaded_on_the_hitch_plot() {
+    let tmp = tempfile::tempdir().unwrap();
+    let review = replay("drives/jackknife.log", tmp.path());
+    let csv = std::fs::read_to_string(review.join("advisory.csv")).unwrap();
+    let imminent = csv_runs(&csv, "warning_level", |v| v == "2");
+    assert!(!imminent.is_empty(), "the jackknife drive has no warning");
+    let hitch = Image::load(&review.join("hitch.png"));
+    let shaded = hitch.column_runs(0..hitch.height, IMMINENT_SHADE, 30);
+    assert_eq!(
+        shaded.len(),
+        imminent.len(),
+        "imminent shading {shaded:?} against the CSV's intervals {imminent:?}"
+    );
+    // It starts where the CSV's first warning cycle is on the time axis,
+    // taken from the hitch line's first pixel (the first cycle) and the
+    // shading's end (the last cycle: the warning lasts to the end).
+    let first_t: f64 = csv
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let last_t: f64 = csv
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(imminent.last().unwrap().1, last_t);
+    let line_left = hitch
+        .components(TRAILER)
+        .iter()
+        .map(|c| bbox(c).0)
+        .min()
+        .unwrap() as f64;
+    let px_per_s = (shaded[0].1 as f64 + 1.0 - line_left) / (last_t - first_t);
+    let expected = line_left + (imminent[0].0 - first_t) * px_per_s;
+    assert!(
+        (shaded[0].0 as f64 - expected).abs() < 4.0,
+        "imminent shading starts at x = {}, expected {expected:.0} (t = {} s)",
+        shaded[0].0,
+        imminent[0].0
+    );
+}
+
+#[test]
+fn a_constant_series_gets_a_readable_axis_and_no_tick_reads_minus_zero() {
+    use trailer_advisor::review::plots::{axis_range, tick_label};
+    // A constant input: a range of one unit each side, not 1e-6.
+    let (lo, hi) = axis_range(-20.00178, -20.00178);
+    assert!(
+        (lo + 21.00178).abs() < 1e-9 && (hi + 19.00178).abs() < 1e-9,
+        "{lo}..{hi}"
+    );
+    let labels: Vec<String> = (0..=4)
+        .map(|i| tick_label(lo + f64::from(i) * 0.5, hi - lo))
+        .collect();
+    assert_eq!(labels, ["-21.0", "-20.5", "-20.0", "-19.5", "-19.0"]);
+    // A varying series keeps its own span, padded by 5 %.
+    let (lo, hi) = axis_range(0.0, 10.0);
+    assert!(
+        (lo + 0.5).abs() < 1e-12 && (hi - 10.5).abs() < 1e-12,
+        "{lo}..{hi}"
+    );
+    // Zero from below prints as zero; small values keep their sign.
+    assert_eq!(tick_label(-1e-17, 0.9), "0.00");
+    assert_eq!(tick_label(-0.0, 50.0), "0");
+    assert_eq!(tick_label(-0.1, 0.9), "-0.10");
+    assert_eq!(tick_label(12.0, 100.0), "12");
+}
+
+/// The status block's colour (its left-most pixels) in a `render` frame.
+fn status_block_color(extra: &[&str]) -> [u8; 3] {
+    let tmp = tempfile::tempdir().unwrap();
+    let png = tmp.path().join("frame.png");
+    let out = bin()
+        .args(["render", "--steer-deg", "0", "--out"])
+        .arg(&png)
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "render failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let image = Image::load(&png);
+    image.at(3, image.height - 3)
+}
+
+#[test]
+fn the_status_block_is_not_green_ok_beside_a_missing_input() {
+    let ok = status_block_color(&["--hitch-deg", "0"]);
+    assert!(
+        ok[1] > ok[0] && ok[1] > ok[2],
+        "all inputs valid: green, got {ok:?}"
+    );
+    let degraded = status_block_color(&["--hitch-deg", "0", "--status", "NO WHEEL SPEED"]);
+    // The amber of the status messages (255, 172, 60 before RGB565).
+    assert!(
+        degraded[0] > 240 && (150..200).contains(&degraded[1]) && degraded[2] < 90,
+        "NO WHEEL SPEED shown beside a block of {degraded:?}: expected amber, not {ok:?}"
+    );
+    // A warning shown already says more, and keeps its colour.
+    let lost = status_block_color(&["--hitch-lost", "--status", "NO WHEEL SPEED"]);
+    assert!(
+        lost[0] == lost[1] || lost[1] == lost[2] || lost[0].abs_diff(lost[2]) < 24,
+        "no advice: grey, got {lost:?}"
+    );
+}
