@@ -431,3 +431,155 @@ fn the_status_block_is_not_green_ok_beside_a_missing_input() {
         "no advice: grey, got {lost:?}"
     );
 }
+
+fn readme() -> String {
+    std::fs::read_to_string(manifest("README.md")).unwrap()
+}
+
+#[test]
+fn install_defaults_to_the_headunit_build_without_its_debug_info() {
+    let cargo: toml::Value =
+        toml::from_str(&std::fs::read_to_string(manifest("Cargo.toml")).unwrap()).unwrap();
+    let headunit = &cargo["profile"]["headunit"];
+    assert_eq!(headunit["inherits"].as_str(), Some("release"));
+    assert!(
+        matches!(headunit["strip"].as_str(), Some("debuginfo" | "symbols"))
+            || headunit["strip"].as_bool() == Some(true),
+        "[profile.headunit] keeps its debug info: {headunit:?}"
+    );
+    // deploy/install in a tree with no build: it names the head-unit build
+    // and how to make it.
+    let tmp = tempfile::tempdir().unwrap();
+    let project = tmp.path().join("project");
+    std::fs::create_dir_all(project.join("deploy")).unwrap();
+    for f in ["install", "unit.sh", "trailer-advisor.service"] {
+        std::fs::copy(manifest("deploy").join(f), project.join("deploy").join(f)).unwrap();
+    }
+    let root = tmp.path().join("root");
+    std::fs::create_dir_all(root.join("etc")).unwrap();
+    std::fs::write(root.join("etc/passwd"), "").unwrap();
+    std::fs::write(root.join("etc/group"), "").unwrap();
+    let out = Command::new(project.join("deploy/install"))
+        .arg("--prefix-root")
+        .arg(&root)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    let expected = format!(
+        "no binary at {}: build it first with 'cargo build --profile headunit'",
+        project.join("target/headunit/trailer-advisor").display()
+    );
+    assert!(
+        stderr.contains(&expected),
+        "expected `{expected}` in:\n{stderr}"
+    );
+    assert!(readme().contains("cargo build --profile headunit\n    sudo deploy/install"));
+}
+
+/// The fenced block that follows `heading` in the README.
+fn readme_block(heading: &str) -> String {
+    let text = readme();
+    let at = text
+        .find(heading)
+        .unwrap_or_else(|| panic!("no `{heading}` in the README"));
+    let rest = &text[at..];
+    let start = rest.find("```sh\n").unwrap() + "```sh\n".len();
+    let end = start + rest[start..].find("```").unwrap();
+    rest[start..end].to_owned()
+}
+
+#[test]
+fn the_vcan_recipe_is_what_the_readme_quotes_and_what_the_harness_runs() {
+    let script = std::fs::read_to_string(manifest("scripts/vcan-recipe")).unwrap();
+    let block = readme_block("### Trying the daemon on a virtual bus by hand");
+    assert!(
+        script.contains(&block),
+        "the README's recipe is not scripts/vcan-recipe's:\n{block}"
+    );
+    let syntax = Command::new("bash")
+        .arg("-n")
+        .arg(manifest("scripts/vcan-recipe"))
+        .output()
+        .unwrap();
+    assert!(
+        syntax.status.success(),
+        "{}",
+        String::from_utf8_lossy(&syntax.stderr)
+    );
+    // Every command of the recipe, as the vcan harness runs it.
+    let harness = std::fs::read_to_string(manifest("tests/vcan.rs")).unwrap()
+        + &std::fs::read_to_string(manifest("tests/vcan_harness/mod.rs")).unwrap();
+    for (recipe, harness_form) in [
+        (
+            "ip link add dev \"$IFACE\" type vcan",
+            r#"ip(&["link", "add", "dev", name, "type", "vcan"])"#,
+        ),
+        (
+            "ip link set \"$IFACE\" up",
+            r#"ip(&["link", "set", name, "up"])"#,
+        ),
+        ("candump -L \"$IFACE\"", r#"Command::new("candump")"#),
+        ("candump -L \"$IFACE\"", r#".args(["-L", "-r", "4194304"])"#),
+        (
+            "run --config firmware-config/default.toml --iface \"$IFACE\" --no-display",
+            r#".arg("run")"#,
+        ),
+        (
+            "--iface \"$IFACE\" --no-display",
+            r#"command.arg("--no-display")"#,
+        ),
+        (
+            "sim drives/jackknife.toml --to \"$IFACE\"",
+            r#".arg(manifest("drives/jackknife.toml"))"#,
+        ),
+        (
+            "sim drives/jackknife.toml --to \"$IFACE\"",
+            r#".arg("--to")"#,
+        ),
+        ("replay \"$OUT/bus.log\" --config", r#".arg("replay")"#),
+    ] {
+        assert!(block.contains(recipe), "the recipe lost `{recipe}`");
+        assert!(
+            harness.contains(harness_form),
+            "the vcan harness no longer runs `{recipe}` (looked for `{harness_form}`)"
+        );
+    }
+}
+
+#[test]
+fn the_readme_states_the_setup_facts_the_code_has() {
+    let text = readme();
+    let cargo: toml::Value =
+        toml::from_str(&std::fs::read_to_string(manifest("Cargo.toml")).unwrap()).unwrap();
+    let msrv = cargo["package"]["rust-version"].as_str().unwrap();
+    assert!(
+        text.contains(&format!("**Rust ≥ {msrv}, from rustup**")),
+        "README lacks Rust ≥ {msrv}"
+    );
+    assert!(text.contains("eval \"$(scripts/fetch-test-deps)\""));
+    assert!(text.contains("sudo OPENDBC_DIR=\"$OPENDBC_DIR\""));
+    // Every DBC a shipped config names is named by its file name.
+    for entry in std::fs::read_dir(manifest("firmware-config")).unwrap() {
+        let path = entry.unwrap().path();
+        let config = std::fs::read_to_string(&path).unwrap();
+        let value: toml::Value = toml::from_str(&config).unwrap();
+        let dbc = value
+            .get("can")
+            .and_then(|c| c.get("dbc"))
+            .and_then(|d| d.as_str());
+        if let Some(dbc) = dbc {
+            let name = dbc.rsplit('/').next().unwrap();
+            assert!(
+                text.contains(name),
+                "{}: its DBC {name} is not in the README",
+                path.display()
+            );
+        }
+    }
+    // The unit's watchdog comment says what the daemon does: a ping every
+    // half period, from the cycle (src/daemon/state.rs).
+    let unit = std::fs::read_to_string(manifest("deploy/trailer-advisor.service")).unwrap();
+    assert!(unit.contains("pings the watchdog from its advisory cycle, once every half"));
+    assert!(!unit.contains("every cycle summary"));
+}
