@@ -295,6 +295,10 @@ fn draw_panel(area: &Area<'_>, path: &Path, panel: &Panel, legend_w: u32) -> Res
         for segment in segments(&s.points) {
             if s.dashed {
                 chart.draw_series(DashedLineSeries::new(segment.iter().copied(), 6, 4, style))
+            } else if panel.equal_aspect {
+                // Paths in the plane: smooth, and without the vertical steps
+                // of a time series that trip plotters' thick lines.
+                chart.draw_series(LineSeries::new(segment.iter().copied(), style))
             } else {
                 chart.draw_series(thick_line(segment, px_size, s.color))
             }
@@ -339,7 +343,7 @@ fn ranges(area: &Area<'_>, path: &Path, panel: &Panel) -> Result<(Range, Range),
 /// A 2 px line through `points` as pairs of 1 px lines, the second one
 /// pixel (`px_size`, in data units) beside the first. Plotters' polygon
 /// fill of its own thick lines spikes to the image's edge on some nearly
-/// vertical steps (the speed at a stop).
+/// vertical steps of a time series (the speed at a stop in faults.log).
 fn thick_line(
     points: &[(f64, f64)],
     px_size: (f64, f64),
