@@ -257,6 +257,7 @@ fn direction_panels(
                     false,
                 ),
             ],
+            shading: Vec::new(),
             equal_aspect: false,
         },
         Panel {
@@ -277,6 +278,7 @@ fn direction_panels(
                     false,
                 ),
             ],
+            shading: Vec::new(),
             equal_aspect: false,
         },
     ]
