@@ -224,7 +224,7 @@ impl Checker {
                 self.note(now, || format!("speed {speed:.4} m/s, truth {want:?}"));
             }
         }
-        if let (Some(direction), Some(t)) = (a.inputs.direction, truth.wheels)
+        if let (Some(direction), Some(t)) = (a.inputs.direction, truth.gear)
             && t.speed_mps != 0.0
         {
             self.compared.direction += 1;

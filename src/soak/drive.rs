@@ -228,4 +228,7 @@ pub struct TruthView {
     pub hitch: Option<SentTruth>,
     pub steering: Option<SentTruth>,
     pub wheels: Option<SentTruth>,
+    /// The message carrying the direction (gear), which may have its own
+    /// period: the direction follows the speed its sender last saw.
+    pub gear: Option<SentTruth>,
 }

@@ -23,8 +23,12 @@
 //! floor((34 + 8n - 1) / 4)` bit times for an 11-bit id, `8n + 67 +
 //! floor((54 + 8n - 1) / 4)` for a 29-bit one, interframe space included),
 //! `TRAILER_ADVISORY` as CAN FD with a data phase [`FD_DATA_RATIO`] times
-//! faster. Each 10 ms is filled to the last bit time: about 3 500 frames/s,
-//! 300 of them the mapped inputs. Frames are stamped with the end of their
+//! faster. Each message goes out at its own period; the DBC's unmapped
+//! messages are spread over the intervals of theirs so that none holds
+//! more than the bus carries (those that would overfill one are left out,
+//! and a bus that the mapped messages alone overfill is refused). Each
+//! interval is then filled to the last bit time: with the reference DBC
+//! about 3 500 frames/s, 300 of them the mapped inputs. Frames are stamped with the end of their
 //! transmission, in arbitration order, as SocketCAN stamps what it
 //! receives.
 
@@ -35,8 +39,8 @@ mod traffic;
 
 pub use check::{Checker, Compared, Mismatches};
 pub use drive::{DriveStats, SentTruth, TruthView};
-pub use schedule::{Expectation, FaultSchedule, ScheduledFault, Timing};
-pub use traffic::{BITRATE_BPS, FD_DATA_RATIO, FrameCounts, frame_bits};
+pub use schedule::{Expectation, FaultSchedule, MessageTiming, ScheduledFault, Timing};
+pub use traffic::{BITRATE_BPS, FD_DATA_RATIO, FrameCounts, Layout, frame_bits};
 
 use crate::config::Config;
 use crate::core::pipeline::{CycleOutput, Pipeline};
@@ -205,6 +209,8 @@ pub struct BusReport {
     pub frames_per_s: f64,
     /// Bit times used over bit times available.
     pub load: f64,
+    /// How the DBC's messages were fitted onto the bus.
+    pub layout: Layout,
 }
 
 /// Everything a soak measured.
@@ -254,6 +260,21 @@ impl SoakReport {
             self.bus.fd_data_ratio,
             self.bus.frames_per_s,
             self.bus.load * 100.0
+        ));
+        let l = &self.bus.layout;
+        s.push_str(&format!(
+            "bus layout: mapped messages and TRAILER_ADVISORY at most {:.1} % of an interval; {} unmapped DBC messages at their periods{}\n",
+            100.0 * f64::from(l.mapped_peak_bits) / f64::from(l.budget_bits.max(1)),
+            l.dbc_messages,
+            if l.dbc_messages_left_out > 0 {
+                format!(
+                    ", {} left out (more than one {} kbit/s bus carries)",
+                    l.dbc_messages_left_out,
+                    self.bus.bitrate_bps / 1000
+                )
+            } else {
+                String::new()
+            }
         ));
         let f = &self.frames;
         s.push_str(&format!(
@@ -407,7 +428,7 @@ impl Run {
         let pipeline = config.pipeline(None)?;
         let plan = pipeline.decoder.plan().clone();
         let messages = Messages::of(&plan)?;
-        let traffic = Traffic::new(config, &plan, options.seed)?;
+        let traffic = Traffic::new(config, &plan, pipeline.cycle_ns(), options.seed)?;
         let timing = Timing {
             sample_ns: traffic.bus.base_period_ns(),
             cycle_ns: pipeline.cycle_ns(),
@@ -516,6 +537,7 @@ impl Run {
             hitch: self.last_sent[m.hitch],
             steering: self.last_sent[m.steering],
             wheels: self.last_sent[m.wheels],
+            gear: m.direction.and_then(|d| self.last_sent[d]),
         };
         self.checker.check(&expect, &out, &truth);
         if let Some(d) = &mut self.display {
@@ -682,6 +704,13 @@ pub fn run(config: &Config, options: &SoakOptions) -> Result<SoakReport, SoakErr
         failures.push(format!("{render_errors} overlay frames failed"));
     }
     let per_s = |n: u64| n as f64 / simulated_s.max(1e-9);
+    let load = per_s(counts.bits) / BITRATE_BPS as f64;
+    if load > 1.0 + 1e-9 {
+        failures.push(format!(
+            "bus load {:.1} %: more than the bus carries",
+            load * 100.0
+        ));
+    }
     Ok(SoakReport {
         seed: options.seed,
         hours: options.hours,
@@ -692,7 +721,8 @@ pub fn run(config: &Config, options: &SoakOptions) -> Result<SoakReport, SoakErr
             fd_data_ratio: FD_DATA_RATIO,
             stuffing: "worst-case",
             frames_per_s: per_s(counts.total),
-            load: per_s(counts.bits) / BITRATE_BPS as f64,
+            load,
+            layout: run.traffic.layout,
         },
         frames: counts,
         drive: run.driver.stats,
@@ -833,22 +863,24 @@ mod tests {
         let hitch = (1 << Role::HitchAngle.index()) | (1 << Role::HitchStatus.index());
         let steering = 0b11;
         // 100 ms timeout: 10 cycles of a 10 ms message.
+        let every_10_ms = MessageTiming {
+            period_ns: 10 * ms,
+            timeout_ns: 100 * ms,
+        };
         let dropout = ScheduledFault::new(
             SoakFault::HitchDropout,
             Some(2),
-            10_000 * ms + ms / 2,
-            10_500 * ms + ms / 2,
+            (10_000 * ms + ms / 2, 10_500 * ms + ms / 2),
             hitch,
-            100 * ms,
+            every_10_ms,
             &t,
         );
         let jump = ScheduledFault::new(
             SoakFault::SteeringCounterJump,
             Some(0),
-            20_000 * ms + ms / 2,
-            20_300 * ms + ms / 2,
+            (20_000 * ms + ms / 2, 20_300 * ms + ms / 2),
             steering,
-            100 * ms,
+            every_10_ms,
             &t,
         );
         let mut schedule = FaultSchedule::new(vec![vec![dropout], vec![jump]], MAPPED, &t);
@@ -921,7 +953,7 @@ mod tests {
         let config = config();
         let pipeline = config.pipeline(None).unwrap();
         let plan = pipeline.decoder.plan().clone();
-        let mut traffic = Traffic::new(&config, &plan, 9).unwrap();
+        let mut traffic = Traffic::new(&config, &plan, pipeline.cycle_ns(), 9).unwrap();
         let truth = TruthSample {
             time_s: 1.0,
             state: RigState::at_origin(0.1),

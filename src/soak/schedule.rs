@@ -27,22 +27,44 @@ pub struct ScheduledFault {
 /// The clocks the expectations follow from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Timing {
-    /// Sample (and mapped-message) period.
+    /// Sample period: the shortest mapped message's period, the bus's
+    /// interval, and the longest a frame takes to be on the bus.
     pub sample_ns: i64,
     pub cycle_ns: i64,
     pub max_bad_counters: u8,
 }
 
+/// The clock of the message a fault hits: its own period (a multiple of
+/// the sample period) and timeout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MessageTiming {
+    pub period_ns: i64,
+    pub timeout_ns: i64,
+}
+
+impl MessageTiming {
+    /// A plan message's period as the bus encoder sends it, and its timeout.
+    pub fn of(plan: &DecodePlan, message: usize) -> Option<Self> {
+        plan.messages.get(message).map(|m| Self {
+            period_ns: (m.cycle_ms * 1e6).round() as i64,
+            timeout_ns: m.timeout_ns,
+        })
+    }
+}
+
 impl ScheduledFault {
     /// The windows, from the decoder's documented rules (module doc of
     /// [`crate::can::decoder`]) and the bus layout: fault edges lie between
-    /// samples, and a frame sampled at `s` is on the bus by `s + p` (`p`
-    /// the sample period), so the first frame a fault touches is read by
-    /// `start + 2p` and the first one after it by `end + 2p`.
+    /// samples; the message is sent at every multiple of its period `P`
+    /// (`m.period_ns`), and a frame sampled at `s` is on the bus by `s + p`
+    /// (`p` the sample period). So the first frame a fault touches is sent
+    /// before `start + P` and read by `start + P + p`, and the first one
+    /// after it by `end + P + p`; each further frame comes `P` later.
     ///
-    /// - Dropout: the last frame before it arrives after `start - p` and
-    ///   times out `timeout` later: valid until `start + timeout - p`,
-    ///   invalid from `start + timeout + cycle` (the bound).
+    /// - Dropout: the last frame before it was sent after `start - P` and
+    ///   times out `timeout` after it arrived: valid until
+    ///   `start + timeout - P`, invalid from `start + timeout + cycle`
+    ///   (the bound; it arrived by `start + p`).
     /// - Fault status, CRC error, garbage, short frames: invalid from the
     ///   first frame touched. All but the status leave the alive counter
     ///   behind, so the first clean frame after them is refused as a jump.
@@ -53,28 +75,31 @@ impl ScheduledFault {
     pub fn new(
         kind: SoakFault,
         message: Option<usize>,
-        start_ns: i64,
-        end_ns: i64,
+        (start_ns, end_ns): (i64, i64),
         roles: u16,
-        timeout_ns: i64,
+        m: MessageTiming,
         t: &Timing,
     ) -> Self {
         let p = t.sample_ns;
+        let period = m.period_ns.max(p);
+        let first_touched = start_ns + period + p;
         // (either from, invalid from, clean frames refused after the end)
         let (either_from, invalid_from, after) = match kind {
             SoakFault::HitchDropout | SoakFault::WheelSpeedLoss => (
-                start_ns + timeout_ns - p,
-                start_ns + timeout_ns + t.cycle_ns,
+                start_ns + m.timeout_ns - period,
+                start_ns + m.timeout_ns + t.cycle_ns,
                 0,
             ),
-            SoakFault::HitchFaultStatus => (start_ns, start_ns + 2 * p, 0),
+            SoakFault::HitchFaultStatus => (start_ns, first_touched, 0),
             SoakFault::SteeringCrcError
             | SoakFault::WheelSpeedCrcError
             | SoakFault::GarbagePayload
-            | SoakFault::ShortFrames => (start_ns, start_ns + 2 * p, 1),
-            SoakFault::SteeringCounterJump => {
-                (start_ns, start_ns + 3 * p, i64::from(t.max_bad_counters))
-            }
+            | SoakFault::ShortFrames => (start_ns, first_touched, 1),
+            SoakFault::SteeringCounterJump => (
+                start_ns,
+                first_touched + period,
+                i64::from(t.max_bad_counters),
+            ),
             SoakFault::ErrorFrames => (end_ns, end_ns, 0),
         };
         Self {
@@ -85,7 +110,7 @@ impl ScheduledFault {
             roles,
             either_from_ns: either_from,
             invalid_from_ns: invalid_from,
-            valid_again_ns: end_ns + (2 + after) * p,
+            valid_again_ns: end_ns + period + p + after * period,
         }
     }
 
@@ -128,6 +153,8 @@ pub(super) struct Messages {
     pub(super) hitch: usize,
     pub(super) steering: usize,
     pub(super) wheels: usize,
+    /// The direction's (gear) message, when mapped.
+    pub(super) direction: Option<usize>,
 }
 
 impl Messages {
@@ -143,6 +170,7 @@ impl Messages {
             hitch: find(Role::HitchAngle)?,
             steering: find(Role::SteeringWheelAngle)?,
             wheels: find(Role::WheelSpeedRearLeft)?,
+            direction: find(Role::Direction).ok(),
         };
         if m.hitch == m.steering || m.hitch == m.wheels || m.steering == m.wheels {
             return Err(SoakError::Setup(
@@ -214,13 +242,35 @@ impl FaultSchedule {
         let ms = 1_000_000i64;
         let mut lanes = Vec::new();
         for (message, mut kinds) in lanes_spec {
-            if let Some(m) = message
-                && plan.messages[m].crc.is_none()
-            {
-                // Without a CRC, random bytes may be accepted as values.
-                kinds.retain(|k| *k != SoakFault::GarbagePayload);
+            if let Some(m) = message {
+                // Without a CRC, random bytes may be accepted as values and
+                // a CRC error is no error; without a counter, no jump.
+                let plan_message = &plan.messages[m];
+                if plan_message.crc.is_none() {
+                    kinds.retain(|k| {
+                        !matches!(
+                            k,
+                            SoakFault::GarbagePayload
+                                | SoakFault::SteeringCrcError
+                                | SoakFault::WheelSpeedCrcError
+                        )
+                    });
+                }
+                if plan_message.counter.is_none() {
+                    kinds.retain(|k| *k != SoakFault::SteeringCounterJump);
+                }
             }
-            let timeout_ns = message.map_or(0, |m| plan.messages[m].timeout_ns);
+            if kinds.is_empty() {
+                lanes.push(Vec::new());
+                continue;
+            }
+            let timing =
+                message
+                    .and_then(|m| MessageTiming::of(plan, m))
+                    .unwrap_or(MessageTiming {
+                        period_ns: t.sample_ns,
+                        timeout_ns: 0,
+                    });
             let mut faults = Vec::new();
             let mut at_ms = rng.range_i64(2_000, 10_000);
             loop {
@@ -240,7 +290,7 @@ impl FaultSchedule {
                     (_, Some(m)) => role_bits(plan, m),
                 };
                 let fault =
-                    ScheduledFault::new(kind, message, start_ns, end_ns, roles, timeout_ns, t);
+                    ScheduledFault::new(kind, message, (start_ns, end_ns), roles, timing, t);
                 if fault.valid_again_ns + t.cycle_ns > run_end_ns {
                     break;
                 }

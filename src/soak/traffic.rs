@@ -3,7 +3,7 @@
 //! frames), and filler traffic up to full load, laid out in arbitration
 //! order and stamped with the end of each frame's transmission.
 
-use super::schedule::ScheduledFault;
+use super::schedule::{MessageTiming, ScheduledFault};
 use super::{SoakError, SoakFault};
 use crate::can::e2e::crc8;
 use crate::can::frame::message_key;
@@ -86,8 +86,132 @@ struct FillerId {
     extended: bool,
     len: u8,
     fd: bool,
-    /// Sent every period (DBC messages); `None`: fills the rest.
-    period_ns: Option<i64>,
+    /// Sent in the intervals `k` with `k % every == phase` (DBC messages);
+    /// `None`: fills the rest.
+    period: Option<Period>,
+}
+
+/// A periodic message's place on the interval grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Period {
+    /// Period in sample intervals.
+    every: i64,
+    /// The interval, within the period, it is sent in.
+    phase: i64,
+}
+
+/// The most sample intervals the bus layout is planned over (a minute at
+/// 10 ms); a DBC message whose period would make the plan longer is left
+/// out.
+const MAX_LAYOUT_INTERVALS: i64 = 6_000;
+
+fn gcd(a: i64, b: i64) -> i64 {
+    if b == 0 { a } else { gcd(b, a % b) }
+}
+
+/// What the bus carries, as laid out before the run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Layout {
+    /// Bit times one sample interval holds.
+    pub budget_bits: u32,
+    /// The busiest interval's bit times of the mapped messages and
+    /// `TRAILER_ADVISORY` alone.
+    pub mapped_peak_bits: u32,
+    /// The DBC's unmapped messages sent at their own periods.
+    pub dbc_messages: u32,
+    /// Those left out: with them some interval would need more bit times
+    /// than the bus has.
+    pub dbc_messages_left_out: u32,
+}
+
+/// Bit times of each interval of the layout's period, the frames that must
+/// be sent (mapped messages and the advisory) already in; fills in the
+/// DBC's unmapped messages, each at the phase that keeps the busiest
+/// interval least busy, leaving out any that would overflow one.
+fn lay_out(
+    required: &[(i64, u32)],
+    periodic: &mut Vec<FillerId>,
+    budget: u32,
+) -> Result<Layout, String> {
+    let mut n = 1i64;
+    for &(every, _) in required {
+        n = n / gcd(n, every) * every;
+        if n > MAX_LAYOUT_INTERVALS {
+            return Err(format!(
+                "the mapped messages' periods repeat only after {n} intervals of the bus (at most {MAX_LAYOUT_INTERVALS})"
+            ));
+        }
+    }
+    let mut load = vec![0u32; n as usize];
+    for &(every, bits) in required {
+        for k in (0..n).step_by(every as usize) {
+            load[k as usize] += bits;
+        }
+    }
+    let mapped_peak_bits = load.iter().copied().max().unwrap_or(0);
+    if mapped_peak_bits > budget {
+        return Err(format!(
+            "the mapped messages and TRAILER_ADVISORY need {mapped_peak_bits} bit times in the busiest {} ms: {:.1} % of the {budget} that a {} kbit/s bus carries (expected at most 100 %)",
+            f64::from(budget) * 1e3 / BITRATE_BPS as f64,
+            100.0 * f64::from(mapped_peak_bits) / f64::from(budget),
+            BITRATE_BPS / 1000
+        ));
+    }
+    // Heaviest first: they are the hardest to place.
+    periodic.sort_by_key(|f| {
+        let every = f.period.map_or(1, |p| p.every);
+        std::cmp::Reverse(u64::from(classical_or_fd_bits(f)) * 1_000_000 / every as u64)
+    });
+    let mut kept = Vec::with_capacity(periodic.len());
+    let mut left_out = 0u32;
+    for mut f in periodic.drain(..) {
+        let Some(period) = f.period else { continue };
+        let every = period.every;
+        let wider = n / gcd(n, every) * every;
+        if wider > MAX_LAYOUT_INTERVALS {
+            left_out += 1;
+            continue;
+        }
+        if wider > n {
+            load = (0..wider).map(|k| load[(k % n) as usize]).collect();
+            n = wider;
+        }
+        let bits = classical_or_fd_bits(&f);
+        let peak_at = |phase: i64| {
+            (phase..n)
+                .step_by(every as usize)
+                .map(|k| load[k as usize])
+                .max()
+                .unwrap_or(0)
+        };
+        let Some(phase) = (0..every).min_by_key(|&phase| peak_at(phase)) else {
+            continue;
+        };
+        if peak_at(phase) + bits > budget {
+            left_out += 1;
+            continue;
+        }
+        for k in (phase..n).step_by(every as usize) {
+            load[k as usize] += bits;
+        }
+        f.period = Some(Period { every, phase });
+        kept.push(f);
+    }
+    *periodic = kept;
+    Ok(Layout {
+        budget_bits: budget,
+        mapped_peak_bits,
+        dbc_messages: periodic.len() as u32,
+        dbc_messages_left_out: left_out,
+    })
+}
+
+fn classical_or_fd_bits(f: &FillerId) -> u32 {
+    if f.fd {
+        fd_bits(u32::from(f.len), f.extended)
+    } else {
+        classical_bits(u32::from(f.len), f.extended)
+    }
 }
 
 /// Makes the frames of each sample interval.
@@ -113,6 +237,8 @@ pub(super) struct Traffic {
     pub(super) tags: Vec<Tag>,
     error_positions: Vec<u32>,
     pub(super) counts: FrameCounts,
+    pub(super) layout: Layout,
+    sample_ns: i64,
 }
 
 /// Frames made, by what they are.
@@ -133,8 +259,15 @@ pub struct FrameCounts {
 }
 
 impl Traffic {
-    pub(super) fn new(config: &Config, plan: &DecodePlan, seed: u64) -> Result<Self, SoakError> {
+    /// The bus of `config`, its advisory sent every `cycle_ns`.
+    pub(super) fn new(
+        config: &Config,
+        plan: &DecodePlan,
+        cycle_ns: i64,
+        seed: u64,
+    ) -> Result<Self, SoakError> {
         let bus = BusEncoder::new(config, &Noise::default())?;
+        let sample_ns = bus.base_period_ns();
         let window = Scenario {
             config: PathBuf::new(),
             description: "soak window".into(),
@@ -183,13 +316,17 @@ impl Traffic {
                     continue;
                 }
                 taken.push(key);
-                let period_ms = dbc.cycle_time_ms(m).unwrap_or(100.0);
+                let period_ns = (dbc.cycle_time_ms(m).unwrap_or(100.0) * 1e6).round() as i64;
                 periodic.push(FillerId {
                     id: key & 0x1FFF_FFFF,
                     extended: key & 0x8000_0000 != 0,
                     len: m.size.min(64) as u8,
                     fd: dbc.is_fd(m),
-                    period_ns: Some((period_ms * 1e6).round().max(1e6) as i64),
+                    // On the sample grid: the nearest multiple of its interval.
+                    period: Some(Period {
+                        every: ((period_ns as f64 / sample_ns as f64).round() as i64).max(1),
+                        phase: 0,
+                    }),
                 });
             }
         }
@@ -206,13 +343,21 @@ impl Traffic {
                     extended,
                     len: 8,
                     fd: false,
-                    period_ns: None,
+                    period: None,
                 });
             }
         }
         let Some(top_off) = pool.iter().find(|f| !f.extended).copied() else {
             return Err(SoakError::Setup("no free ids for filler traffic".into()));
         };
+        let required = required_frames(plan, sample_ns, cycle_ns, advisory_bits)?;
+        let budget = (sample_ns / NS_PER_BIT) as u32;
+        let layout = lay_out(&required, &mut periodic, budget).map_err(|why| {
+            SoakError::Setup(format!(
+                "{}: cannot simulate its bus: {why}",
+                config.source.display()
+            ))
+        })?;
         Ok(Self {
             bus,
             window,
@@ -230,6 +375,8 @@ impl Traffic {
             tags: Vec::with_capacity(64),
             error_positions: Vec::with_capacity(8),
             counts: FrameCounts::default(),
+            layout,
+            sample_ns,
         })
     }
 
@@ -341,9 +488,10 @@ impl Traffic {
             }
             self.queued.push((priority(&frame), Some(frame), tag));
         }
+        let k = t_ns / self.sample_ns;
         for i in 0..self.periodic.len() {
             let f = self.periodic[i];
-            if f.period_ns.is_some_and(|p| t_ns % p == 0) {
+            if f.period.is_some_and(|p| k % p.every == p.phase) {
                 let frame = self.filler_frame(f);
                 self.queued
                     .push((priority(&frame), Some(frame), Tag::Filler));
@@ -440,6 +588,57 @@ impl Traffic {
     pub(super) fn set_gear_hint(&mut self, last_moving_speed_mps: f64) {
         self.window.segments[0] = idle_segment(last_moving_speed_mps);
     }
+}
+
+/// The frames every interval grid must carry: each mapped message at its
+/// own period (sent where `k % every == 0`, as the bus encoder sends it)
+/// and `TRAILER_ADVISORY` every cycle, as `(every, bit times)`. A period
+/// that is not a whole number of sample intervals cannot be simulated.
+fn required_frames(
+    plan: &DecodePlan,
+    sample_ns: i64,
+    cycle_ns: i64,
+    advisory_bits: u32,
+) -> Result<Vec<(i64, u32)>, SoakError> {
+    if sample_ns <= 0 {
+        return Err(SoakError::Setup(format!(
+            "{}: cannot simulate its bus: a mapped message has no period",
+            plan.config_path.display()
+        )));
+    }
+    let mut required = Vec::with_capacity(plan.messages.len() + 1);
+    for (i, m) in plan.messages.iter().enumerate() {
+        let period_ns = MessageTiming::of(plan, i).map_or(sample_ns, |t| t.period_ns);
+        if period_ns <= 0 || period_ns % sample_ns != 0 {
+            return Err(SoakError::Setup(format!(
+                "{}: cannot simulate its bus: message {} every {} ms is not a multiple of the shortest mapped period, {} ms",
+                plan.config_path.display(),
+                m.name,
+                period_ns as f64 * 1e-6,
+                sample_ns as f64 * 1e-6
+            )));
+        }
+        let kind = if m.fd {
+            FrameKind::Fd {
+                brs: true,
+                esi: false,
+            }
+        } else {
+            FrameKind::Classical
+        };
+        let frame = CanFrame {
+            id: m.id,
+            extended: m.extended,
+            kind,
+            len: m.len,
+            data: [0; 64],
+        };
+        required.push((period_ns / sample_ns, frame_bits(&frame)));
+    }
+    if advisory_bits > 0 {
+        required.push(((cycle_ns / sample_ns).max(1), advisory_bits));
+    }
+    Ok(required)
 }
 
 fn idle_segment(speed_mps: f64) -> Segment {
