@@ -6,9 +6,11 @@
 use super::check_arg;
 use anyhow::{Context, Result, bail};
 use embedded_graphics::Drawable;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use trailer_advisor::config::Config;
+use trailer_advisor::config::display::DisplayConfig;
 use trailer_advisor::config::display::{MAX_SIDE_PX, MIN_SHORT_SIDE_PX};
+use trailer_advisor::files::outputs::{self, FileKind, OutputError};
 use trailer_advisor::overlay::StillState;
 use trailer_advisor::sink::fbdev::FbSink;
 use trailer_advisor::{
@@ -71,6 +73,59 @@ pub fn run(args: &Args) -> Result<()> {
         bail!("nothing to write: give --out FILE.png, --raw FILE or --fb DEVICE");
     }
     let config = Config::load(&args.config)?;
+    let display = display_of(args, &config)?;
+    let state = super::StateArgs::of(&config);
+    let steer = state.steer_deg(args.steer_deg)?;
+    let speed = state.speed(args.speed)?;
+    let mut scene = match args.hitch_deg {
+        Some(hitch) => {
+            config.still_scene(StillState::new(Some(state.hitch_deg(hitch)?), steer, speed))?
+        }
+        None => {
+            let mut scene = config.still_scene(StillState::new(None, steer, speed))?;
+            scene.status.push("HITCH SENSOR LOST".into());
+            scene
+        }
+    };
+    scene.status.extend(status_texts(&args.status)?);
+
+    let sink = args
+        .fb
+        .as_ref()
+        .map(|_| FbSink::open(&display))
+        .transpose()?;
+    let mut frame = match &sink {
+        Some(sink) => sink.framebuffer()?,
+        None => Framebuffer::new(
+            display.width,
+            display.height,
+            display.pixel_format,
+            display.rotation(),
+        )?,
+    };
+    check_outputs(args, &config, frame.bytes().len())?;
+    let Ok(()) = Overlay::new(&scene).draw(&mut frame);
+    if let Some(sink) = &sink {
+        sink.present(&frame)?;
+        eprintln!(
+            "drew on {}: {} ({})",
+            sink.device().display(),
+            sink.mode(),
+            sink.pixel_format()
+        );
+    }
+    if let Some(raw) = &args.raw {
+        png::write_atomically(raw, frame.bytes())?;
+    }
+    if let Some(out) = &args.out {
+        png::save(&frame, out)?;
+    }
+    Ok(())
+}
+
+/// The config's `[display]` with the flags' size, rotation, format and
+/// device.
+fn display_of(args: &Args, config: &Config) -> Result<DisplayConfig> {
     let mut display = config.display.clone();
     if let Some(format) = args.pixel_format {
         display.pixel_format = format;
@@ -103,51 +158,63 @@ pub fn run(args: &Args) -> Result<()> {
     display
         .validate(&args.config)
         .context("--width / --height / --rotation give an invalid display")?;
+    Ok(display)
+}
 
-    let state = super::StateArgs::of(&config);
-    let steer = state.steer_deg(args.steer_deg)?;
-    let speed = state.speed(args.speed)?;
-    let mut scene = match args.hitch_deg {
-        Some(hitch) => {
-            config.still_scene(StillState::new(Some(state.hitch_deg(hitch)?), steer, speed))?
-        }
-        None => {
-            let mut scene = config.still_scene(StillState::new(None, steer, speed))?;
-            scene.status.push("HITCH SENSOR LOST".into());
-            scene
-        }
+/// `error: PATH: reason; PATH left as it was`.
+fn left_as_it_was(e: OutputError) -> anyhow::Error {
+    let path = match &e {
+        OutputError::Refused { path, .. } | OutputError::Io { path, .. } => path.clone(),
     };
-    scene.status.extend(args.status.iter().cloned());
+    if std::fs::symlink_metadata(&path).is_ok() {
+        anyhow::anyhow!("{e}; {} left as it was", path.display())
+    } else {
+        anyhow::anyhow!("{e}")
+    }
+}
 
-    let sink = args
-        .fb
-        .as_ref()
-        .map(|_| FbSink::open(&display))
-        .transpose()?;
-    let mut frame = match &sink {
-        Some(sink) => sink.framebuffer()?,
-        None => Framebuffer::new(
-            display.width,
-            display.height,
-            display.pixel_format,
-            display.rotation(),
-        )?,
+/// The output rule (`files::outputs`) for `--out` and `--raw`: neither may
+/// be an input (the configuration, its DBCs), and an existing file is
+/// replaced only when it is a PNG we wrote (`--out`) or a raw frame of this
+/// size (`--raw`).
+fn check_outputs(args: &Args, config: &Config, frame_bytes: usize) -> Result<()> {
+    let flags = [
+        ("--out", &args.out),
+        ("--raw", &args.raw),
+        ("--fb", &args.fb),
+    ];
+    let given: Vec<(&str, &Path)> = flags
+        .iter()
+        .filter_map(|(flag, path)| path.as_deref().map(|p| (*flag, p)))
+        .collect();
+    outputs::refuse_same_outputs(&given).map_err(left_as_it_was)?;
+    let inputs = super::outputs::config_inputs(config);
+    let raw = FileKind::RawFrame {
+        bytes: frame_bytes as u64,
     };
-    let Ok(()) = Overlay::new(&scene).draw(&mut frame);
-    if let Some(sink) = &sink {
-        sink.present(&frame)?;
-        eprintln!(
-            "drew on {}: {} ({})",
-            sink.device().display(),
-            sink.mode(),
-            sink.pixel_format()
-        );
-    }
-    if let Some(raw) = &args.raw {
-        png::write_atomically(raw, frame.bytes())?;
-    }
-    if let Some(out) = &args.out {
-        png::save(&frame, out)?;
+    for (flag, path, kind) in [
+        ("--out", &args.out, FileKind::OverlayPng),
+        ("--raw", &args.raw, raw),
+    ] {
+        if let Some(path) = path {
+            outputs::refuse_inputs(flag, path, false, &inputs).map_err(left_as_it_was)?;
+            outputs::check_file(flag, path, &kind).map_err(left_as_it_was)?;
+        }
     }
     Ok(())
+}
+
+/// The `--status` texts, each drawn as one message of the one status line:
+/// a newline or another control character (which would draw a clipped
+/// second line) is refused, naming the text.
+fn status_texts(texts: &[String]) -> Result<Vec<String>> {
+    for text in texts {
+        if text.chars().any(char::is_control) {
+            bail!(
+                "--status {text:?}: expected one line of text without control characters; \
+                 give --status once per message"
+            );
+        }
+    }
+    Ok(texts.to_vec())
 }

@@ -1,6 +1,7 @@
 //! The status line's texts: what the driver is told is missing or invalid,
 //! one short upper-case phrase per problem, from a cycle's input health.
 
+use crate::core::advisor::SetAside;
 use crate::core::pipeline::CycleOutput;
 
 /// Status-line texts for what is missing or invalid.
@@ -28,12 +29,52 @@ pub fn status_messages(output: &CycleOutput) -> Vec<String> {
             InvalidReason::Sna { .. } => format!("{what} NOT AVAILABLE"),
             InvalidReason::StatusNotOk { .. } => format!("{what} FAULT"),
             InvalidReason::OutOfRange { .. } => format!("{what} OUT OF RANGE"),
-            InvalidReason::ImplausibleRate { .. } => format!("{what} IMPLAUSIBLE"),
+            InvalidReason::ImplausibleRate { .. } | InvalidReason::MostlyImplausibleRate { .. } => {
+                format!("{what} IMPLAUSIBLE")
+            }
             InvalidReason::BadFrame(_) => format!("BAD FRAMES: {what}"),
         };
         if !messages.contains(&text) {
             messages.push(text);
         }
     }
+    for (_, why) in output.advisory.set_aside(&output.inputs) {
+        let text = match why {
+            SetAside::AboveMaxSpeed | SetAside::NotFinite => "SPEED OUT OF RANGE",
+            SetAside::RollingInPark => "ROLLING IN PARK",
+            SetAside::RollingInNeutral => "NO DIRECTION IN NEUTRAL",
+            // The speed's own reason is shown.
+            SetAside::NoSpeedForGear => continue,
+        };
+        if !messages.iter().any(|m| m == text) {
+            messages.push(text.to_owned());
+        }
+    }
     messages
 }
+
+/// What the status block beside the messages says, and in which colours.
+///
+/// The block names the warning level, except that a frame never says "OK"
+/// in green while the status line names a missing or invalid input: the
+/// advice then rests on fewer inputs than it should (no dead reckoning
+/// without wheel speed, a nominal preview speed without a gear), so the
+/// block reads "DEGRADED" in the messages' amber. A caution, a jackknife
+/// warning or "NO ADVICE" already says more than that and is kept.
+pub fn status_block(
+    level: crate::core::warning::WarningLevel,
+    messages: &[String],
+) -> (&'static str, super::widgets::StatusStyle) {
+    use super::palette;
+    use crate::core::warning::WarningLevel;
+    let mut style = super::widgets::StatusStyle::for_level(level);
+    if level == WarningLevel::None && !messages.is_empty() {
+        style.block = palette::MESSAGE;
+        style.block_text = palette::ON_MESSAGE;
+        return (DEGRADED, style);
+    }
+    (super::widgets::level_text(level), style)
+}
+
+/// The status block's text while the advice is given on degraded inputs.
+pub const DEGRADED: &str = "DEGRADED";

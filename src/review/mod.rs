@@ -8,10 +8,14 @@
 
 pub mod plots;
 
+/// The review is built as a [`StagedDir`] (in `files`, with the rule of
+/// what it may replace).
+pub use crate::files::staged::StagedDir;
+
 use crate::core::advisor::{Advisory, Direction};
 use crate::core::model::Geometry;
 use crate::core::warning::WarningLevel;
-use crate::review::plots::{Panel, PlotError, Series, figure};
+use crate::review::plots::{Panel, PlotError, Series, Shade, figure, runs};
 use nalgebra::Point2;
 use plotters::style::RGBColor;
 use std::fmt::Write as _;
@@ -37,6 +41,7 @@ pub struct PlotRow {
     pub equilibrium_deg: Option<f64>,
     pub road_wheel_deg: Option<f64>,
     pub speed_mps: Option<f64>,
+    pub warning: WarningLevel,
 }
 
 impl PlotRow {
@@ -57,6 +62,7 @@ impl PlotRow {
                 .map(f64::to_degrees),
             road_wheel_deg: advisory.road_wheel_rad.map(f64::to_degrees),
             speed_mps: advisory.speed_mps,
+            warning: advisory.warning,
         }
     }
 }
@@ -115,9 +121,6 @@ pub enum ReviewError {
     },
     #[error(transparent)]
     Plot(#[from] PlotError),
-    /// The output path holds something that is not a review.
-    #[error("{path}: {reason}")]
-    Refused { path: PathBuf, reason: String },
 }
 
 pub fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> ReviewError + '_ {
@@ -131,7 +134,7 @@ pub const CSV_HEADER: &str = "time_s,steering_wheel_deg,road_wheel_deg,speed_mps
 valid_steering,valid_wheel_speed,valid_direction,valid_hitch,invalid,\
 pred_heading_change_deg,hitch_after_deg,equilibrium_hitch_deg,jackknife_deg,jackknife_margin_deg,\
 distance_to_jackknife_m,warning_level,advice,advice_road_wheel_deg,advice_steering_wheel_deg,advice_clamped,\
-rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg\n";
+rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg,past_hitch_limit\n";
 
 /// Appends `value` with `digits` decimals (rounded half away from zero),
 /// or nothing for `None` / non-finite. Integer arithmetic: several times
@@ -234,6 +237,7 @@ pub fn csv_row(cycle: &ReviewCycle<'_>) -> String {
     r.push_str(advice.map_or("", |x| match x.kind {
         crate::core::advisor::AdviceKind::StraightBack => "straight_back",
         crate::core::advisor::AdviceKind::Hold => "hold",
+        crate::core::advisor::AdviceKind::PullForward => "pull_forward",
     }));
     r.push(',');
     deg(r, advice.map(|x| x.road_wheel_rad));
@@ -247,6 +251,16 @@ pub fn csv_row(cycle: &ReviewCycle<'_>) -> String {
     push_fixed(r, Some(a.pose.vehicle_yaw_rad().to_degrees()), 3);
     r.push(',');
     push_fixed(r, Some(a.pose.trailer_yaw_rad().to_degrees()), 3);
+    r.push(',');
+    // What the prediction capped or left out at the mechanical hitch limit.
+    if let Some(p) = p {
+        match (p.hitch_limit_reached, p.equilibrium_beyond_limit) {
+            (true, true) => r.push_str("hitch_after;equilibrium"),
+            (true, false) => r.push_str("hitch_after"),
+            (false, true) => r.push_str("equilibrium"),
+            (false, false) => {}
+        }
+    }
     r.push('\n');
     row
 }
@@ -256,6 +270,49 @@ const TRAILER: RGBColor = RGBColor(214, 39, 40);
 const TRUTH: RGBColor = RGBColor(120, 120, 120);
 const LIMIT: RGBColor = RGBColor(230, 140, 0);
 const SLOT: RGBColor = RGBColor(44, 160, 44);
+/// Shading of the cycles where a panel's input was invalid (missing,
+/// timed out, CRC or counter errors, ...): its line has a gap there.
+pub const INVALID_SHADE: RGBColor = RGBColor(222, 222, 230);
+/// Shading of the cycles at warning level caution / jackknife imminent.
+pub const CAUTION_SHADE: RGBColor = RGBColor(255, 241, 196);
+pub const IMMINENT_SHADE: RGBColor = RGBColor(255, 208, 208);
+
+/// `value` of each row against its time, NaN (a gap in the line) where
+/// there is none.
+fn time_series(rows: &[PlotRow], value: impl Fn(&PlotRow) -> Option<f64>) -> Vec<(f64, f64)> {
+    rows.iter()
+        .map(|r| (r.time_s, value(r).unwrap_or(f64::NAN)))
+        .collect()
+}
+
+/// The shading of the cycles where `value` is missing.
+fn invalid_shade(rows: &[PlotRow], what: &str, value: impl Fn(&PlotRow) -> Option<f64>) -> Shade {
+    let times: Vec<f64> = rows.iter().map(|r| r.time_s).collect();
+    let missing: Vec<bool> = rows.iter().map(|r| value(r).is_none()).collect();
+    Shade {
+        label: format!("{what} invalid"),
+        color: INVALID_SHADE,
+        intervals: runs(&times, &missing),
+    }
+}
+
+fn warning_shades(rows: &[PlotRow]) -> Vec<Shade> {
+    let times: Vec<f64> = rows.iter().map(|r| r.time_s).collect();
+    let at =
+        |level: WarningLevel| -> Vec<bool> { rows.iter().map(|r| r.warning == level).collect() };
+    vec![
+        Shade {
+            label: "warning: caution".into(),
+            color: CAUTION_SHADE,
+            intervals: runs(&times, &at(WarningLevel::Caution)),
+        },
+        Shade {
+            label: "warning: jackknife imminent".into(),
+            color: IMMINENT_SHADE,
+            intervals: runs(&times, &at(WarningLevel::JackknifeImminent)),
+        },
+    ]
+}
 
 /// Optional extras for the plots.
 #[derive(Debug, Clone, Default)]
@@ -313,19 +370,17 @@ pub fn plots(
             x_label: "x [m]".into(),
             y_label: "y [m]".into(),
             series,
+            shading: Vec::new(),
             equal_aspect: true,
         }],
     )?;
 
-    let pick = |f: &dyn Fn(&PlotRow) -> Option<f64>| -> Vec<(f64, f64)> {
-        rows.iter()
-            .filter_map(|r| f(r).map(|v| (r.time_s, v)))
-            .collect()
-    };
-    let hitch = pick(&|r| r.hitch_deg);
-    let jk = pick(&|r| r.jackknife_deg);
+    let hitch = time_series(rows, |r| r.hitch_deg);
+    let jk = time_series(rows, |r| r.jackknife_deg);
     let jk_neg: Vec<(f64, f64)> = jk.iter().map(|&(x, y)| (x, -y)).collect();
-    let eq = pick(&|r| r.equilibrium_deg.map(|e| e.clamp(-90.0, 90.0)));
+    let eq = time_series(rows, |r| r.equilibrium_deg.map(|e| e.clamp(-90.0, 90.0)));
+    let mut hitch_shading = vec![invalid_shade(rows, "hitch angle", |r| r.hitch_deg)];
+    hitch_shading.extend(warning_shades(rows));
     figure(
         &dir.join("hitch.png"),
         900,
@@ -361,12 +416,13 @@ pub fn plots(
                     dashed: true,
                 },
             ],
+            shading: hitch_shading,
             equal_aspect: false,
         }],
     )?;
 
-    let steer = pick(&|r| r.road_wheel_deg);
-    let speed = pick(&|r| r.speed_mps);
+    let steer = time_series(rows, |r| r.road_wheel_deg);
+    let speed = time_series(rows, |r| r.speed_mps);
     figure(
         &dir.join("inputs.png"),
         900,
@@ -383,6 +439,7 @@ pub fn plots(
                     points: steer,
                     dashed: false,
                 }],
+                shading: vec![invalid_shade(rows, "steering", |r| r.road_wheel_deg)],
                 equal_aspect: false,
             },
             Panel {
@@ -395,6 +452,7 @@ pub fn plots(
                     points: speed,
                     dashed: false,
                 }],
+                shading: vec![invalid_shade(rows, "speed or gear", |r| r.speed_mps)],
                 equal_aspect: false,
             },
         ],
@@ -462,115 +520,6 @@ table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:2px 8px;t
         "<p id=\"image-check\"></p>\n<script>\nwindow.addEventListener('load', () => {\n  const imgs = Array.from(document.images);\n  const ok = imgs.filter(i => i.complete && i.naturalWidth > 0).length;\n  document.body.setAttribute('data-images', ok + '/' + imgs.length);\n  document.getElementById('image-check').textContent = ok + ' of ' + imgs.length + ' images loaded';\n});\n</script>\n</body></html>\n",
     );
     html
-}
-
-/// Builds a folder under a temporary name and moves it into place whole.
-///
-/// Only an absent target, an empty folder or a previous review (a folder
-/// with `summary.json`) is replaced; anything else there is refused before
-/// any work, so `--out src` cannot delete a source tree and `--out
-/// /dev/full` cannot remove a device node. Until [`StagedDir::commit`] the
-/// target is left as it was; dropping the `StagedDir` removes the staging
-/// folder.
-#[derive(Debug)]
-pub struct StagedDir {
-    target: PathBuf,
-    staging: PathBuf,
-}
-
-impl StagedDir {
-    /// The staging folder for `target`: `.NAME.partial-PID` beside it.
-    pub fn staging_path(target: &Path) -> PathBuf {
-        let name = target
-            .file_name()
-            .map_or_else(|| "review".into(), |n| n.to_string_lossy().into_owned());
-        Self::parent(target).join(format!(".{name}.partial-{}", std::process::id()))
-    }
-
-    fn parent(target: &Path) -> &Path {
-        target
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."))
-    }
-
-    /// Refuses a target that is not a previous review, an empty folder or
-    /// absent.
-    fn check_replaceable(target: &Path) -> Result<(), ReviewError> {
-        let refused = |reason: &str| ReviewError::Refused {
-            path: target.to_owned(),
-            reason: reason.to_owned(),
-        };
-        let Ok(metadata) = std::fs::metadata(target) else {
-            // Absent (or not even stat-able: creating it will say why).
-            return Ok(());
-        };
-        if !metadata.is_dir() {
-            return Err(refused(
-                "exists and is not a folder: give --out a folder path",
-            ));
-        }
-        let empty = std::fs::read_dir(target)
-            .map_err(io_error(target))?
-            .next()
-            .is_none();
-        if empty || target.join("summary.json").is_file() {
-            Ok(())
-        } else {
-            Err(refused(
-                "exists and is not a review folder (no summary.json): choose another --out or remove it",
-            ))
-        }
-    }
-
-    pub fn new(target: &Path) -> Result<Self, ReviewError> {
-        Self::check_replaceable(target)?;
-        let parent = Self::parent(target);
-        std::fs::create_dir_all(parent).map_err(io_error(parent))?;
-        let staging = Self::staging_path(target);
-        if staging.exists() {
-            std::fs::remove_dir_all(&staging).map_err(io_error(&staging))?;
-        }
-        // Named by the target: the staging name means nothing to the user.
-        std::fs::create_dir_all(&staging).map_err(io_error(target))?;
-        Ok(Self {
-            target: target.to_owned(),
-            staging,
-        })
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.staging
-    }
-
-    /// Replaces the target with the finished folder. Should the final
-    /// rename fail, the previous review is put back.
-    pub fn commit(self) -> Result<PathBuf, ReviewError> {
-        if self.target.exists() {
-            Self::check_replaceable(&self.target)?;
-            let mut old = self.staging.clone().into_os_string();
-            old.push(".old");
-            let old = PathBuf::from(old);
-            std::fs::rename(&self.target, &old).map_err(io_error(&self.target))?;
-            if let Err(e) = std::fs::rename(&self.staging, &self.target) {
-                let _ = std::fs::rename(&old, &self.target);
-                return Err(io_error(&self.target)(e));
-            }
-            std::fs::remove_dir_all(&old).map_err(io_error(&old))?;
-        } else {
-            std::fs::rename(&self.staging, &self.target).map_err(io_error(&self.target))?;
-        }
-        Ok(self.target.clone())
-    }
-}
-
-impl Drop for StagedDir {
-    fn drop(&mut self) {
-        // Not committed (an error on the way): leave nothing half-written.
-        if self.staging.exists() {
-            let _ = std::fs::remove_dir_all(&self.staging);
-        }
-    }
 }
 
 #[cfg(test)]
