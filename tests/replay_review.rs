@@ -687,3 +687,28 @@ fn a_utf8_byte_order_mark_costs_no_line() {
     assert_eq!(sum["bad_lines"], 0, "{sum}");
     assert_eq!(sum["frames"], log_lines("jackknife").len());
 }
+
+/// Found by `tests/cli_props.rs`: one frame stamped at the largest time a
+/// candump line can carry (9223372036.854775 s, next to `i64::MAX` ns) made
+/// the cycle grid wrap round to negative times and cycle for ever (7 GB
+/// after 6 minutes). The replay now ends, with that frame counted as a jump
+/// and the frames after it as going back in time.
+#[test]
+fn a_frame_stamped_at_the_end_of_time_does_not_hang_the_replay() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut lines: Vec<String> = log_lines("park-fig11").into_iter().take(500).collect();
+    let rest = lines[400].split_once(')').unwrap().1.to_owned();
+    lines[400] = format!("(9223372036.854775){rest}");
+    let log = dir.path().join("end.log");
+    std::fs::write(&log, lines.join("\n") + "\n").unwrap();
+    let out = dir.path().join("r");
+    let mut c = Command::new(BIN);
+    c.args(["replay", s(&log), "--out", s(&out), "--no-render"]);
+    let run = run_for(c, Duration::from_secs(30));
+    ok(&run);
+    let sum = summary(&out);
+    let cycles = sum["cycles"].as_u64().unwrap();
+    // 1.65 s of drive at 50 Hz, and a cycle or two around the jump.
+    assert!(cycles < 100, "{cycles} cycles for 1.65 s of drive");
+    assert!(run.stderr.contains("frames go back in time"), "{}", run.stderr);
+}

@@ -246,7 +246,10 @@ impl Pipeline {
         let due = self.next_timer_ns(now_ns);
         let mut next = due.saturating_add(self.cycle_ns);
         if next <= now_ns {
-            next += (now_ns - next) / self.cycle_ns * self.cycle_ns + self.cycle_ns;
+            next = next.saturating_add(
+                (now_ns.saturating_sub(next) / self.cycle_ns).saturating_mul(self.cycle_ns),
+            );
+            next = next.saturating_add(self.cycle_ns);
         }
         self.next_cycle_ns = Some(next);
         self.cycle(now_ns)
@@ -270,7 +273,7 @@ impl Pipeline {
 
     /// Runs the cycles due up to and including `end_ns`.
     pub fn finish(&mut self, end_ns: i64, on_cycle: &mut impl FnMut(CycleOutput)) {
-        self.run_until(end_ns + 1, on_cycle);
+        self.run_until(end_ns.saturating_add(1), on_cycle);
     }
 
     /// Timer cycles strictly before `t_ns`.
@@ -283,12 +286,18 @@ impl Pipeline {
         // resume the cycle grid, in phase, just before the new time instead
         // of emitting a row for every silent cycle.
         let mut next = next;
-        if t_ns - next > 1_000_000_000 {
-            next += (t_ns - next) / self.cycle_ns * self.cycle_ns;
+        if t_ns.saturating_sub(next) > 1_000_000_000 {
+            next += t_ns.saturating_sub(next) / self.cycle_ns * self.cycle_ns;
         }
         while next < t_ns {
             on_cycle(self.cycle(next));
-            next += self.cycle_ns;
+            // A clock near i64::MAX (a log stamped 9223372036.85 s) must
+            // not wrap round to a negative time and cycle for ever.
+            let Some(after) = next.checked_add(self.cycle_ns) else {
+                next = i64::MAX;
+                break;
+            };
+            next = after;
         }
         self.next_cycle_ns = Some(next);
     }
