@@ -284,71 +284,118 @@ fn direction_panels(
     ]
 }
 
-/// The first line of [`truth_csv`] (the replay reads it back).
+/// The first line of the ground-truth CSV (the replay reads it back).
 pub const TRUTH_CSV_HEADER: &str = "time_s,rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg,hitch_deg,trailer_x_m,trailer_y_m,speed_mps,road_wheel_deg\n";
 
-/// The ground-truth CSV of a drive.
-pub fn truth_csv(truth: &[scenario::TruthSample], config: &Config) -> String {
-    let geometry = config.geometry();
-    let mut csv = String::from(TRUTH_CSV_HEADER);
-    for s in truth {
-        let k = geometry.key_points(&s.state);
-        csv.push_str(&format!(
-            "{:.2},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3}\n",
-            s.time_s,
-            k.rear_axle.x,
-            k.rear_axle.y,
-            s.state.vehicle_yaw_rad().to_degrees(),
-            s.state.trailer_yaw_rad().to_degrees(),
-            s.state.hitch_angle_rad().to_degrees(),
-            k.trailer_axle.x,
-            k.trailer_axle.y,
-            s.controls.speed_mps,
-            s.controls.road_wheel_angle_rad.to_degrees()
-        ));
-    }
-    csv
+/// One line of the ground-truth CSV `X.truth.csv`, after [`TRUTH_CSV_HEADER`].
+fn push_truth_line(
+    csv: &mut String,
+    s: &scenario::TruthSample,
+    geometry: &trailer_advisor::core::model::Geometry,
+) {
+    use std::fmt::Write as _;
+    let k = geometry.key_points(&s.state);
+    let _ = writeln!(
+        csv,
+        "{:.2},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3}",
+        s.time_s,
+        k.rear_axle.x,
+        k.rear_axle.y,
+        s.state.vehicle_yaw_rad().to_degrees(),
+        s.state.trailer_yaw_rad().to_degrees(),
+        s.state.hitch_angle_rad().to_degrees(),
+        k.trailer_axle.x,
+        k.trailer_axle.y,
+        s.controls.speed_mps,
+        s.controls.road_wheel_angle_rad.to_degrees()
+    );
 }
 
+/// `sim SCENARIO [--out X.log | --to IFACE]`. The drive is streamed as it
+/// is simulated (bounded memory, whatever its length up to
+/// [`scenario::MAX_DRIVE_S`]): into staged files renamed into place once
+/// complete, onto the bus in real time, or, with neither, to its last
+/// ground-truth line on stdout.
 fn drive(path: &Path, out: Option<&Path>, to: Option<&str>) -> Result<()> {
     let (scenario, config) = scenario::Scenario::load(path)?;
     let outputs = out
         .map(|out| DriveOutputs::check(out, path, &config))
         .transpose()?;
-    let (truth, frames) = trailer_advisor::sim::simulate(&scenario, &config)?;
     if let Some(iface) = to {
-        return play(iface, &frames);
+        return play(iface, &scenario, &config);
     }
     let Some(outputs) = outputs else {
-        if let Some(last) = truth_csv(&truth, &config).lines().last() {
-            println!("{last}");
+        let geometry = config.geometry();
+        let mut last = None;
+        trailer_advisor::sim::simulate_with(&scenario, &config, |sample, _| {
+            last = Some(*sample);
+            Ok::<(), anyhow::Error>(())
+        })?;
+        if let Some(last) = last {
+            let mut line = String::new();
+            push_truth_line(&mut line, &last, &geometry);
+            print!("{line}");
         }
         return Ok(());
     };
-    let mut log = Vec::with_capacity(frames.len() * 40);
-    for f in &frames {
-        trailer_advisor::logs::candump::write_line(&mut log, f.timestamp_ns, "can0", &f.frame)?;
-    }
-    write_whole(&outputs.log, &log)?;
-    write_whole(&outputs.truth, truth_csv(&truth, &config).as_bytes())?;
     let beside = match &outputs.scenario {
-        Some(toml) => {
-            write_whole(
-                toml,
-                scenario_beside(path, &config.source, toml)?.as_bytes(),
-            )?;
-            toml.display().to_string()
-        }
+        Some(toml) => Some((toml, scenario_beside(path, &config.source, toml)?)),
+        None => None,
+    };
+    let frames = write_drive(&scenario, &config, &outputs, beside.as_ref())?;
+    let beside = match &outputs.scenario {
+        Some(toml) => toml.display().to_string(),
         None => format!("{} (the scenario itself)", path.display()),
     };
     println!(
-        "wrote {} ({} frames, {:.1} s), {} and {beside}",
+        "wrote {} ({frames} frames, {:.1} s), {} and {beside}",
         outputs.log.display(),
-        frames.len(),
         scenario.duration_s(),
         outputs.truth.display()
     );
     Ok(())
+}
+
+/// Simulates the drive into `X.log` and `X.truth.csv` (and `X.toml`) as
+/// staged files, a sample at a time, and renames them into place once all
+/// are complete; returns the number of frames.
+fn write_drive(
+    scenario: &scenario::Scenario,
+    config: &Config,
+    outputs: &DriveOutputs,
+    beside: Option<&(&PathBuf, String)>,
+) -> Result<usize> {
+    use trailer_advisor::files::staged::{StagedFile, commit_files};
+    let mut log = StagedFile::create(&outputs.log)?;
+    let mut truth = StagedFile::create(&outputs.truth)?;
+    let geometry = config.geometry();
+    truth.write_all(TRUTH_CSV_HEADER.as_bytes())?;
+    let (mut lines, mut csv, mut frames) = (Vec::new(), String::new(), 0usize);
+    trailer_advisor::sim::simulate_with(scenario, config, |sample, due| {
+        lines.clear();
+        for f in due {
+            trailer_advisor::logs::candump::write_line(
+                &mut lines,
+                f.timestamp_ns,
+                "can0",
+                &f.frame,
+            )?;
+        }
+        log.write_all(&lines)?;
+        csv.clear();
+        push_truth_line(&mut csv, sample, &geometry);
+        truth.write_all(csv.as_bytes())?;
+        frames += due.len();
+        Ok::<(), anyhow::Error>(())
+    })?;
+    let mut files = vec![log, truth];
+    if let Some((toml, text)) = beside {
+        let mut file = StagedFile::create(toml)?;
+        file.write_all(text.as_bytes())?;
+        files.push(file);
+    }
+    commit_files(files)?;
+    Ok(frames)
 }
 
 /// The first line of the scenario `sim --out X.log` writes as `X.toml`:
@@ -460,30 +507,36 @@ fn write_whole(path: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
-/// Plays frames onto a SocketCAN interface in real time.
-fn play(iface: &str, frames: &[trailer_advisor::can::TimedFrame]) -> Result<()> {
+/// Plays the drive onto a SocketCAN interface in real time, as it is
+/// simulated (the simulation runs far ahead of the clock).
+fn play(iface: &str, scenario: &scenario::Scenario, config: &Config) -> Result<()> {
     use socketcan::{CanFdSocket, Socket};
     let socket =
         CanFdSocket::open(iface).with_context(|| format!("{iface}: cannot open CAN socket"))?;
     let start = std::time::Instant::now();
-    let first = frames.first().map_or(0, |f| f.timestamp_ns);
+    let mut first = None;
     let mut sent = 0usize;
-    for f in frames {
-        let due = std::time::Duration::from_nanos((f.timestamp_ns - first).max(0) as u64);
-        if let Some(wait) = due.checked_sub(start.elapsed()) {
-            std::thread::sleep(wait);
-        }
-        let any = socketcan::CanAnyFrame::try_from(&f.frame).map_err(|e| anyhow::anyhow!("{e}"))?;
-        match socket.write_frame(&any) {
-            Ok(()) => sent += 1,
-            // A full queue (ENOBUFS) drops the frame as a real bus would; go on.
-            Err(e) if e.raw_os_error() == Some(105) => {}
-            Err(e) => {
-                return Err(e)
-                    .with_context(|| format!("{iface}: write failed after {sent} frames"));
+    trailer_advisor::sim::simulate_with(scenario, config, |_, due| {
+        for f in due {
+            let first = *first.get_or_insert(f.timestamp_ns);
+            let due = std::time::Duration::from_nanos((f.timestamp_ns - first).max(0) as u64);
+            if let Some(wait) = due.checked_sub(start.elapsed()) {
+                std::thread::sleep(wait);
+            }
+            let any =
+                socketcan::CanAnyFrame::try_from(&f.frame).map_err(|e| anyhow::anyhow!("{e}"))?;
+            match socket.write_frame(&any) {
+                Ok(()) => sent += 1,
+                // A full queue (ENOBUFS) drops the frame as a real bus would; go on.
+                Err(e) if e.raw_os_error() == Some(105) => {}
+                Err(e) => {
+                    return Err(e)
+                        .with_context(|| format!("{iface}: write failed after {sent} frames"));
+                }
             }
         }
-    }
+        Ok(())
+    })?;
     println!(
         "sent {sent} frames on {iface} in {:.1} s",
         start.elapsed().as_secs_f64()

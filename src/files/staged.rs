@@ -8,8 +8,15 @@
 //! process gets SIGINT, SIGTERM or SIGHUP (a thread waits for them while any
 //! staging folder exists, removes them and exits with status 2), and by the
 //! next build of the same target when the process that made it is gone.
+//!
+//! [`StagedFile`] is the same for one file written as it is produced (a
+//! simulated drive's log): `.NAME~HASH.partial-PID` beside it, renamed into
+//! place by [`commit_files`] once complete, removed on an error, a signal or
+//! by the next write of the same target.
 
+use super::WriteError;
 use super::outputs::{FolderKind, Manifest, OutputError, check_folder, io_error};
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard, OnceLock};
 
@@ -30,7 +37,7 @@ pub struct StagedDir {
     kind: FolderKind,
 }
 
-/// The staging folders in progress, removed on a signal. Held across a
+/// The staging folders and files in progress, removed on a signal. Held across a
 /// commit, so a signal never lands between its two renames.
 static ACTIVE: Mutex<Vec<(PathBuf, PathBuf)>> = Mutex::new(Vec::new());
 
@@ -143,6 +150,136 @@ impl Drop for StagedDir {
     }
 }
 
+/// A file written under a temporary name beside its target as it is
+/// produced, in bounded memory, and renamed into place only when
+/// [`commit_files`] is given it complete: a failed or interrupted writer
+/// never leaves a partial file under the target's name, and the target is
+/// left as it was until then.
+///
+/// Every error names the target (not the staging name). As with
+/// [`super::write_atomically`], a target that exists and is not a regular
+/// file (`/dev/null`, a FIFO) is written in place: renaming over a device
+/// node would replace it.
+#[derive(Debug)]
+pub struct StagedFile {
+    target: PathBuf,
+    /// The staging file; `None` when writing a device in place.
+    staging: Option<PathBuf>,
+    writer: Option<std::io::BufWriter<std::fs::File>>,
+}
+
+/// How much a [`StagedFile`] holds before writing: large enough that a
+/// drive's log (which grows about twice as fast as its ground truth) is
+/// the first of the two to reach the disk.
+const STAGED_BUFFER_BYTES: usize = 256 << 10;
+
+impl StagedFile {
+    pub fn create(target: &Path) -> Result<Self, WriteError> {
+        let error = |source| WriteError {
+            path: target.to_owned(),
+            source,
+        };
+        let buffered = |file| Some(std::io::BufWriter::with_capacity(STAGED_BUFFER_BYTES, file));
+        if let Ok(metadata) = std::fs::metadata(target) {
+            if metadata.is_dir() {
+                return Err(error(std::io::ErrorKind::IsADirectory.into()));
+            }
+            if !metadata.is_file() {
+                let file = std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(target)
+                    .map_err(error)?;
+                return Ok(Self {
+                    target: target.to_owned(),
+                    staging: None,
+                    writer: buffered(file),
+                });
+            }
+        }
+        remove_stale(target);
+        listen_for_signals();
+        let staging = StagedDir::staging_path(target);
+        let mut active = active();
+        let file = std::fs::File::create(&staging).map_err(error)?;
+        active.push((staging.clone(), target.to_owned()));
+        Ok(Self {
+            target: target.to_owned(),
+            staging: Some(staging),
+            writer: buffered(file),
+        })
+    }
+
+    /// The path the file will have once committed.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    pub fn write_all(&mut self, bytes: &[u8]) -> Result<(), WriteError> {
+        let Some(writer) = self.writer.as_mut() else {
+            return Err(self.error(std::io::ErrorKind::BrokenPipe.into()));
+        };
+        writer.write_all(bytes).map_err(|e| self.error(e))
+    }
+
+    fn error(&self, source: std::io::Error) -> WriteError {
+        WriteError {
+            path: self.target.clone(),
+            source,
+        }
+    }
+
+    /// Writes out what is buffered and syncs it to the disk.
+    fn finish(&mut self) -> Result<(), WriteError> {
+        let Some(writer) = self.writer.take() else {
+            return Err(self.error(std::io::ErrorKind::BrokenPipe.into()));
+        };
+        let synced = writer
+            .into_inner()
+            .map_err(std::io::IntoInnerError::into_error)
+            .and_then(|file| match self.staging {
+                Some(_) => file.sync_all(),
+                None => Ok(()),
+            });
+        synced.map_err(|e| self.error(e))
+    }
+}
+
+impl Drop for StagedFile {
+    fn drop(&mut self) {
+        // Not committed: leave nothing half-written.
+        let mut active = active();
+        drop(self.writer.take());
+        if let Some(staging) = self.staging.take() {
+            let _ = std::fs::remove_file(&staging);
+            active.retain(|(s, _)| s != &staging);
+        }
+    }
+}
+
+/// Finishes the files (everything written out and synced), then renames
+/// each into place, in order, with no signal handled in between: a signal
+/// either leaves every target as it was or comes after all of them are in
+/// place. On an error before the renames, no target is touched and no
+/// staging file is left.
+pub fn commit_files(mut files: Vec<StagedFile>) -> Result<(), WriteError> {
+    for file in &mut files {
+        file.finish()?;
+    }
+    let mut active = active();
+    for file in &mut files {
+        if let Some(staging) = file.staging.take() {
+            let renamed = std::fs::rename(&staging, &file.target);
+            if let Err(e) = renamed {
+                let _ = std::fs::remove_file(&staging);
+                active.retain(|(s, _)| s != &staging);
+                return Err(file.error(e));
+            }
+            active.retain(|(s, _)| s != &staging);
+        }
+    }
+    Ok(())
+}
+
 /// The PID at the end of a staging name from `prefix`, if it is one.
 fn staging_pid(name: &str, prefixes: &[String]) -> Option<u32> {
     prefixes.iter().find_map(|prefix| {
@@ -179,16 +316,20 @@ fn remove_stale(target: &Path) {
             continue;
         }
         let path = entry.path();
+        let file_type = entry.file_type();
         if name.contains(".replaced-") && !target.exists() {
             let _ = std::fs::rename(&path, target);
-        } else if entry.file_type().is_ok_and(|t| t.is_dir()) {
+        } else if file_type.as_ref().is_ok_and(|t| t.is_dir()) {
             let _ = std::fs::remove_dir_all(&path);
+        } else if name.contains(".partial-") && file_type.is_ok_and(|t| t.is_file()) {
+            // A [`StagedFile`]'s.
+            let _ = std::fs::remove_file(&path);
         }
     }
 }
 
-/// From the first staging folder on, SIGINT, SIGTERM and SIGHUP remove the
-/// staging folders in progress and end the process with status 2. The
+/// From the first staging folder or file on, SIGINT, SIGTERM and SIGHUP remove the
+/// staging folders and files in progress and end the process with status 2. The
 /// handlers are in place when this returns.
 fn listen_for_signals() {
     static LISTENING: OnceLock<()> = OnceLock::new();
@@ -231,7 +372,11 @@ fn remove_active_and_exit(signal: &str) -> ! {
     let active = active();
     let mut said = String::new();
     for (staging, target) in active.iter() {
-        let _ = std::fs::remove_dir_all(staging);
+        if std::fs::symlink_metadata(staging).is_ok_and(|m| m.is_dir()) {
+            let _ = std::fs::remove_dir_all(staging);
+        } else {
+            let _ = std::fs::remove_file(staging);
+        }
         let what = if target.exists() {
             "left as it was"
         } else {

@@ -16,18 +16,35 @@ use scenario::{Scenario, TruthSample};
 pub const EPOCH_NS: i64 = 1_765_000_000_000_000_000;
 
 /// Runs a scenario and returns its ground truth (every 10 ms) and its bus
-/// frames in time order.
+/// frames in time order, all in memory: [`simulate_with`] streams them.
 pub fn simulate(
     scenario: &Scenario,
     config: &Config,
 ) -> Result<(Vec<TruthSample>, Vec<TimedFrame>), bus::BusError> {
-    let mut bus = bus::BusEncoder::new(config, &scenario.noise)?;
-    let period_s = bus.base_period_ns() as f64 * 1e-9;
     let mut truth = Vec::new();
     let mut frames = Vec::new();
-    scenario::drive(scenario, config, 0.001, period_s, |sample| {
-        bus.frames_at(sample, scenario, EPOCH_NS, &mut frames);
+    simulate_with(scenario, config, |sample, due| {
         truth.push(*sample);
-    });
+        frames.extend_from_slice(due);
+        Ok::<(), bus::BusError>(())
+    })?;
     Ok((truth, frames))
+}
+
+/// Runs a scenario in bounded memory: `visit` gets each ground-truth sample
+/// (every 10 ms) with the bus frames due at it, in time order, as they are
+/// simulated. The first error `visit` returns ends the drive and is returned.
+pub fn simulate_with<E: From<bus::BusError>>(
+    scenario: &Scenario,
+    config: &Config,
+    mut visit: impl FnMut(&TruthSample, &[TimedFrame]) -> Result<(), E>,
+) -> Result<(), E> {
+    let mut bus = bus::BusEncoder::new(config, &scenario.noise)?;
+    let period_s = bus.base_period_ns() as f64 * 1e-9;
+    let mut frames = Vec::new();
+    scenario::drive(scenario, config, 0.001, period_s, |sample| {
+        frames.clear();
+        bus.frames_at(sample, scenario, EPOCH_NS, &mut frames);
+        visit(sample, &frames)
+    })
 }

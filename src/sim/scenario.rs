@@ -129,6 +129,10 @@ fn default_steer_rate() -> f64 {
 pub const MAX_WORLD_M: f64 = 10_000.0;
 /// The longest segment, s.
 pub const MAX_SEGMENT_S: f64 = 3600.0;
+/// The longest drive (the sum of its segments), s: an hour of driving is
+/// 1.08 million frames, a 51 MB log and a 26 MB ground-truth CSV, written as
+/// they are simulated.
+pub const MAX_DRIVE_S: f64 = 3600.0;
 
 /// `key = value: expected a number in lo..=hi unit` unless `value` is a
 /// finite number in the range.
@@ -274,6 +278,14 @@ impl Scenario {
                 "deg (vehicle.max_road_wheel_angle_deg)",
             )?;
         }
+        // A microsecond of slack for sums such as 36000 x 0.1 s.
+        let total = self.duration_s();
+        if total > MAX_DRIVE_S + 1e-6 {
+            return Err(format!(
+                "segment total duration_s = {}: expected at most {MAX_DRIVE_S} s in all (the sum of every [[segment]]'s duration_s)",
+                short_number(&total.to_string())
+            ));
+        }
         Ok(())
     }
 
@@ -325,13 +337,14 @@ pub struct TruthSample {
 
 /// Integrates the scenario with RK4 at `physics_dt_s`, calling `visit` every
 /// `sample_dt_s` (which must be a multiple of the physics step), from t = 0.
-pub fn drive(
+/// The first error `visit` returns ends the drive there and is returned.
+pub fn drive<E>(
     scenario: &Scenario,
     config: &Config,
     physics_dt_s: f64,
     sample_dt_s: f64,
-    mut visit: impl FnMut(&TruthSample),
-) {
+    mut visit: impl FnMut(&TruthSample) -> Result<(), E>,
+) -> Result<(), E> {
     let geometry = config.geometry();
     let per_sample = (sample_dt_s / physics_dt_s).round().max(1.0) as usize;
     let dt = sample_dt_s / per_sample as f64;
@@ -356,7 +369,7 @@ pub fn drive(
             state,
             controls,
             collided,
-        });
+        })?;
         for k in 0..per_sample {
             let target = scenario.controls_at(t + k as f64 * dt);
             delta += (target.road_wheel_angle_rad - delta).clamp(-max_step, max_step);
@@ -375,4 +388,5 @@ pub fn drive(
             }
         }
     }
+    Ok(())
 }
