@@ -881,7 +881,7 @@ fn carried(log: &str) -> Carried {
             continue;
         };
         let data: String = data.chars().filter(|ch| *ch != '.').collect();
-        if data.len() % 2 != 0 || data.starts_with(['#', 'R']) {
+        if !data.len().is_multiple_of(2) || data.starts_with(['#', 'R']) {
             continue;
         }
         let Some(bytes) = (0..data.len() / 2)
@@ -992,11 +992,10 @@ fn check_case(case: &Case) -> Result<(), String> {
     }
     match ran.code {
         Some(0) => {}
-        Some(2) => {
-            if !first.starts_with("error:") {
-                problems.push(format!("exit 2 without an `error:` first line: {first:?}"));
-            }
+        Some(2) if !first.starts_with("error:") => {
+            problems.push(format!("exit 2 without an `error:` first line: {first:?}"));
         }
+        Some(2) => {}
         Some(code) => problems.push(format!("exit {code}")),
         None if !ran.timed_out => problems.push("killed by a signal".into()),
         None => {}
