@@ -14,7 +14,8 @@
 //!
 //! [`outputs`] is the rule every command follows before it writes (what
 //! may be replaced, what is refused), and [`staged`] the folder built
-//! under a temporary name and moved into place whole.
+//! under a temporary name and moved into place whole (and the file written
+//! as it is produced, renamed into place once complete).
 
 pub mod outputs;
 pub mod staged;

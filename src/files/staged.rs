@@ -168,9 +168,10 @@ pub struct StagedFile {
     writer: Option<std::io::BufWriter<std::fs::File>>,
 }
 
-/// How much a [`StagedFile`] holds before writing: large enough that a
-/// drive's log (which grows about twice as fast as its ground truth) is
-/// the first of the two to reach the disk.
+/// How much a [`StagedFile`] holds before writing (bounded memory). Large
+/// enough that of a drive's log and ground truth, written side by side, the
+/// log (which fills its buffer first: it grows about twice as fast) is the
+/// first to reach a small or full disk, and the one an error names.
 const STAGED_BUFFER_BYTES: usize = 256 << 10;
 
 impl StagedFile {
