@@ -2,8 +2,9 @@
 //! (tests/common/plant.rs) read by a sensor with noise, quantisation and a
 //! 1.5° offset: the crate's 1 s preview made with the profile's geometry
 //! (25 % long, offset unknown) and then with what the estimator learned
-//! from the same drive. The scorer's dead-reckoned realised change is
-//! checked against the plant's true trailer yaw too.
+//! from the same drive. Read by an exact sensor, the errors left are the
+//! geometry's; read by the noisy one, they are the sensor's noise, whose
+//! floor follows from its standard deviation.
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
 mod common;
@@ -38,13 +39,19 @@ fn predictor(length_m: f64, hitch_offset_m: f64) -> Predictor {
     Predictor::new(geometry, Horizon::default(), outline)
 }
 
+/// Piecewise-constant steering, 6 m per value, so most 1 s predictions
+/// (1.5 m at 1.5 m/s) see their inputs hold and are scored.
+fn steps(s: f64) -> f64 {
+    const DEG: [f64; 6] = [0.0, 8.0, -6.0, 12.0, -10.0, 4.0];
+    DEG[((s / 6.0) as usize) % DEG.len()].to_radians()
+}
+
 /// p90 of the 1 s heading errors over a drive, in degrees, predicting with
 /// `length`, `hitch_offset` and `offset_deg` removed from the reading.
-fn p90_deg(length: f64, hitch_offset: f64, offset_deg: f64, seed: u64) -> (f64, u64) {
+fn p90_deg(length: f64, hitch_offset: f64, offset_deg: f64, sensor: &mut Sensor) -> (f64, u64) {
     let predictor = predictor(length, hitch_offset);
     let mut scorer = PredictionScorer::new(ScoreParams::new(RIG.wheelbase, 1.0));
-    let sensor = &mut Sensor::new(1.5, seed);
-    drive(&RIG, sensor, 1.5, 150.0, weave(10.0, 16.0), |s, _| {
+    drive(&RIG, sensor, 1.5, 150.0, steps, |s, _| {
         let hitch = s.hitch_measured_rad - offset_deg.to_radians();
         let prediction = predictor.predict(&PredictionInput {
             hitch_angle_rad: hitch,
@@ -66,11 +73,30 @@ fn p90_deg(length: f64, hitch_offset: f64, offset_deg: f64, seed: u64) -> (f64, 
     (summary.p90_rad.to_degrees(), summary.scored)
 }
 
+/// The plant's sensor with its offset and no noise or quantisation.
+fn exact(seed: u64) -> Sensor {
+    let mut sensor = Sensor::new(1.5, seed);
+    sensor.noise_deg = 0.0;
+    sensor.quantum_deg = 1e-6;
+    sensor
+}
+
 #[test]
 fn the_1_s_heading_error_before_and_after_learning() {
     let (profile_length, profile_hitch) = (5.0, 0.7);
+    // The noise floor. The realised change, dpsi1 - (phi_end - phi_start),
+    // takes two readings, each with noise sigma 0.3 deg and quantisation
+    // 0.1 deg (sigma 0.1/sqrt(12)). The prediction starts from the first
+    // reading too: driving forward the hitch angle relaxes as
+    // exp(-s / L_T) (small angles), so a reading n too large adds
+    // (1 - exp(-d / L_T)) n to the predicted change over d = 1.5 m. The
+    // error is then -(1 - k) n_start + n_end, near normal with sigma
+    // sqrt((1 - k)^2 + 1) sigma_r; |error|'s p90 is 1.645 of that.
+    let sigma_r = (0.3f64.powi(2) + 0.1f64.powi(2) / 12.0).sqrt();
+    let k = 1.0 - (-1.5 / RIG.trailer_length).exp();
+    let floor = 1.645 * ((1.0 - k).powi(2) + 1.0).sqrt() * sigma_r;
     for seed in 0..3 {
-        let before = p90_deg(profile_length, profile_hitch, 0.0, seed);
+        // Learned on the noisy sensor, from a weave.
         let mut estimator = TrailerEstimator::new(LearnParams::for_rig(
             RIG.wheelbase,
             profile_hitch,
@@ -85,27 +111,36 @@ fn the_1_s_heading_error_before_and_after_learning() {
             |s, _| estimator.observe(s),
         );
         let e = estimator.estimate();
+        let offset = e.sensor_offset_rad.to_degrees();
+        let before = p90_deg(profile_length, profile_hitch, 0.0, &mut exact(seed));
         let after = p90_deg(
             e.trailer_length_m,
             e.hitch_offset_m,
-            e.sensor_offset_rad.to_degrees(),
-            seed,
+            offset,
+            &mut exact(seed),
         );
-        println!(
-            "MEASURED 1 s heading error p90: {:.3}° with the profile (L_T {profile_length}, L_H {profile_hitch}, \
-             offset 0), {:.3}° after learning (L_T {:.3}, L_H {:.3}, offset {:.2}°), {} scored",
-            before.0,
-            after.0,
+        let noisy = p90_deg(
             e.trailer_length_m,
             e.hitch_offset_m,
-            e.sensor_offset_rad.to_degrees(),
-            after.1
+            offset,
+            &mut Sensor::new(1.5, seed + 100),
         );
-        assert!(after.1 > 5000, "{} scored", after.1);
-        assert!(after.0 <= 0.25, "p90 {:.3}° after learning", after.0);
+        println!(
+            "MEASURED 1 s heading error p90, exact sensor: {:.3}° with the profile (L_T {profile_length}, \
+             L_H {profile_hitch}, offset 0), {:.4}° after learning (L_T {:.3}, L_H {:.3}, offset {offset:.2}°), \
+             {} of 5000 scored; noisy sensor after learning {:.3}° (noise floor {floor:.3}°)",
+            before.0, after.0, e.trailer_length_m, e.hitch_offset_m, after.1, noisy.0
+        );
+        assert!(after.1 > 3000, "{} scored", after.1);
+        assert!(after.0 <= 0.05, "p90 {:.4}° after learning", after.0);
         assert!(
-            before.0 > 2.0 * after.0,
+            before.0 > 5.0 * after.0,
             "learning did not help: {before:?} {after:?}"
+        );
+        assert!(
+            (noisy.0 - floor).abs() <= 0.1 * floor,
+            "noisy p90 {:.3}° against the floor {floor:.3}°",
+            noisy.0
         );
     }
 }
@@ -133,8 +168,11 @@ fn predictions_whose_inputs_changed_are_not_scored() {
         });
     }
     let s = scorer.summary();
-    // Predictions made at k = 0..=199 come due (and held) by k = 249;
-    // from k = 200 on, every window holds a step.
-    assert_eq!(s.scored, 200, "{s:?}");
-    assert_eq!(s.unscored, 250, "{s:?}");
+    // The steering first changes at k = 275 ((k / 25) % 2 is 0 up to
+    // k = 274); a prediction made at k is checked at k + 50, so those of
+    // k = 0..=224 held (225 scored). From k = 225 on every window holds a
+    // change (one every 25 cycles): the other 225 due by k = 499 (made at
+    // k <= 449) are unscored.
+    assert_eq!(s.scored, 225, "{s:?}");
+    assert_eq!(s.unscored, 225, "{s:?}");
 }
