@@ -710,5 +710,9 @@ fn a_frame_stamped_at_the_end_of_time_does_not_hang_the_replay() {
     let cycles = sum["cycles"].as_u64().unwrap();
     // 1.65 s of drive at 50 Hz, and a cycle or two around the jump.
     assert!(cycles < 100, "{cycles} cycles for 1.65 s of drive");
-    assert!(run.stderr.contains("frames go back in time"), "{}", run.stderr);
+    assert!(
+        run.stderr.contains("frames go back in time"),
+        "{}",
+        run.stderr
+    );
 }
