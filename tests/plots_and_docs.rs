@@ -583,3 +583,118 @@ fn the_readme_states_the_setup_facts_the_code_has() {
     assert!(unit.contains("pings the watchdog from its advisory cycle, once every half"));
     assert!(!unit.contains("every cycle summary"));
 }
+
+/// The `Software` tEXt chunk of a PNG, if any.
+fn software_chunk(path: &Path) -> Option<String> {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
+    reader
+        .info()
+        .uncompressed_latin1_text
+        .iter()
+        .find(|t| t.keyword == "Software")
+        .map(|t| t.text.clone())
+}
+
+/// Runs the binary with `args`, asserting it succeeds.
+fn run_ok(args: &[&str], out: &Path) {
+    let run = bin().args(args).arg(out).output().unwrap();
+    assert!(
+        run.status.success(),
+        "{args:?} failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+}
+
+#[test]
+fn the_docs_figures_are_what_the_commands_the_readme_names_draw_now() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = tmp.path();
+    // The README's recipes: replay of the two park drives (Figs. 11, 12 and
+    // the overlay at t = 26 s, frame 1300 at 50 Hz), the virtual-steer
+    // study (Figs. 6, 7) and the render of "How to read the screen".
+    run_ok(
+        &["replay", "drives/park-fig11.log", "--out"],
+        &t.join("r11"),
+    );
+    run_ok(
+        &["replay", "drives/park-fig12.log", "--no-render", "--out"],
+        &t.join("r12"),
+    );
+    run_ok(
+        &["sim", "study", "virtual-steer", "--out"],
+        &t.join("study"),
+    );
+    run_ok(
+        &["render", "--hitch-deg", "20", "--steer-deg", "5", "--out"],
+        &t.join("screen.png"),
+    );
+    let readme = readme();
+    assert!(readme.contains("--hitch-deg 20 --steer-deg 5 --out docs/screen.png"));
+    let mut pairs = vec![
+        ("docs/screen.png".to_owned(), t.join("screen.png")),
+        (
+            "docs/figures/overlay-fig11-26s.png".to_owned(),
+            t.join("r11/frames/frame-001300.png"),
+        ),
+    ];
+    for fig in ["fig6-hitch-behind", "fig7-hitch-in-front"] {
+        pairs.push((
+            format!("docs/figures/{fig}.png"),
+            t.join(format!("study/{fig}.png")),
+        ));
+    }
+    for (n, review) in [("11", "r11"), ("12", "r12")] {
+        for plot in ["trajectory", "hitch", "inputs"] {
+            pairs.push((
+                format!("docs/figures/fig{n}-{plot}.png"),
+                t.join(format!("{review}/{plot}.png")),
+            ));
+        }
+    }
+    // Every PNG under docs/ is one of them.
+    let mut listed: Vec<String> = pairs.iter().map(|(d, _)| d.clone()).collect();
+    listed.sort();
+    let mut found = vec!["docs/screen.png".to_owned()];
+    for entry in std::fs::read_dir(manifest("docs/figures")).unwrap() {
+        let name = entry.unwrap().file_name().into_string().unwrap();
+        found.push(format!("docs/figures/{name}"));
+    }
+    found.sort();
+    assert_eq!(listed, found, "docs/ PNGs without a recipe in this test");
+    let mut stale = Vec::new();
+    for (doc, made) in &pairs {
+        assert!(readme.contains(doc.as_str()), "README does not show {doc}");
+        let (old, new) = (Image::load(&manifest(doc)), Image::load(made));
+        if (old.width, old.height) != (new.width, new.height) {
+            stale.push(format!(
+                "{doc}: {}x{} against {}x{}",
+                old.width, old.height, new.width, new.height
+            ));
+            continue;
+        }
+        let differ = old
+            .rgb
+            .chunks(3)
+            .zip(new.rgb.chunks(3))
+            .filter(|(a, b)| a != b)
+            .count();
+        if differ > 0 {
+            stale.push(format!(
+                "{doc}: {differ} pixels differ from {}",
+                made.display()
+            ));
+        }
+        let software = software_chunk(&manifest(doc));
+        if software.as_deref() != Some("trailer-advisor") {
+            stale.push(format!("{doc}: Software chunk {software:?}"));
+        }
+    }
+    assert!(
+        stale.is_empty(),
+        "stale docs figures:\n{}",
+        stale.join("\n")
+    );
+}
