@@ -30,7 +30,7 @@ pub const BUNDLED_DRIVE: &str = "drives/park-fig11.log";
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// candump logs (`candump -l` format). Default: the bundled drive.
+    /// candump logs (`candump -L` format). Default: the bundled drive.
     logs: Vec<PathBuf>,
     /// Vehicle configuration (its [can] section maps the DBC's signals).
     /// Default: the scenario's (`config` in `X.toml` beside `X.log`), else
@@ -273,7 +273,7 @@ fn report(results: &[(usize, Finished)], targets: usize) -> Result<()> {
     for (_, (result, warnings)) in results {
         if let Err(e) = result {
             failed += 1;
-            eprintln!("error: {e:#}");
+            print_error(e);
             for w in warnings {
                 eprintln!("warning: {w}");
             }
@@ -294,10 +294,28 @@ fn report(results: &[(usize, Finished)], targets: usize) -> Result<()> {
             targets
         );
     }
-    if failed > 0 {
+    if failed > 0 && targets > 1 {
         bail!("{failed} of {targets} logs failed");
     }
+    if failed > 0 {
+        // One log: its error, printed above, is the only `error:` line.
+        std::process::exit(2);
+    }
     Ok(())
+}
+
+/// `error: FIRST LINE`, then any details (a TOML excerpt) indented on the
+/// lines after it, as `main` prints a command's error.
+fn print_error(e: &anyhow::Error) {
+    let text = format!("{e:#}");
+    let mut lines = text
+        .lines()
+        .map(str::trim_end)
+        .filter(|l| !l.trim().is_empty());
+    eprintln!("error: {}", lines.next().unwrap_or("failed"));
+    for line in lines {
+        eprintln!("  {line}");
+    }
 }
 
 /// The flags checked before any work.
@@ -611,7 +629,15 @@ impl LogInputs {
                 own.source = tidy(&own.source);
                 own
             }
-            (None, None) => Config::load(Path::new(DEFAULT_CONFIG))?,
+            (None, None) => Config::load(Path::new(DEFAULT_CONFIG)).map_err(|e| {
+                // Where the default was looked for and what to pass, as
+                // predict and render say it.
+                let text = format!("{e:#}");
+                match super::missing_default_hint(&text) {
+                    Some(hint) => anyhow::anyhow!("{text}; {hint}"),
+                    None => e.into(),
+                }
+            })?,
         };
         Ok(Self {
             config,
@@ -652,7 +678,15 @@ fn replay_named(log: &Path, out: &Path, args: &Args, progress: &Progress) -> Fin
         } else {
             format!("{name}: {text}")
         };
-        anyhow::anyhow!("{text}; {} left as it was", out.display())
+        // The whole reason on the first line; details (a TOML excerpt)
+        // after it.
+        let (first, details) = text.split_once('\n').unwrap_or((&text, ""));
+        let mut text = format!("{first}; {} left as it was", out.display());
+        if !details.is_empty() {
+            text.push('\n');
+            text.push_str(details);
+        }
+        anyhow::anyhow!("{text}")
     });
     (result, warnings)
 }
@@ -756,7 +790,9 @@ fn review_sink(dir: &Path, inputs: &LogInputs, args: &Args) -> Result<ReviewSink
     };
     if !args.no_render && args.frames_every > 0 {
         let frames_dir = dir.join("frames");
-        std::fs::create_dir_all(&frames_dir).map_err(io_error(&frames_dir))?;
+        // Not `create_dir_all`: after a signal removed the staging folder,
+        // this must not make it again.
+        std::fs::create_dir(&frames_dir).map_err(io_error(&frames_dir))?;
         let mut display = config.display.clone();
         display.dump_dir = None;
         let slot = inputs

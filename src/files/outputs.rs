@@ -106,6 +106,22 @@ pub fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ 
     }
 }
 
+/// `ENOTDIR`: "Not a directory (os error 20)", as opening a file through a
+/// regular file says it.
+pub const ENOTDIR: i32 = libc::ENOTDIR;
+
+/// [`std::fs::create_dir_all`], but a path through something that is not a
+/// folder (`keep.txt/review`, keep.txt a regular file) is `Not a directory`,
+/// as opening a file there says, rather than `File exists`.
+pub fn create_folders(path: &Path) -> std::io::Result<()> {
+    match std::fs::create_dir_all(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            Err(std::io::Error::from_raw_os_error(ENOTDIR))
+        }
+        other => other,
+    }
+}
+
 fn refused(path: &Path, reason: String) -> OutputError {
     OutputError::Refused {
         path: path.to_owned(),
@@ -484,7 +500,7 @@ pub fn review_names(logs: &[PathBuf]) -> Result<Vec<String>, OutputError> {
 /// earlier runs still there, and these) and returns each log's subfolder.
 pub fn prepare_reviews(out: &Path, names: &[String]) -> Result<Vec<PathBuf>, OutputError> {
     let old = check_folder(out, FolderKind::Reviews)?;
-    std::fs::create_dir_all(out).map_err(io_error(out))?;
+    create_folders(out).map_err(io_error(out))?;
     let mut files: Vec<String> = old
         .map(|m| m.files)
         .unwrap_or_default()

@@ -15,7 +15,9 @@
 //! by the next write of the same target.
 
 use super::WriteError;
-use super::outputs::{FolderKind, Manifest, OutputError, check_folder, io_error};
+use super::outputs::{
+    ENOTDIR, FolderKind, Manifest, OutputError, check_folder, create_folders, io_error,
+};
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard, OnceLock};
@@ -93,7 +95,15 @@ impl StagedDir {
     pub fn new(target: &Path, kind: FolderKind) -> Result<Self, OutputError> {
         check_folder(target, kind)?;
         let parent = parent(target);
-        std::fs::create_dir_all(parent).map_err(io_error(parent))?;
+        create_folders(parent).map_err(|e| {
+            // Through a regular file: the target cannot be made.
+            let named = if e.raw_os_error() == Some(ENOTDIR) {
+                target
+            } else {
+                parent
+            };
+            io_error(named)(e)
+        })?;
         remove_stale(target);
         listen_for_signals();
         let staging = Self::staging_path(target);
@@ -368,16 +378,43 @@ fn listen_for_signals() {
     });
 }
 
+/// Removes a staging folder (or file) that other threads may still be
+/// writing into: a replay's workers draw frames into it until the process
+/// exits. The folder is first moved aside (`...partial-PID.old`, which the
+/// next build of the target also recognises), so that nothing more lands in
+/// it by its name (a file created or renamed there after the move fails),
+/// then removed until it is gone: a file created between the listing and the
+/// last `rmdir` of one pass makes that `rmdir` fail and is removed by the
+/// next pass.
+fn remove_while_written(staging: &Path) {
+    if !std::fs::symlink_metadata(staging).is_ok_and(|m| m.is_dir()) {
+        let _ = std::fs::remove_file(staging);
+        return;
+    }
+    let mut aside = staging.as_os_str().to_owned();
+    aside.push(".old");
+    let aside = PathBuf::from(aside);
+    let doomed = if std::fs::rename(staging, &aside).is_ok() {
+        aside
+    } else {
+        staging.to_owned()
+    };
+    for _ in 0..500 {
+        match std::fs::remove_dir_all(&doomed) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                std::thread::sleep(std::time::Duration::from_millis(2));
+            }
+            _ => return,
+        }
+    }
+}
+
 fn remove_active_and_exit(signal: &str) -> ! {
     // Held to the end: no commit starts after this.
     let active = active();
     let mut said = String::new();
     for (staging, target) in active.iter() {
-        if std::fs::symlink_metadata(staging).is_ok_and(|m| m.is_dir()) {
-            let _ = std::fs::remove_dir_all(staging);
-        } else {
-            let _ = std::fs::remove_file(staging);
-        }
+        remove_while_written(staging);
         let what = if target.exists() {
             "left as it was"
         } else {
