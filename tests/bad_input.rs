@@ -1401,7 +1401,13 @@ fn read_only_output_folders_are_an_error_naming_them_and_nothing_is_left() {
             at("review")
         ),
     );
-    assert_eq!(run.stderr.lines().nth(1), Some("error: 1 of 1 logs failed"));
+    // One log: its error is the only one (`N of M logs failed` is for several).
+    assert_eq!(
+        run.stderr.lines().filter(|l| l.starts_with("error:")).count(),
+        1,
+        "{}",
+        run.stderr
+    );
 
     for flag in ["--out", "--raw"] {
         let run = bi::bin(&[
