@@ -1403,7 +1403,10 @@ fn read_only_output_folders_are_an_error_naming_them_and_nothing_is_left() {
     );
     // One log: its error is the only one (`N of M logs failed` is for several).
     assert_eq!(
-        run.stderr.lines().filter(|l| l.starts_with("error:")).count(),
+        run.stderr
+            .lines()
+            .filter(|l| l.starts_with("error:"))
+            .count(),
         1,
         "{}",
         run.stderr
