@@ -15,7 +15,7 @@ use trailer_advisor::can::decoder::IngestOutcome;
 use trailer_advisor::can::plan::{MessagePlan, RoleKind, RolePlan};
 use trailer_advisor::can::signal::SignalLayout;
 use trailer_advisor::can::{DecodePlan, Decoder, MessageEncoder, Role};
-use trailer_advisor::config::{Config, ConfigError};
+use trailer_advisor::config::Config;
 use trailer_advisor::logs::candump::{ReadError, Reader};
 
 #[derive(Debug, clap::Args)]
@@ -37,37 +37,12 @@ pub struct Args {
     log: Option<PathBuf>,
 }
 
-/// `path:line` of the setting a validation error names, found by its last
-/// key component in the file (`name =` or `[..name]`).
-fn locate(path: &Path, key: &str) -> Option<String> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let last = key.rsplit('.').next()?;
-    let line = text.lines().position(|l| {
-        let t = l.trim_start();
-        t.strip_prefix(last)
-            .is_some_and(|rest| rest.trim_start().starts_with('='))
-            || (t.starts_with('[') && t.trim_end().ends_with(&format!("{last}]")))
-    })?;
-    Some(format!("{}:{}", path.display(), line + 1))
-}
-
-fn load_config(path: &Path) -> Result<Config> {
-    Config::load(path).map_err(|e| match &e {
-        ConfigError::Invalid {
-            key,
-            value,
-            expected,
-            ..
-        } => match locate(path, key) {
-            Some(at) => anyhow!("{at}: {key} = {value}: expected {expected}"),
-            None => anyhow!(e),
-        },
-        _ => anyhow!(e),
-    })
-}
-
 pub fn run(args: &Args) -> Result<()> {
-    let config = load_config(&args.config)?;
+    let config = Config::load(&args.config)?;
+    // What `replay` and `run` build: whatever they refuse, so does `check`.
+    config
+        .pipeline_params(args.dbc.as_deref())
+        .map_err(|e| anyhow!("{e}"))?;
     let plan = config
         .decode_plan(args.dbc.as_deref())
         .map_err(|e| anyhow!("{e}"))?;

@@ -31,7 +31,21 @@ pub enum PipelineError {
         name: String,
         mapped: String,
     },
+    /// As the daemon's own `HealthMessageError` words it, so a refusal at
+    /// start and one at a reload read the same.
+    #[error("{}: daemon.health_message: {reason}", config.display())]
+    HealthMessage { config: PathBuf, reason: String },
 }
+
+/// The signals `daemon.health_message` carries (its counter and CRC are
+/// [`HEALTH_MESSAGE_E2E`]'s).
+pub const HEALTH_SIGNALS: [&str; 5] = [
+    "CpuLoad",
+    "PeakRss",
+    "LatencyP99",
+    "InputFrameRate",
+    "BusOnline",
+];
 
 impl Config {
     /// The warning thresholds of `[warning]`.
@@ -78,7 +92,9 @@ impl Config {
     }
 
     /// What the pipeline is built from: the decoding plan, the advisor, the
-    /// `TRAILER_ADVISORY` encoder and the cycle schedule.
+    /// `TRAILER_ADVISORY` encoder and the cycle schedule. The daemon's
+    /// messages (`daemon.sync_message`, `daemon.health_message`) are checked
+    /// here too, so `check`, `replay` and `run` refuse the same configs.
     pub fn pipeline_params(
         &self,
         dbc_override: Option<&Path>,
@@ -112,6 +128,7 @@ impl Config {
                     })?,
             ),
         };
+        self.check_health_message(dbc_override)?;
         Ok(PipelineParams {
             plan,
             advisor: self.advisor_params()?,
@@ -120,6 +137,28 @@ impl Config {
             sync_key,
             standstill_speed_mps: self.prediction.standstill_speed_mps,
         })
+    }
+
+    /// `daemon.health_message`: a message of the output DBC with the
+    /// health signals, its counter and its CRC.
+    fn check_health_message(&self, dbc_override: Option<&Path>) -> Result<(), PipelineError> {
+        let Some(name) = &self.daemon.health_message else {
+            return Ok(());
+        };
+        let fail = |reason: String| PipelineError::HealthMessage {
+            config: self.source.clone(),
+            reason,
+        };
+        let encoder = self
+            .message_encoder(name, dbc_override)
+            .map_err(|e| fail(e.to_string()))?;
+        match HEALTH_SIGNALS.iter().find(|s| encoder.signal(s).is_none()) {
+            None => Ok(()),
+            Some(signal) => Err(fail(format!(
+                "{name} lacks signal {signal} (expected {})",
+                HEALTH_SIGNALS.join(", ")
+            ))),
+        }
     }
 
     /// The pipeline for this configuration (and an optional DBC path
@@ -198,8 +237,10 @@ impl Config {
             let at = Some((locator.at(&o.message), "can.output"));
             (protection, at, self.own_dbc_paths(dbc_override)?)
         } else if health {
-            let at = Some((self.source.display().to_string(), "daemon.health_message"));
-            (HEALTH_MESSAGE_E2E, at, self.own_dbc_paths(dbc_override)?)
+            // No setting: whoever reports the error names the key
+            // (`HealthMessageError`, [`PipelineError::HealthMessage`]),
+            // the DBC's path stays on the reason.
+            (HEALTH_MESSAGE_E2E, None, self.own_dbc_paths(dbc_override)?)
         } else {
             let settings = can.messages.iter().find(|(k, _)| k.get_ref() == name);
             let protection = settings.map_or(Protection::NONE, |(_, m)| Protection {

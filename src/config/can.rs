@@ -170,6 +170,7 @@ pub struct OutputConfig {
 fn invalid(path: &Path, key: &str, value: impl std::fmt::Display, expected: &str) -> ConfigError {
     ConfigError::Invalid {
         path: path.to_owned(),
+        line: None,
         key: key.to_owned(),
         value: super::short_number(&value.to_string()),
         expected: expected.to_owned(),

@@ -81,6 +81,7 @@ impl DisplayConfig {
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
         let invalid = |key: &str, value: String, expected: &str| ConfigError::Invalid {
             path: path.to_owned(),
+            line: None,
             key: format!("display.{key}"),
             value,
             expected: expected.to_owned(),

@@ -101,13 +101,134 @@ pub enum ConfigError {
     TooLarge(crate::files::ReadError),
     #[error("{path}: {message}")]
     Parse { path: PathBuf, message: String },
-    #[error("{path}: {key} = {value}: expected {expected}")]
+    /// `path:line:` when the key is in the file ([`Config::from_toml`]
+    /// finds it), `path:` for a default or a value set after loading.
+    #[error("{}{}: {key} = {value}: expected {expected}", path.display(), line.map_or(String::new(), |l| format!(":{l}")))]
     Invalid {
         path: PathBuf,
+        /// 1-based line of `key` in the file.
+        line: Option<usize>,
         key: String,
         value: String,
         expected: String,
     },
+}
+
+impl ConfigError {
+    /// An [`ConfigError::Invalid`] with the line of its key in `text` (the
+    /// file it was read from); any other error as it is.
+    fn located(self, text: &str) -> Self {
+        match self {
+            Self::Invalid {
+                path,
+                line: None,
+                key,
+                value,
+                expected,
+            } => Self::Invalid {
+                path,
+                line: key_line(text, &key),
+                key,
+                value,
+                expected,
+            },
+            other => other,
+        }
+    }
+}
+
+/// `a . "b" .c` as `a.b.c`.
+fn dotted(key: &str) -> String {
+    key.split('.')
+        .map(|part| part.trim().trim_matches(['"', '\'']))
+        .collect::<Vec<_>>()
+        .join(".")
+}
+
+/// A line without its comment and the contents of its strings (so the
+/// brackets and `=` left are TOML's own).
+fn code_of(line: &str) -> String {
+    let mut out = String::with_capacity(line.len());
+    let mut quote = None;
+    let mut escaped = false;
+    for c in line.chars() {
+        match quote {
+            Some(q) => {
+                if escaped {
+                    escaped = false;
+                } else if c == '\\' && q == '"' {
+                    escaped = true;
+                } else if c == q {
+                    quote = None;
+                    out.push(c);
+                }
+            }
+            None if c == '#' => break,
+            None => {
+                if c == '"' || c == '\'' {
+                    quote = Some(c);
+                }
+                out.push(c);
+            }
+        }
+    }
+    out
+}
+
+/// The 1-based line where the dotted `key` (`vehicle.width_m`,
+/// `can.wheel_speeds.front_left.scale`) is set in the TOML `text`: the
+/// `name =` line in its own `[table]`, else the line of the nearest
+/// enclosing key or table (an inline table, a `[table]` header). `None`
+/// when the file does not set it (a default).
+pub fn key_line(text: &str, key: &str) -> Option<usize> {
+    let mut table = String::new();
+    // Open brackets and braces of a value spanning lines.
+    let mut depth = 0i32;
+    let mut best: Option<(usize, usize)> = None;
+    for (i, line) in text.lines().enumerate() {
+        let code = code_of(line);
+        let opens = |code: &str| {
+            code.chars()
+                .map(|c| match c {
+                    '[' | '{' => 1,
+                    ']' | '}' => -1,
+                    _ => 0,
+                })
+                .sum::<i32>()
+        };
+        if depth > 0 {
+            depth += opens(&code);
+            continue;
+        }
+        // Structure from the code, names from the line (quoted keys).
+        let full = if code.trim_start().starts_with('[') {
+            let header = line.trim_start().trim_start_matches('[');
+            table = dotted(header.split(']').next().unwrap_or(""));
+            table.clone()
+        } else if let (Some((_, rhs)), Some((lhs, _))) =
+            (code.split_once('='), line.split_once('='))
+        {
+            depth = opens(rhs).max(0);
+            let lhs = dotted(lhs);
+            if table.is_empty() {
+                lhs
+            } else {
+                format!("{table}.{lhs}")
+            }
+        } else {
+            continue;
+        };
+        if full == key {
+            return Some(i + 1);
+        }
+        let encloses = key
+            .strip_prefix(full.as_str())
+            .is_some_and(|rest| rest.starts_with('.'));
+        if encloses && best.is_none_or(|(len, _)| full.len() > len) {
+            best = Some((full.len(), i + 1));
+        }
+    }
+    best.map(|(_, line)| line)
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -281,7 +402,7 @@ impl Config {
             message: toml_error_text(&e, text),
         })?;
         config.source = path.to_owned();
-        config.validate()?;
+        config.validate().map_err(|e| e.located(text))?;
         Ok(config)
     }
 
@@ -293,6 +414,7 @@ impl Config {
     ) -> ConfigError {
         ConfigError::Invalid {
             path: self.source.clone(),
+            line: None,
             key: key.to_owned(),
             value: short_number(&value.to_string()),
             expected: expected.into(),
@@ -401,12 +523,15 @@ impl Config {
             "m (at most trailer.width_m)",
         )?;
         self.check("prediction.horizon_s", p.horizon_s, 0.01..=60.0, "s")?;
-        self.check(
-            "prediction.nominal_speed_mps",
-            p.nominal_speed_mps.abs(),
-            0.1..=5.0,
-            "m/s in magnitude",
-        )?;
+        // The range is of the magnitude; the value quoted is the file's.
+        let nominal = p.nominal_speed_mps;
+        if !(nominal.is_finite() && (0.1..=5.0).contains(&nominal.abs())) {
+            return Err(self.invalid(
+                "prediction.nominal_speed_mps",
+                nominal,
+                "a number in 0.1..=5 m/s in magnitude",
+            ));
+        }
         self.check(
             "prediction.standstill_speed_mps",
             p.standstill_speed_mps,
