@@ -650,21 +650,21 @@ fn config_wrong_types_unknown_keys_non_finite_and_out_of_range() {
         // NaN and infinity (TOML spells them nan, inf).
         (
             t.replace("length_m = 2.5 ", "length_m = nan "),
-            vec!["bad.toml: trailer.length_m = NaN: expected a number in 0.5..=20 m"],
+            vec!["bad.toml:24: trailer.length_m = NaN: expected a number in 0.5..=20 m"],
         ),
         (
             t.replace("horizon_s = 1.0 ", "horizon_s = inf "),
-            vec!["bad.toml: prediction.horizon_s = inf: expected a number in 0.01..=60 s"],
+            vec!["bad.toml:32: prediction.horizon_s = inf: expected a number in 0.01..=60 s"],
         ),
         (
             t.replace("max = 90.0", "max = -inf"),
             vec![
-                "bad.toml: can.hitch_angle.max = -inf: expected a number in -1000000000..=1000000000",
+                "bad.toml:79: can.hitch_angle.max = -inf: expected a number in -1000000000..=1000000000",
             ],
         ),
         (
             t.replace("timeout_cycles = 10 ", "timeout_cycles = nan "),
-            vec!["bad.toml: can.timeout_cycles = NaN: expected a number in 1..=1000 cycles"],
+            vec!["bad.toml:51: can.timeout_cycles = NaN: expected a number in 1..=1000 cycles"],
         ),
         // Out of range.
         (
@@ -673,26 +673,26 @@ fn config_wrong_types_unknown_keys_non_finite_and_out_of_range() {
                 "mechanical_hitch_limit_deg = 120.0",
             ),
             vec![
-                "bad.toml: trailer.mechanical_hitch_limit_deg = 120: expected a number in 5..=90 deg",
+                "bad.toml:25: trailer.mechanical_hitch_limit_deg = 120: expected a number in 5..=90 deg",
             ],
         ),
         (
             t.replace("hitch_offset_m = 1.05", "hitch_offset_m = -2.8"),
             vec![
-                "bad.toml: vehicle.hitch_offset_m = -2.8: expected a hitch behind the front axle: more than -vehicle.wheelbase_m = -2.8",
+                "bad.toml:8: vehicle.hitch_offset_m = -2.8: expected a hitch behind the front axle: more than -vehicle.wheelbase_m = -2.8",
             ],
         ),
         (
             t.replace("step_m = 0.05 ", "step_m = 0.001 ")
                 .replace("path_length_m = 4.0", "path_length_m = 100.0"),
             vec![
-                "bad.toml: prediction.step_m = 0.001: expected a step giving at most 10000 path steps",
+                "bad.toml:35: prediction.step_m = 0.001: expected a step giving at most 10000 path steps",
             ],
         ),
         (
             t.replace("max = 90.0", "max = -95.0"),
             vec![
-                "bad.toml: can.hitch_angle.max = -95: expected more than can.hitch_angle.min = -90",
+                "bad.toml:79: can.hitch_angle.max = -95: expected more than can.hitch_angle.min = -90",
             ],
         ),
     ];

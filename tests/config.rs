@@ -46,7 +46,7 @@ fn refused(edit: impl Fn(String) -> String) -> String {
 fn errors_name_file_key_and_range() {
     let e = refused(|t| t.replace("wheelbase_m = 2.80", "wheelbase_m = 0.1"));
     assert!(
-        e.starts_with("broken.toml: vehicle.wheelbase_m = 0.1: expected a number in 0.5..=12 m"),
+        e.starts_with("broken.toml:7: vehicle.wheelbase_m = 0.1: expected a number in 0.5..=12 m"),
         "{e}"
     );
     let e = refused(|t| t.replace("length_m = 2.5 ", "length_m = nan "));

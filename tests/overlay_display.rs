@@ -91,7 +91,9 @@ fn bad_values_name_file_key_and_range() {
     ] {
         let message = with_display(line).unwrap_err().to_string();
         assert!(
-            message.starts_with("rig.toml: ")
+            // `rig.toml:LINE: key = value`, the line of the key.
+            message.starts_with("rig.toml:")
+                && message.contains(&format!(": {key}"))
                 && message.contains(key)
                 && message.contains(expected),
             "{line}: {message}"

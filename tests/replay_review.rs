@@ -573,9 +573,14 @@ fn a_display_larger_than_a_panel_is_refused() {
         "--out",
         s(&out),
     ]);
+    // Named by its line, as every config error is.
+    let text = std::fs::read_to_string(&config).unwrap();
+    let line = text.lines().position(|l| l == "width = 8192").unwrap() + 1;
     refused(
         &run,
-        &["default.toml: display.width = 8192: expected 240..=4096 pixels"],
+        &[&format!(
+            "default.toml:{line}: display.width = 8192: expected 240..=4096 pixels"
+        )],
     );
     let config = config_with(dir.path(), "[display]\nwidth = 4096\nheight = 2160");
     let run = bin(&["check", "--config", s(&config)]);
