@@ -4,6 +4,7 @@
 mod cmd;
 
 use clap::{Parser, Subcommand};
+use std::io::Write as _;
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]
@@ -45,7 +46,7 @@ fn main() -> ExitCode {
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
-        .with_writer(std::io::stderr)
+        .with_writer(|| LossyStderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let result = match cli.command {
@@ -75,22 +76,50 @@ fn report(error: &anyhow::Error) -> ExitCode {
         .map(str::trim_end)
         .filter(|l| !l.trim().is_empty());
     let first = lines.next().unwrap_or("failed");
-    match cmd::missing_default_hint(first) {
-        Some(hint) => eprintln!("error: {first}; {hint}"),
-        None => eprintln!("error: {first}"),
-    }
+    let hint = if error.chain().any(|e| e.is::<cmd::sim::HintGiven>()) {
+        None
+    } else {
+        cmd::missing_default_hint(first)
+    };
+    let mut text = match hint {
+        Some(hint) => format!("error: {first}; {hint}\n"),
+        None => format!("error: {first}\n"),
+    };
     for line in lines {
-        eprintln!("  {line}");
+        text.push_str(&format!("  {line}\n"));
     }
+    // Into a closed stderr the message is lost; the exit status still says.
+    let _ = std::io::stderr().lock().write_all(text.as_bytes());
     ExitCode::from(2)
+}
+
+/// Stderr for the log lines, dropping what cannot be written: a daemon
+/// whose stderr was closed (`2>&1 | head -1`) goes on with its logs lost,
+/// where `std::io::stderr` would make tracing's own report of the failure
+/// (`eprintln!`) panic, exit 101.
+struct LossyStderr;
+
+impl std::io::Write for LossyStderr {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let _ = std::io::stderr().write_all(buf);
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        let _ = std::io::stderr().flush();
+        Ok(())
+    }
 }
 
 /// Commands print through [`cmd::print_stdout`], which reports a closed or
 /// full stdout as an error; `println!` anywhere else would panic (exit 101)
 /// instead. This hook turns that panic into the same outcome: a closed pipe
 /// exits 0 quietly, any other write failure exits 2 with one `error:` line.
+/// Likewise an `eprintln!` into a closed or failing stderr: exit 2, the
+/// message (which could not be written) lost, never a panic's 101.
 fn quiet_when_stdout_closes() {
     const PREFIX: &str = "failed printing to stdout: ";
+    const STDERR_PREFIX: &str = "failed printing to stderr: ";
     let default_hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
         let payload = info.payload();
@@ -98,10 +127,14 @@ fn quiet_when_stdout_closes() {
             .downcast_ref::<String>()
             .map(String::as_str)
             .or_else(|| payload.downcast_ref::<&str>().copied());
+        if message.is_some_and(|m| m.starts_with(STDERR_PREFIX)) {
+            std::process::exit(2)
+        }
         match message.and_then(|m| m.strip_prefix(PREFIX)) {
             Some(reason) if reason.contains("(os error 32)") => std::process::exit(0),
             Some(reason) => {
-                eprintln!("error: stdout: cannot write: {reason}");
+                // Not eprintln!: a failing stderr would panic in the hook.
+                let _ = writeln!(std::io::stderr(), "error: stdout: cannot write: {reason}");
                 std::process::exit(2)
             }
             None => default_hook(info),

@@ -25,7 +25,8 @@ pub struct Args {
     /// Play the drive onto this SocketCAN interface in real time instead.
     #[arg(long, conflicts_with = "out")]
     to: Option<String>,
-    /// As in the paper: pause every second and ask for speed and steering.
+    /// As in the paper: pause every second and ask for speed and road-wheel
+    /// angle. The vehicle is the SCENARIO's or --config's (not both).
     #[arg(long)]
     interactive: bool,
     /// Vehicle config for --interactive without a scenario (a scenario
@@ -81,10 +82,10 @@ enum Study {
     /// hitch behind and in front of the rear axle, forward and reverse.
     VirtualSteer {
         /// Config with the hitch behind the rear axle.
-        #[arg(long, default_value = "firmware-config/default.toml")]
+        #[arg(long, default_value = BEHIND_DEFAULT)]
         behind: PathBuf,
         /// Config with the hitch in front of the rear axle.
-        #[arg(long, default_value = "firmware-config/semi-tractor.toml")]
+        #[arg(long, default_value = IN_FRONT_DEFAULT)]
         in_front: PathBuf,
         /// Output folder.
         #[arg(long, default_value = "study/virtual-steer")]
@@ -115,14 +116,54 @@ const DESIRED: RGBColor = RGBColor(30, 30, 30);
 const ACTUAL: RGBColor = RGBColor(214, 39, 40);
 const STEER: RGBColor = RGBColor(31, 119, 180);
 
+/// The default `--behind` of `sim study virtual-steer`.
+const BEHIND_DEFAULT: &str = super::CLONE_CONFIG;
+/// The default `--in-front` of `sim study virtual-steer`.
+const IN_FRONT_DEFAULT: &str = "firmware-config/semi-tractor.toml";
+
+/// An error whose message already says how to give the missing default
+/// configuration: `main` adds no `--config` hint of its own.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct HintGiven(String);
+
+/// `Config::load` of a study's config; a missing default gets the hint
+/// that names the flag setting it (`--behind`, `--in-front`: the study
+/// has no `--config`).
+fn load_study_config(path: &Path, flag: &str, default: &str) -> Result<Config> {
+    Config::load(path).map_err(|e| {
+        let e = anyhow::Error::from(e);
+        if path != Path::new(default) || path.exists() {
+            return e;
+        }
+        let message = format!("{e:#}");
+        let hint = match super::missing_default_hint(&message) {
+            Some(hint) => hint
+                .replace(
+                    "the default configuration",
+                    &format!("the default {flag} configuration"),
+                )
+                .replace("--config", flag),
+            None => format!(
+                "the default {flag} configuration is {default} in the current folder (a clone), \
+                 which does not exist: pass {flag} FILE"
+            ),
+        };
+        HintGiven(format!("{message}; {hint}")).into()
+    })
+}
+
 /// The study into `out` by the output rule: built in a staging folder and
 /// moved into place whole; `out` must be new, empty or an earlier study,
 /// and hold neither config.
 fn virtual_steer(behind: &Path, in_front: &Path, out: &Path) -> Result<()> {
-    let mut inputs = Vec::new();
-    for path in [behind, in_front] {
-        inputs.extend(super::outputs::config_inputs(&Config::load(path)?));
-    }
+    let inputs = [
+        load_study_config(behind, "--behind", BEHIND_DEFAULT)?,
+        load_study_config(in_front, "--in-front", IN_FRONT_DEFAULT)?,
+    ]
+    .iter()
+    .flat_map(super::outputs::config_inputs)
+    .collect::<Vec<_>>();
     outputs::refuse_inputs("--out", out, true, &inputs).map_err(left_as_it_was)?;
     let staged = trailer_advisor::files::staged::StagedDir::new(out, FolderKind::VirtualSteerStudy)
         .map_err(|e| match e {

@@ -1,5 +1,5 @@
 //! The paper's interactive simulation: every second it stops and asks for a
-//! speed and a steering angle, shows the predicted trailer heading for the
+//! speed and a road-wheel angle, shows the predicted trailer heading for the
 //! current steering, and goes on. A person can stand still, try steering
 //! angles, watch the prediction, then reverse with the best one.
 //!
@@ -177,7 +177,10 @@ pub fn run(
                 .map_or_else(|| "-".to_owned(), |d| format!("{d:.1} m")),
         )?;
         let (speed, steer_deg) = loop {
-            write!(output, "speed [m/s] and steering [deg] (q to quit)> ")?;
+            write!(
+                output,
+                "speed [m/s] and road-wheel angle [deg] (q to quit)> "
+            )?;
             output.flush()?;
             let mut line = String::new();
             if input.read_line(&mut line)? == 0 {
