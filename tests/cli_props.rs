@@ -18,7 +18,8 @@
 //!   the folder hashed before and after);
 //! - no staging folder (`.NAME.partial-PID`) left;
 //! - on 0 from `replay` with the reference mapping intact, every value
-//!   `advisory.csv` marks valid (steering wheel, hitch angle, speed) is one
+//!   `advisory.csv` marks valid (steering wheel, hitch angle, speed, and the
+//!   direction by the gear or standstill behind it) is one
 //!   that some frame of the log carried, decoded here from the reference
 //!   DBC's layouts by a decoder of this file's own;
 //! - each run ends within [`CASE_TIMEOUT`] (else it is killed and the case
@@ -865,6 +866,9 @@ struct Carried {
     steering: BTreeSet<i64>,
     speed: BTreeSet<i64>,
     hitch: BTreeSet<i64>,
+    /// Raw `WHEEL_SPEEDS.GearPosition` values (the reference mapping:
+    /// park 0, reverse 1, neutral 2, drive 3).
+    gears: BTreeSet<u8>,
 }
 
 fn milli(x: f64) -> i64 {
@@ -903,7 +907,11 @@ fn carried(log: &str) -> Carried {
                 let raw = i16::from_le_bytes([bytes[2], bytes[3]]);
                 c.steering.insert(milli(f64::from(raw) * 0.1));
             }
-            (0x1A0, false) if bytes.len() >= 7 => {
+            (0x1A0, false) if bytes.len() >= 2 => {
+                c.gears.insert(((le >> 12) & 0xF) as u8);
+                if bytes.len() < 7 {
+                    continue;
+                }
                 let rl = ((le >> 40) & 0xFFF) as f64 * 0.01;
                 let rr = ((le >> 52) & 0xFFF) as f64 * 0.01;
                 c.speed.insert(milli((rl + rr) / 2.0));
@@ -956,6 +964,43 @@ fn valid_values_not_carried(csv: &str, bus: &Carried) -> Vec<String> {
                     fields.get(x)
                 ));
             }
+        }
+    }
+    wrong.extend(directions_not_carried(csv, bus));
+    wrong
+}
+
+/// Every valid `direction` of `advisory.csv` against the gears and speeds
+/// the bus carried: `forward` needs a frame in drive, `reverse` one in
+/// reverse, `stopped` one in park or neutral or a speed of at most
+/// 0.1 m/s.
+fn directions_not_carried(csv: &str, bus: &Carried) -> Vec<String> {
+    let mut lines = csv.lines();
+    let cols: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = |name: &str| cols.iter().position(|c| *c == name);
+    let (Some(v), Some(x)) = (col("valid_direction"), col("direction")) else {
+        return vec!["advisory.csv has no valid_direction or direction".into()];
+    };
+    let standing = bus.speed.range(..=100).next().is_some();
+    let mut wrong = Vec::new();
+    for (row, line) in lines.enumerate() {
+        let fields: Vec<&str> = line.split(',').collect();
+        if fields.get(v) != Some(&"1") {
+            continue;
+        }
+        let got = fields.get(x).copied().unwrap_or("");
+        let ok = match got {
+            "forward" => bus.gears.contains(&3),
+            "reverse" => bus.gears.contains(&1),
+            "stopped" => bus.gears.contains(&0) || bus.gears.contains(&2) || standing,
+            _ => false,
+        };
+        if !ok && wrong.len() < 5 {
+            wrong.push(format!(
+                "row {}: direction = {got:?} marked valid, but no frame carried that gear (gears {:?})",
+                row + 2,
+                bus.gears
+            ));
         }
     }
     wrong
@@ -1157,9 +1202,20 @@ fn a_valid_value_no_frame_carried_is_caught() {
     // 0x03E8 = 1000 -> 100.0 deg; 0xFF38 = -200 -> -2.00 deg.
     assert!(bus.steering.contains(&100_000));
     assert!(bus.hitch.contains(&-2_000));
-    let header = "time_s,steering_wheel_deg,speed_mps,hitch_deg,valid_steering,valid_wheel_speed,valid_hitch";
-    let good = format!("{header}\n0.0,100.000,0.0,-2.000,1,0,1\n");
+    let header = "time_s,steering_wheel_deg,speed_mps,direction,hitch_deg,valid_steering,valid_wheel_speed,valid_direction,valid_hitch";
+    let good = format!("{header}\n0.0,100.000,0.0,reverse,-2.000,1,0,0,1\n");
     assert_eq!(valid_values_not_carried(&good, &bus), Vec::<String>::new());
-    let bad = format!("{header}\n0.0,0.000,0.0,-2.000,1,0,1\n");
+    let bad = format!("{header}\n0.0,0.000,0.0,reverse,-2.000,1,0,0,1\n");
     assert_eq!(valid_values_not_carried(&bad, &bus).len(), 1);
+    // A gear the bus carried (0x1A0 byte 1 high nibble: reverse = 1), and
+    // one it did not.
+    let bus = carried("(1.000000) can0 1A0#0010000000000000\n");
+    assert_eq!(bus.gears, BTreeSet::from([1]));
+    let reverse = format!("{header}\n0.0,0.000,0.0,reverse,0.000,0,0,1,0\n");
+    assert_eq!(
+        valid_values_not_carried(&reverse, &bus),
+        Vec::<String>::new()
+    );
+    let forward = format!("{header}\n0.0,0.000,0.0,forward,0.000,0,0,1,0\n");
+    assert_eq!(valid_values_not_carried(&forward, &bus).len(), 1);
 }
