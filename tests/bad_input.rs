@@ -1027,7 +1027,7 @@ fn cli_usage_errors_exit_2_naming_the_argument() {
 fn cli_numbers_nan_inf_and_out_of_range_exit_2_naming_the_flag_and_range() {
     // The ranges come from firmware-config/default.toml: hitch limit 75 deg,
     // road-wheel lock 33 deg, max speed 10 m/s; and from the display:
-    // 240..=8192 pixels a side.
+    // 240..=4096 pixels a side (a panel, as display.width).
     let text = std::fs::read_to_string(bi::manifest("firmware-config/default.toml")).unwrap();
     for line in [
         "mechanical_hitch_limit_deg = 75.0",
@@ -1120,11 +1120,11 @@ fn cli_numbers_nan_inf_and_out_of_range_exit_2_naming_the_flag_and_range() {
     let render_cases: &[(&[&str], &str)] = &[
         (
             &["--width", "0"],
-            "error: --width 0: expected a number in 240..=8192 pixels",
+            "error: --width 0: expected a number in 240..=4096 pixels",
         ),
         (
             &["--height", "100000"],
-            "error: --height 100000: expected a number in 240..=8192 pixels",
+            "error: --height 100000: expected a number in 240..=4096 pixels",
         ),
         (
             &["--rotation", "45"],

@@ -184,3 +184,46 @@ fn the_interactive_prompt_asks_for_the_road_wheel_angle() {
         "{stdout}"
     );
 }
+
+/// `render --width` has the bound of `display.width` (a panel, at most
+/// 4096 px a side), named by the flag: it accepted up to 8192 and then
+/// failed naming the config's key, which the user never set.
+#[test]
+fn render_width_is_bounded_like_a_configured_panel_and_named_by_the_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("w.png");
+    let run = bad_input_support::bin(&[
+        "render",
+        "--width",
+        "5000",
+        "--height",
+        "480",
+        "--hitch-deg",
+        "1",
+        "--steer-deg",
+        "0",
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(run.code, Some(2), "{}", run.stderr);
+    let first = run.first_line();
+    assert!(
+        first.starts_with("error: --width 5000: expected") && first.contains("240..=4096"),
+        "{first}"
+    );
+    assert!(!out.exists());
+    let ok = bad_input_support::bin(&[
+        "render",
+        "--width",
+        "4096",
+        "--height",
+        "480",
+        "--hitch-deg",
+        "1",
+        "--steer-deg",
+        "0",
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(ok.code, Some(0), "{}", ok.stderr);
+}

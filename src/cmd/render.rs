@@ -9,7 +9,7 @@ use embedded_graphics::Drawable;
 use std::path::{Path, PathBuf};
 use trailer_advisor::config::Config;
 use trailer_advisor::config::display::DisplayConfig;
-use trailer_advisor::config::display::{MAX_SIDE_PX, MIN_SHORT_SIDE_PX};
+use trailer_advisor::config::display::{MAX_PANEL_SIDE_PX, MIN_SHORT_SIDE_PX};
 use trailer_advisor::files::outputs::{self, FileKind, OutputError};
 use trailer_advisor::overlay::StillState;
 use trailer_advisor::sink::fbdev::FbSink;
@@ -135,7 +135,7 @@ fn display_of(args: &Args, config: &Config) -> Result<DisplayConfig> {
             flag,
             f64::from(v),
             f64::from(MIN_SHORT_SIDE_PX),
-            f64::from(MAX_SIDE_PX),
+            f64::from(MAX_PANEL_SIDE_PX),
             "pixels",
         )
         .map(|_| v)
