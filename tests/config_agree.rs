@@ -149,10 +149,11 @@ fn daemon_refusals(extra: &str) -> (PathBuf, String, tempfile::TempDir) {
 fn check_replay_and_run_refuse_a_sync_message_that_is_not_mapped() {
     for message in ["NOPE", "ENGINE_DATA"] {
         let (config, first, _dir) = daemon_refusals(&format!("sync_message = \"{message}\""));
+        let line = line_of(&config, "[daemon]", "sync_message");
         assert_eq!(
             first,
             format!(
-                "error: {}: daemon.sync_message = \"{message}\": expected one of the mapped \
+                "error: {}:{line}: daemon.sync_message = \"{message}\": expected one of the mapped \
                  messages (SAS_STEERING, WHEEL_SPEEDS, HITCH_ANGLE)",
                 s(&config)
             )
@@ -169,7 +170,8 @@ fn once(first: &str, config: &Path) {
 #[test]
 fn check_replay_and_run_refuse_a_health_message_not_in_the_dbc_naming_file_and_key_once() {
     let (config, first, _dir) = daemon_refusals("health_message = \"NOPE\"");
-    let prefix = format!("error: {}: daemon.health_message: ", s(&config));
+    let line = line_of(&config, "[daemon]", "health_message");
+    let prefix = format!("error: {}:{line}: daemon.health_message: ", s(&config));
     assert!(first.starts_with(&prefix), "{first}");
     assert!(
         first.ends_with("reference.dbc: message `NOPE` is not in the DBC"),
@@ -182,7 +184,8 @@ fn check_replay_and_run_refuse_a_health_message_not_in_the_dbc_naming_file_and_k
 fn check_replay_and_run_refuse_a_health_message_lacking_its_signals() {
     // SAS_STEERING is in the DBC but has none of the health signals.
     let (config, first, _dir) = daemon_refusals("health_message = \"SAS_STEERING\"");
-    let prefix = format!("error: {}: daemon.health_message: ", s(&config));
+    let line = line_of(&config, "[daemon]", "health_message");
+    let prefix = format!("error: {}:{line}: daemon.health_message: ", s(&config));
     assert!(first.starts_with(&prefix), "{first}");
     assert!(first.contains("SAS_STEERING"), "{first}");
     once(&first, &config);

@@ -25,16 +25,23 @@ pub enum PipelineError {
     Config(#[from] ConfigError),
     #[error("{path}: [can.output] message lacks signal {signal}")]
     OutputSignal { path: String, signal: &'static str },
-    #[error("{}: daemon.sync_message = {name:?}: expected one of the mapped messages ({mapped})", config.display())]
+    #[error("{}{line}: daemon.sync_message = {name:?}: expected one of the mapped messages ({mapped})", config.display())]
     SyncMessage {
         config: PathBuf,
+        /// `:N`, the key's line in the file, or empty.
+        line: String,
         name: String,
         mapped: String,
     },
     /// As the daemon's own `HealthMessageError` words it, so a refusal at
     /// start and one at a reload read the same.
-    #[error("{}: daemon.health_message: {reason}", config.display())]
-    HealthMessage { config: PathBuf, reason: String },
+    #[error("{}{line}: daemon.health_message: {reason}", config.display())]
+    HealthMessage {
+        config: PathBuf,
+        /// `:N`, the key's line in the file, or empty.
+        line: String,
+        reason: String,
+    },
 }
 
 /// The signals `daemon.health_message` carries (its counter and CRC are
@@ -48,6 +55,19 @@ pub const HEALTH_SIGNALS: [&str; 5] = [
 ];
 
 impl Config {
+    /// `:N` when the file sets `key` at line N (read again: a refusal is
+    /// rare and the loaded config keeps no text), else empty.
+    fn key_line_suffix(&self, key: &str) -> String {
+        crate::files::read_capped_to_string(
+            &self.source,
+            crate::files::MAX_CONFIG_BYTES,
+            "a configuration",
+        )
+        .ok()
+        .and_then(|text| super::key_line(&text, key))
+        .map_or_else(String::new, |n| format!(":{n}"))
+    }
+
     /// The warning thresholds of `[warning]`.
     pub fn warning_thresholds(&self) -> WarningThresholds {
         let w = &self.warning;
@@ -118,6 +138,7 @@ impl Config {
                     .map(|m| m.key)
                     .ok_or_else(|| PipelineError::SyncMessage {
                         config: self.source.clone(),
+                        line: self.key_line_suffix("daemon.sync_message"),
                         name: name.clone(),
                         mapped: plan
                             .messages
@@ -147,6 +168,7 @@ impl Config {
         };
         let fail = |reason: String| PipelineError::HealthMessage {
             config: self.source.clone(),
+            line: self.key_line_suffix("daemon.health_message"),
             reason,
         };
         let encoder = self
