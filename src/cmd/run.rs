@@ -32,7 +32,7 @@ pub fn run(args: &Args) -> Result<()> {
             Ok(d) => Some(Box::new(d)),
             Err(e) => {
                 // The advisory on CAN is worth having without a panel.
-                tracing::error!(device = %config.display.device.display(), error = %e, "display unavailable; running without it");
+                tracing::error!(device = %config.display.device.display(), error = %trailer_advisor::files::error_chain(&e), "display unavailable; running without it");
                 None
             }
         }
