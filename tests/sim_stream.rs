@@ -1,5 +1,5 @@
-//! `sim SCENARIO --out X.log` streams the drive into staged files (issue 19,
-//! item 17): a scenario longer in all than the cap is refused before any
+//! `sim SCENARIO --out X.log` streams the drive into staged files:
+//! a scenario longer in all than the cap is refused before any
 //! work, a long allowed drive is written in bounded memory, and an
 //! interrupted one leaves the previous log as it was.
 #![allow(clippy::expect_used, clippy::unwrap_used)]

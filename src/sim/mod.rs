@@ -15,22 +15,6 @@ use scenario::{Scenario, TruthSample};
 /// are reproducible byte for byte (2025-12-06 05:46:40 UTC).
 pub const EPOCH_NS: i64 = 1_765_000_000_000_000_000;
 
-/// Runs a scenario and returns its ground truth (every 10 ms) and its bus
-/// frames in time order, all in memory: [`simulate_with`] streams them.
-pub fn simulate(
-    scenario: &Scenario,
-    config: &Config,
-) -> Result<(Vec<TruthSample>, Vec<TimedFrame>), bus::BusError> {
-    let mut truth = Vec::new();
-    let mut frames = Vec::new();
-    simulate_with(scenario, config, |sample, due| {
-        truth.push(*sample);
-        frames.extend_from_slice(due);
-        Ok::<(), bus::BusError>(())
-    })?;
-    Ok((truth, frames))
-}
-
 /// Runs a scenario in bounded memory: `visit` gets each ground-truth sample
 /// (every 10 ms) with the bus frames due at it, in time order, as they are
 /// simulated. The first error `visit` returns ends the drive and is returned.
