@@ -11,6 +11,7 @@ use trailer_advisor::can::frame::FrameKind;
 use trailer_advisor::config::Config;
 use trailer_advisor::core::model::Geometry;
 use trailer_advisor::core::pipeline::CycleOutput;
+use trailer_advisor::core::trailer::{ScoreSplit, TrailerStatus};
 use trailer_advisor::core::warning::WarningLevel;
 use trailer_advisor::files::{
     MAX_CONFIG_BYTES, MAX_DBC_BYTES, MAX_LOG_BYTES, error_chain, read_capped, read_capped_to_string,
@@ -407,6 +408,11 @@ struct ReviewSink {
     csv_path: PathBuf,
     log_path: PathBuf,
     frames: Option<FrameWriter>,
+    /// The tracker's last status, each sensor fault's onset, and (after
+    /// the replay) its prediction scores and new connections.
+    trailer: Option<TrailerStatus>,
+    fault_onsets: Vec<serde_json::Value>,
+    scores: Option<(ScoreSplit, u64)>,
 }
 
 impl ReplaySink for ReviewSink {
@@ -434,6 +440,17 @@ impl ReplaySink for ReviewSink {
         }
         if a.warning == WarningLevel::JackknifeImminent && self.first_imminent_s.is_none() {
             self.first_imminent_s = Some(t);
+        }
+        if let Some(status) = a.trailer {
+            let fault = status.fault.map(|f| f.name());
+            if fault.is_some() && fault != self.trailer.and_then(|t| t.fault).map(|f| f.name()) {
+                self.fault_onsets.push(serde_json::json!({
+                    "time_s": (t * 1000.0).round() / 1000.0,
+                    "fault": fault,
+                    "reason": status.fault.map(|f| f.reason()),
+                }));
+            }
+            self.trailer = Some(status);
         }
         self.rows.push(PlotRow::of(&relative, &self.geometry));
         if let Some(frames) = &mut self.frames {
@@ -739,6 +756,10 @@ fn replay_one(
         progress.reporter(&name),
     )
     .map_err(|e| anyhow::anyhow!("{}: {e}", log.display()))?;
+    sink.scores = pipeline
+        .trailer
+        .as_ref()
+        .map(|t| (t.scores(), t.reconnections()));
     check_frames(log, &bytes, &stats, args, config)?;
     time_warnings(log, &stats, warnings);
     if let Some((path, e)) = sink.io_error.take() {
@@ -787,6 +808,9 @@ fn review_sink(dir: &Path, inputs: &LogInputs, args: &Args) -> Result<ReviewSink
         csv_path,
         log_path,
         frames: None,
+        trailer: None,
+        fault_onsets: Vec::new(),
+        scores: None,
     };
     if !args.no_render && args.frames_every > 0 {
         let frames_dir = dir.join("frames");
@@ -1164,6 +1188,63 @@ fn summary_json(
         "min_jackknife_margin_deg": sink.min_margin_deg.map(round3),
         "first_jackknife_imminent_s": sink.first_imminent_s,
         "events": sink.events.events.len(),
+        "trailer": trailer_json(inputs, sink),
         "truth": truth,
+    })
+}
+
+/// `summary.json`'s `trailer`: what was learned (and what the advisory
+/// used at the end), the sensor faults and the prediction errors.
+fn trailer_json(inputs: &LogInputs, sink: &ReviewSink) -> serde_json::Value {
+    let Some(t) = sink.trailer else {
+        return serde_json::Value::Null;
+    };
+    let r4 = |v: f64| (v * 1e4).round() / 1e4;
+    let deg4 = |v: f64| r4(v.to_degrees());
+    let e = &t.estimate;
+    let errors = sink.scores.map(|(split, _)| {
+        let p = |x: &trailer_advisor::core::trailer::Percentiles| {
+            serde_json::json!({
+                "count": x.count,
+                "p50_deg": deg4(x.p50_rad),
+                "p90_deg": deg4(x.p90_rad),
+                "p95_deg": deg4(x.p95_rad),
+            })
+        };
+        serde_json::json!({
+            "horizon_s": inputs.config.prediction.horizon_s,
+            "scored": split.all.scored,
+            "unscored": split.all.unscored,
+            "p50_deg": deg4(split.all.p50_rad),
+            "p90_deg": deg4(split.all.p90_rad),
+            "p95_deg": deg4(split.all.p95_rad),
+            "max_deg": deg4(split.all.max_rad),
+            "before_learned": p(&split.before_learned),
+            "after_learned": p(&split.after_learned),
+        })
+    });
+    serde_json::json!({
+        "name": inputs.config.trailer.name,
+        "learning": t.learning,
+        "state": e.state.name(),
+        "learned": {
+            "length_m": r4(e.trailer_length_m),
+            "length_sigma_m": r4(e.length_sigma_m()),
+            "hitch_offset_m": r4(e.hitch_offset_m),
+            "hitch_offset_sigma_m": r4(e.hitch_offset_sigma_m()),
+            "sensor_offset_deg": deg4(e.sensor_offset_rad),
+            "sensor_offset_sigma_deg": deg4(e.sensor_offset_sigma_rad()),
+            "distance_m": r4(e.distance_m),
+            "rows": e.rows,
+        },
+        "in_use": {
+            "length_m": r4(t.in_use.trailer_length_m),
+            "hitch_offset_m": r4(t.in_use.hitch_offset_m),
+            "sensor_offset_deg": deg4(t.in_use.sensor_offset_rad),
+            "learned": t.in_use.learned,
+        },
+        "reconnections": sink.scores.map(|(_, n)| n),
+        "sensor_faults": sink.fault_onsets,
+        "prediction_error": errors,
     })
 }

@@ -9,6 +9,10 @@ use super::{Config, ConfigError};
 use crate::can::{DbcFile, E2eKind, MessageEncoder, PlanError, PlanErrorKind, PlanErrors};
 use crate::core::advisor::{Advisor, AdvisorParams};
 use crate::core::pipeline::{AdvisoryEncoder, Pipeline, PipelineParams};
+use crate::core::learn::LearnParams;
+use crate::core::monitor::MonitorParams;
+use crate::core::score::ScoreParams;
+use crate::core::trailer::TrailerParams;
 use crate::core::warning::WarningThresholds;
 use crate::overlay::scene::{JackknifeZones, RigOutline, Scene};
 use crate::overlay::scene_builder::{SceneBuilder, SceneParams, StillState};
@@ -157,7 +161,33 @@ impl Config {
             cycle_ns: (1e9 / self.daemon.cycle_hz).round() as i64,
             sync_key,
             standstill_speed_mps: self.prediction.standstill_speed_mps,
+            trailer: Some(self.trailer_params()),
         })
+    }
+
+    /// The tracker's parameters: the configured trailer as the prior, with
+    /// `[learning]`'s uncertainties.
+    pub fn trailer_params(&self) -> TrailerParams {
+        let g = self.geometry();
+        let l = &self.learning;
+        let offset = l.sensor_offset_deg.to_radians();
+        let mut learn = LearnParams::for_rig(g.wheelbase_m, g.hitch_offset_m, g.trailer_length_m);
+        learn.sensor_offset_rad = offset;
+        learn.length_sigma_share = l.length_sigma_percent / 100.0;
+        learn.hitch_offset_sigma_m = l.hitch_offset_sigma_m;
+        learn.sensor_offset_sigma_rad = l.sensor_offset_sigma_deg.to_radians();
+        learn.sensor_noise_rad = l.sensor_noise_deg.to_radians();
+        let mut monitor = MonitorParams::new(g, offset);
+        monitor.trailer_length_sigma_m = learn.length_sigma_share * g.trailer_length_m;
+        monitor.sensor_noise_rad = learn.sensor_noise_rad;
+        TrailerParams {
+            learn,
+            monitor,
+            score: ScoreParams::new(g.wheelbase_m, self.prediction.horizon_s),
+            learning: l.enabled,
+            monitoring: l.monitor,
+            reconnect_ns: (l.reconnect_s * 1e9).round() as i64,
+        }
     }
 
     /// `daemon.health_message`: a message of the output DBC with the

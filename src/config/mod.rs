@@ -326,6 +326,47 @@ impl Default for WarningConfig {
     }
 }
 
+/// Learning the trailer, checking the hitch sensor (`[learning]`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LearningConfig {
+    /// Learn the trailer's length, hitch offset and sensor offset while
+    /// driving, and use them once learned. Off: the configured values, as
+    /// given (what `predict` always uses).
+    pub enabled: bool,
+    /// Check the hitch sensor against the model (stuck, bias step, wrong
+    /// sign, off equilibrium); a fault withdraws the advice.
+    pub monitor: bool,
+    /// The hitch sensor's zero offset as known before driving (reading =
+    /// angle + offset), deg: the prior, with `trailer.length_m` and
+    /// `vehicle.hitch_offset_m`.
+    pub sensor_offset_deg: f64,
+    /// How well the prior is known (one standard deviation).
+    pub length_sigma_percent: f64,
+    pub hitch_offset_sigma_m: f64,
+    pub sensor_offset_sigma_deg: f64,
+    /// The hitch sensor's noise (one sample's standard deviation), deg.
+    pub sensor_noise_deg: f64,
+    /// The hitch reading absent this long, then back: a new connection,
+    /// and learning starts again from the prior.
+    pub reconnect_s: f64,
+}
+
+impl Default for LearningConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            monitor: true,
+            sensor_offset_deg: 0.0,
+            length_sigma_percent: 30.0,
+            hitch_offset_sigma_m: 0.3,
+            sensor_offset_sigma_deg: 3.0,
+            sensor_noise_deg: 0.3,
+            reconnect_s: 1.0,
+        }
+    }
+}
+
 /// The daemon's own rates.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -370,6 +411,8 @@ pub struct Config {
     pub warning: WarningConfig,
     #[serde(default)]
     pub daemon: DaemonConfig,
+    #[serde(default)]
+    pub learning: LearningConfig,
     /// CAN input and output (`[can]`): absent for model-only use.
     #[serde(default)]
     pub can: Option<can::CanConfig>,
@@ -602,6 +645,7 @@ impl Config {
             "s",
         )?;
         self.validate_jackknife_angle()?;
+        self.validate_learning()?;
         if let Some(can) = &self.can {
             can.validate(&self.source)?;
         }
@@ -630,6 +674,26 @@ impl Config {
                 jackknife_deg
             ),
         ))
+    }
+
+    fn validate_learning(&self) -> Result<(), ConfigError> {
+        let l = &self.learning;
+        self.check("learning.sensor_offset_deg", l.sensor_offset_deg, -20.0..=20.0, "deg")?;
+        self.check(
+            "learning.length_sigma_percent",
+            l.length_sigma_percent,
+            0.1..=100.0,
+            "%",
+        )?;
+        self.check("learning.hitch_offset_sigma_m", l.hitch_offset_sigma_m, 0.001..=5.0, "m")?;
+        self.check(
+            "learning.sensor_offset_sigma_deg",
+            l.sensor_offset_sigma_deg,
+            0.01..=20.0,
+            "deg",
+        )?;
+        self.check("learning.sensor_noise_deg", l.sensor_noise_deg, 0.01..=10.0, "deg")?;
+        self.check("learning.reconnect_s", l.reconnect_s, 0.1..=600.0, "s")
     }
 
     pub fn geometry(&self) -> Geometry {

@@ -10,6 +10,8 @@ use crate::can::{Gear, InputSnapshot};
 use crate::core::model::{Controls, RigState};
 use crate::core::predict::{Prediction, PredictionInput, Predictor, SteerAdvice};
 use crate::core::steering::SteeringTable;
+use crate::core::monitor::SensorFault;
+use crate::core::trailer::TrailerStatus;
 use crate::core::warning::{
     WarningLevel, WarningThresholds, jackknife_margin_rad, margin_warning, warning_level,
 };
@@ -65,6 +67,9 @@ pub enum SetAside {
     RollingInNeutral,
     /// Park or neutral and no valid speed to tell whether the rig stands.
     NoSpeedForGear,
+    /// The hitch sensor does not fit the model ([`crate::core::monitor`]):
+    /// the fault is in [`Advisory::trailer`].
+    Implausible,
 }
 
 impl SetAside {
@@ -76,6 +81,7 @@ impl SetAside {
             SetAside::RollingInPark => "rolling_in_park",
             SetAside::RollingInNeutral => "rolling_in_neutral",
             SetAside::NoSpeedForGear => "no_speed_for_gear",
+            SetAside::Implausible => "implausible",
         }
     }
 }
@@ -153,6 +159,9 @@ pub struct Advisory {
     /// Rig pose in the local world frame (origin where the drive started),
     /// dead-reckoned.
     pub pose: RigState,
+    /// What the pipeline's tracker learned and checked this cycle (`None`
+    /// from an advisor alone: `render`, `predict`).
+    pub trailer: Option<TrailerStatus>,
 }
 
 impl Advisory {
@@ -189,7 +198,25 @@ impl Advisory {
         if snapshot.hitch_angle_deg().is_some() && i.hitch_angle_rad.is_none() {
             set_aside.push(("hitch_angle", SetAside::NotFinite));
         }
+        if self.sensor_fault().is_some() {
+            set_aside.push(("hitch_angle", SetAside::Implausible));
+        }
         set_aside
+    }
+
+    /// The hitch sensor's fault, when the monitor found one.
+    pub fn sensor_fault(&self) -> Option<SensorFault> {
+        self.trailer.and_then(|t| t.fault)
+    }
+
+    /// Takes back what rests on the hitch angle: the prediction, the
+    /// margin, the warning and the advice (a sensor fault; the reading is
+    /// kept, so the record shows what the sensor said).
+    pub fn withdraw(&mut self) {
+        self.prediction = None;
+        self.jackknife_margin_rad = None;
+        self.advice = None;
+        self.warning = WarningLevel::Unavailable;
     }
 
     /// What this advisory's prediction is made from ([`prediction_input`]),
@@ -352,6 +379,7 @@ impl Advisor {
             jackknife_margin_rad: margin,
             advice,
             pose: self.pose,
+            trailer: None,
         }
     }
 

@@ -12,4 +12,5 @@ pub mod pipeline;
 pub mod predict;
 pub mod score;
 pub mod steering;
+pub mod trailer;
 pub mod warning;

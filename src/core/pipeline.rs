@@ -11,7 +11,9 @@ use crate::can::{
     CanFrame, DecodePlan, Decoder, FrameKind, IngestOutcome, InputSnapshot, MessageEncoder,
     SignalId, TimedFrame,
 };
+use crate::can::Role;
 use crate::core::advisor::{Advisor, AdvisorParams, Advisory, CycleInputs};
+use crate::core::trailer::{TrailerParams, TrailerTracker};
 
 /// A signal `TRAILER_ADVISORY` must have and its DBC message lacks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
@@ -122,6 +124,9 @@ pub struct PipelineParams {
     pub sync_key: Option<u32>,
     /// Below this speed, Park or Neutral counts as stopped.
     pub standstill_speed_mps: f64,
+    /// Learning, the sensor monitor and the scoring (`None`: the advisor
+    /// alone, with the configured trailer).
+    pub trailer: Option<TrailerParams>,
 }
 
 /// Decoder, advisor and output encoder, driven by frames and ticks.
@@ -137,6 +142,7 @@ pub struct Pipeline {
     sync_key: Option<u32>,
     last_cycle_ns: Option<i64>,
     standstill_mps: f64,
+    pub trailer: Option<TrailerTracker>,
 }
 
 impl Pipeline {
@@ -150,14 +156,23 @@ impl Pipeline {
             sync_key: params.sync_key,
             last_cycle_ns: None,
             standstill_mps: params.standstill_speed_mps,
+            trailer: params.trailer.map(TrailerTracker::new),
         }
     }
 
     /// Swaps in new parameters (SIGHUP), keeping the pose and the cycle
-    /// phase. The caller builds them completely first, so a configuration
-    /// error leaves the old pipeline running.
+    /// phase, and what was learned unless the trailer's parameters changed.
+    /// The caller builds them completely first, so a configuration error
+    /// leaves the old pipeline running.
     pub fn reconfigure(&mut self, params: PipelineParams) {
+        let same_trailer = self.trailer.as_ref().map(TrailerTracker::params) == params.trailer.as_ref();
         let mut fresh = Self::new(params);
+        if same_trailer {
+            fresh.trailer = self.trailer.take();
+            if let Some(t) = &fresh.trailer {
+                fresh.advisor.predictor.geometry = t.apply(&fresh.advisor.predictor.geometry);
+            }
+        }
         let pose = self.advisor.pose();
         fresh.advisor.set_pose(
             pose.rear_axle(),
@@ -192,11 +207,32 @@ impl Pipeline {
         self.last_cycle_ns = Some(now_ns);
         self.decoder.tick(now_ns);
         let snapshot = self.decoder.snapshot(now_ns);
-        let advisory = self.advisor.cycle(
-            now_ns,
-            CycleInputs::from_snapshot(&snapshot, self.standstill_mps),
-        );
-        let valid_mask = snapshot.valid_mask();
+        let mut inputs = CycleInputs::from_snapshot(&snapshot, self.standstill_mps);
+        let measured_hitch = inputs.hitch_angle_rad;
+        if let Some(t) = &self.trailer {
+            inputs.hitch_angle_rad = measured_hitch.map(|h| t.corrected(h));
+        }
+        let mut advisory = self.advisor.cycle(now_ns, inputs);
+        let mut valid_mask = snapshot.valid_mask();
+        if let Some(t) = self.trailer.as_mut() {
+            let status = t.observe(
+                now_ns,
+                advisory.road_wheel_rad,
+                advisory.speed_mps,
+                measured_hitch.filter(|_| advisory.inputs.hitch_angle_rad.is_some()),
+                advisory
+                    .prediction
+                    .as_ref()
+                    .map(|p| p.trailer_heading_change_rad),
+            );
+            advisory.trailer = Some(status);
+            if status.fault.is_some() {
+                advisory.withdraw();
+                valid_mask &= !(1 << Role::HitchAngle.index());
+            }
+            // The next cycle predicts with the geometry in use.
+            self.advisor.predictor.geometry = t.apply(&self.advisor.predictor.geometry);
+        }
         let frame = self
             .output
             .as_mut()

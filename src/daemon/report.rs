@@ -94,6 +94,23 @@ pub struct Summary {
     /// Error frames by class ([`ERROR_CLASSES`] order).
     pub bus_error_frames: u64,
     pub bus_error_classes: [u64; ERROR_CLASSES.len()],
+    /// The trailer tracker's view (`None` without one).
+    pub trailer: Option<TrailerSummary>,
+}
+
+/// The summary's trailer fields: the learning state and the values in
+/// use, the sensor fault if any, and the prediction errors since start.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrailerSummary {
+    pub learn_state: &'static str,
+    pub length_m: f64,
+    pub length_sigma_m: f64,
+    pub sensor_offset_deg: f64,
+    pub learned_in_use: bool,
+    pub sensor_fault: Option<&'static str>,
+    pub scored: u64,
+    pub error_p50_deg: f64,
+    pub error_p95_deg: f64,
 }
 
 impl Report {
@@ -173,6 +190,15 @@ impl Summary {
             rss_kib = self.rss_kib,
             peak_rss_kib = self.peak_rss_kib,
             bus_online = self.bus_online,
+            learn_state = self.trailer.as_ref().map_or("-", |t| t.learn_state),
+            trailer_length_m = self.trailer.as_ref().map_or_else(|| "-".to_owned(), |t| format!("{:.3}", t.length_m)),
+            trailer_length_sigma_m = self.trailer.as_ref().map_or_else(|| "-".to_owned(), |t| format!("{:.3}", t.length_sigma_m)),
+            sensor_offset_deg = self.trailer.as_ref().map_or_else(|| "-".to_owned(), |t| format!("{:.2}", t.sensor_offset_deg)),
+            learned_in_use = self.trailer.as_ref().is_some_and(|t| t.learned_in_use),
+            sensor_fault = self.trailer.as_ref().and_then(|t| t.sensor_fault).unwrap_or("none"),
+            predictions_scored = self.trailer.as_ref().map_or(0, |t| t.scored),
+            pred_err_p50_deg = self.trailer.as_ref().map_or_else(|| "-".to_owned(), |t| format!("{:.3}", t.error_p50_deg)),
+            pred_err_p95_deg = self.trailer.as_ref().map_or_else(|| "-".to_owned(), |t| format!("{:.3}", t.error_p95_deg)),
             "summary"
         );
         for (name, c) in &self.message_errors {

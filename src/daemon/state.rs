@@ -518,6 +518,7 @@ impl DaemonState {
                 .collect(),
             bus_error_frames: bus.error_frames,
             bus_error_classes: bus.error_classes,
+            trailer: self.pipeline.trailer.as_ref().map(trailer_summary),
         }
     }
 
@@ -619,5 +620,23 @@ impl DaemonState {
             actions.push(Action::CloseBus);
         }
         actions
+    }
+}
+
+/// The summary's trailer fields from the tracker.
+fn trailer_summary(t: &crate::core::trailer::TrailerTracker) -> super::report::TrailerSummary {
+    let e = t.estimate();
+    let used = t.in_use();
+    let scores = t.scores().all;
+    super::report::TrailerSummary {
+        learn_state: e.state.name(),
+        length_m: used.trailer_length_m,
+        length_sigma_m: e.length_sigma_m(),
+        sensor_offset_deg: used.sensor_offset_rad.to_degrees(),
+        learned_in_use: used.learned,
+        sensor_fault: t.fault().map(|f| f.name()),
+        scored: scores.scored,
+        error_p50_deg: scores.p50_rad.to_degrees(),
+        error_p95_deg: scores.p95_rad.to_degrees(),
     }
 }

@@ -40,14 +40,18 @@ pub fn status_messages(output: &CycleOutput) -> Vec<String> {
     }
     for (_, why) in output.advisory.set_aside(&output.inputs) {
         let text = match why {
-            SetAside::AboveMaxSpeed | SetAside::NotFinite => "SPEED OUT OF RANGE",
-            SetAside::RollingInPark => "ROLLING IN PARK",
-            SetAside::RollingInNeutral => "NO DIRECTION IN NEUTRAL",
+            SetAside::AboveMaxSpeed | SetAside::NotFinite => "SPEED OUT OF RANGE".to_owned(),
+            SetAside::RollingInPark => "ROLLING IN PARK".to_owned(),
+            SetAside::RollingInNeutral => "NO DIRECTION IN NEUTRAL".to_owned(),
             // The speed's own reason is shown.
             SetAside::NoSpeedForGear => continue,
+            SetAside::Implausible => match output.advisory.sensor_fault() {
+                Some(fault) => fault.reason(),
+                None => continue,
+            },
         };
-        if !messages.iter().any(|m| m == text) {
-            messages.push(text.to_owned());
+        if !messages.contains(&text) {
+            messages.push(text);
         }
     }
     messages

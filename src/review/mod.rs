@@ -134,7 +134,10 @@ pub const CSV_HEADER: &str = "time_s,steering_wheel_deg,road_wheel_deg,speed_mps
 valid_steering,valid_wheel_speed,valid_direction,valid_hitch,invalid,\
 pred_heading_change_deg,hitch_after_deg,equilibrium_hitch_deg,jackknife_deg,jackknife_margin_deg,\
 distance_to_jackknife_m,warning_level,advice,advice_road_wheel_deg,advice_steering_wheel_deg,advice_clamped,\
-rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg,past_hitch_limit\n";
+rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg,past_hitch_limit,\
+learn_state,learned_length_m,learned_length_sigma_m,learned_hitch_offset_m,learned_sensor_offset_deg,\
+learned_sensor_offset_sigma_deg,in_use_length_m,in_use_hitch_offset_m,in_use_sensor_offset_deg,\
+sensor_fault,prediction_error_deg\n";
 
 /// Appends `value` with `digits` decimals (rounded half away from zero),
 /// or nothing for `None` / non-finite. Integer arithmetic: several times
@@ -261,8 +264,39 @@ pub fn csv_row(cycle: &ReviewCycle<'_>) -> String {
             (false, false) => {}
         }
     }
+    trailer_columns(r, a.trailer.as_ref());
     r.push('\n');
     row
+}
+
+/// The tracker's columns: the estimate, what the advisory used, the
+/// sensor fault and the prediction scored this cycle (empty without a
+/// tracker).
+fn trailer_columns(r: &mut String, status: Option<&crate::core::trailer::TrailerStatus>) {
+    r.push(',');
+    let Some(t) = status else {
+        r.push_str(",,,,,,,,,,");
+        return;
+    };
+    let e = &t.estimate;
+    r.push_str(e.state.name());
+    r.push(',');
+    push_fixed(r, Some(e.trailer_length_m), 4);
+    r.push(',');
+    push_fixed(r, Some(e.length_sigma_m()), 4);
+    r.push(',');
+    push_fixed(r, Some(e.hitch_offset_m), 4);
+    r.push(',');
+    deg(r, Some(e.sensor_offset_rad));
+    deg(r, Some(e.sensor_offset_sigma_rad()));
+    push_fixed(r, Some(t.in_use.trailer_length_m), 4);
+    r.push(',');
+    push_fixed(r, Some(t.in_use.hitch_offset_m), 4);
+    r.push(',');
+    deg(r, Some(t.in_use.sensor_offset_rad));
+    r.push_str(t.fault.as_ref().map_or("", |f| f.name()));
+    r.push(',');
+    push_fixed(r, t.score.map(|s| s.error_rad().to_degrees()), 4);
 }
 
 const VEHICLE: RGBColor = RGBColor(31, 119, 180);

@@ -199,7 +199,14 @@ impl Checker {
         if let Some(hitch) = a.inputs.hitch_angle_rad {
             self.compared.hitch_angle += 1;
             let got = hitch.to_degrees();
-            let want = truth.hitch.map(|t| t.hitch_deg + self.check_offset_deg);
+            // The advisory's hitch is the reading less the sensor offset
+            // in use (learned, once learned).
+            let offset_deg = a
+                .trailer
+                .map_or(0.0, |t| t.in_use.sensor_offset_rad.to_degrees());
+            let want = truth
+                .hitch
+                .map(|t| t.hitch_deg + self.check_offset_deg - offset_deg);
             if want.is_none_or(|w| (got - w).abs() > self.hitch_tol_deg) {
                 self.mismatches.hitch_angle += 1;
                 self.note(now, || format!("hitch angle {got:.4} deg, truth {want:?}"));

@@ -1,0 +1,312 @@
+//! The trailer as driven: once per cycle, around the advisor, the
+//! estimator learns the trailer ([`super::learn`]), the monitor checks the
+//! hitch sensor against the model ([`super::monitor`]) and the scorer
+//! compares each prediction with what happened ([`super::score`]).
+//!
+//! What the tracker decides for the advisory:
+//!
+//! - the geometry and sensor offset in use: the profile's (the config's)
+//!   until the estimate is learned, then the estimate's, when learning is
+//!   on;
+//! - whether the advice stands: a sensor fault withdraws it, and the
+//!   status says why;
+//! - a new hitch connection: the reading absent for `reconnect_ns`
+//!   restarts learning from the profile and clears the monitor.
+
+use super::learn::{LearnParams, LearnSample, LearnState, TrailerEstimate, TrailerEstimator};
+use super::model::Geometry;
+use super::monitor::{HitchMonitor, MonitorParams, SensorFault};
+use super::score::{Measured, PredictionScorer, Score, ScoreInput, ScoreParams, ScoreSummary};
+
+/// What a tracker is built from (the config module builds it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrailerParams {
+    /// The estimator's prior is the profile's geometry and offset.
+    pub learn: LearnParams,
+    pub monitor: MonitorParams,
+    pub score: ScoreParams,
+    /// Learned values replace the profile's in the advisory.
+    pub learning: bool,
+    /// The monitor's faults withdraw the advice (else it is not run).
+    pub monitoring: bool,
+    /// The hitch reading absent this long: a new connection.
+    pub reconnect_ns: i64,
+}
+
+/// The trailer length, hitch offset and sensor offset the advisory uses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InUse {
+    pub trailer_length_m: f64,
+    pub hitch_offset_m: f64,
+    pub sensor_offset_rad: f64,
+    /// From the estimate (else the profile's).
+    pub learned: bool,
+}
+
+/// One cycle's view of the trailer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrailerStatus {
+    pub estimate: TrailerEstimate,
+    pub in_use: InUse,
+    /// Learning is on (`learning.enabled`).
+    pub learning: bool,
+    /// The hitch sensor does not fit the model: the advice is withdrawn.
+    pub fault: Option<SensorFault>,
+    /// The prediction made a horizon ago, scored this cycle.
+    pub score: Option<Score>,
+}
+
+/// Prediction errors split by whether the geometry in use was learned
+/// when the prediction was made.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ScoreSplit {
+    pub all: ScoreSummary,
+    pub before_learned: Percentiles,
+    pub after_learned: Percentiles,
+}
+
+/// Absolute errors' percentiles, radians.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Percentiles {
+    pub count: u64,
+    pub p50_rad: f64,
+    pub p90_rad: f64,
+    pub p95_rad: f64,
+}
+
+impl Percentiles {
+    fn of(errors: &[f64]) -> Self {
+        let mut sorted = errors.to_vec();
+        sorted.sort_unstable_by(f64::total_cmp);
+        let at = |q: f64| -> f64 {
+            match sorted.len() {
+                0 => 0.0,
+                n => sorted[(((n - 1) as f64 * q).round() as usize).min(n - 1)],
+            }
+        };
+        Self {
+            count: sorted.len() as u64,
+            p50_rad: at(0.5),
+            p90_rad: at(0.9),
+            p95_rad: at(0.95),
+        }
+    }
+}
+
+/// Errors kept per split (about an hour at 50 Hz).
+const MAX_SPLIT_ERRORS: usize = 200_000;
+
+#[derive(Debug, Clone)]
+pub struct TrailerTracker {
+    params: TrailerParams,
+    estimator: TrailerEstimator,
+    monitor: HitchMonitor,
+    scorer: PredictionScorer,
+    in_use: InUse,
+    /// Since when the learned values are in use.
+    learned_since_ns: Option<i64>,
+    /// Since when the hitch reading has been absent.
+    hitch_absent_since_ns: Option<i64>,
+    reconnections: u64,
+    before: Vec<f64>,
+    after: Vec<f64>,
+}
+
+impl TrailerTracker {
+    pub fn new(params: TrailerParams) -> Self {
+        let in_use = Self::prior_in_use(&params.learn);
+        Self {
+            estimator: TrailerEstimator::new(params.learn.clone()),
+            monitor: HitchMonitor::new(params.monitor.clone()),
+            scorer: PredictionScorer::new(params.score.clone()),
+            in_use,
+            learned_since_ns: None,
+            hitch_absent_since_ns: None,
+            reconnections: 0,
+            before: Vec::new(),
+            after: Vec::new(),
+            params,
+        }
+    }
+
+    fn prior_in_use(learn: &LearnParams) -> InUse {
+        InUse {
+            trailer_length_m: learn.trailer_length_m,
+            hitch_offset_m: learn.hitch_offset_m,
+            sensor_offset_rad: learn.sensor_offset_rad,
+            learned: false,
+        }
+    }
+
+    pub fn params(&self) -> &TrailerParams {
+        &self.params
+    }
+
+    pub fn in_use(&self) -> InUse {
+        self.in_use
+    }
+
+    /// New connections seen (the reading absent `reconnect_ns`, then back).
+    pub fn reconnections(&self) -> u64 {
+        self.reconnections
+    }
+
+    /// The monitor's fault now (`None` while monitoring is off).
+    pub fn fault(&self) -> Option<SensorFault> {
+        self.monitor.fault().filter(|_| self.params.monitoring)
+    }
+
+    pub fn estimate(&self) -> TrailerEstimate {
+        self.estimator.estimate()
+    }
+
+    /// The hitch angle from the sensor's reading: `φ = φ_m − c`.
+    pub fn corrected(&self, hitch_measured_rad: f64) -> f64 {
+        hitch_measured_rad - self.in_use.sensor_offset_rad
+    }
+
+    /// Starts over from the profile: a new hitch connection.
+    pub fn reset(&mut self) {
+        self.estimator.reset();
+        self.monitor.reset();
+        self.monitor.set_params(self.params.monitor.clone());
+        self.in_use = Self::prior_in_use(&self.params.learn);
+        self.learned_since_ns = None;
+    }
+
+    /// The prediction scores so far.
+    pub fn scores(&self) -> ScoreSplit {
+        ScoreSplit {
+            all: self.scorer.summary(),
+            before_learned: Percentiles::of(&self.before),
+            after_learned: Percentiles::of(&self.after),
+        }
+    }
+
+    /// One cycle: the road-wheel angle and signed speed the advisor used,
+    /// the sensor's raw reading, and the heading change the advisor
+    /// predicted (over the horizon, at the geometry in use). Returns the
+    /// status; when it changed the geometry in use, [`Self::geometry`]
+    /// gives the advisor's next one.
+    pub fn observe(
+        &mut self,
+        time_ns: i64,
+        road_wheel_rad: Option<f64>,
+        speed_mps: Option<f64>,
+        hitch_measured_rad: Option<f64>,
+        predicted_heading_change_rad: Option<f64>,
+    ) -> TrailerStatus {
+        let hitch_measured_rad = hitch_measured_rad.filter(|h| h.is_finite());
+        self.watch_connection(time_ns, hitch_measured_rad);
+        let sample = match (road_wheel_rad, speed_mps, hitch_measured_rad) {
+            (Some(d), Some(v), Some(h)) if d.is_finite() && v.is_finite() => Some(LearnSample {
+                time_ns,
+                speed_mps: v,
+                road_wheel_angle_rad: d,
+                hitch_measured_rad: h,
+            }),
+            _ => None,
+        };
+        let fault = match sample {
+            Some(s) => {
+                self.estimator.observe(s);
+                self.monitor.observe(s)
+            }
+            None => {
+                self.estimator.interrupt();
+                self.monitor.interrupt();
+                self.monitor.fault()
+            }
+        }
+        .filter(|_| self.params.monitoring);
+        let score = self.score(time_ns, sample, predicted_heading_change_rad, fault);
+        let estimate = self.estimator.estimate();
+        self.adopt(time_ns, &estimate);
+        TrailerStatus {
+            estimate,
+            in_use: self.in_use,
+            learning: self.params.learning,
+            fault,
+            score,
+        }
+    }
+
+    fn watch_connection(&mut self, time_ns: i64, hitch: Option<f64>) {
+        match (hitch, self.hitch_absent_since_ns) {
+            (None, None) => self.hitch_absent_since_ns = Some(time_ns),
+            (Some(_), Some(since)) => {
+                self.hitch_absent_since_ns = None;
+                if time_ns.saturating_sub(since) >= self.params.reconnect_ns {
+                    self.reconnections += 1;
+                    self.reset();
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn score(
+        &mut self,
+        time_ns: i64,
+        sample: Option<LearnSample>,
+        predicted: Option<f64>,
+        fault: Option<SensorFault>,
+    ) -> Option<Score> {
+        // A faulty reading realises nothing: the window is broken.
+        let measured = sample.filter(|_| fault.is_none()).map(|s| Measured {
+            speed_mps: s.speed_mps,
+            road_wheel_angle_rad: s.road_wheel_angle_rad,
+            hitch_rad: self.corrected(s.hitch_measured_rad),
+        });
+        let score = self.scorer.observe(ScoreInput {
+            time_ns,
+            measured,
+            predicted_trailer_heading_change_rad: predicted,
+        })?;
+        let learned = self
+            .learned_since_ns
+            .is_some_and(|since| score.made_at_ns >= since);
+        let errors = if learned {
+            &mut self.after
+        } else {
+            &mut self.before
+        };
+        if errors.len() < MAX_SPLIT_ERRORS {
+            errors.push(score.error_rad().abs());
+        }
+        Some(score)
+    }
+
+    /// Once learned (and learning is on), the estimate is what the
+    /// advisory and the monitor use, cycle by cycle.
+    fn adopt(&mut self, time_ns: i64, estimate: &TrailerEstimate) {
+        let learned = matches!(
+            estimate.state,
+            LearnState::Learned | LearnState::DiffersFromProfile
+        );
+        if !self.params.learning || !learned {
+            return;
+        }
+        self.in_use = InUse {
+            trailer_length_m: estimate.trailer_length_m,
+            hitch_offset_m: estimate.hitch_offset_m,
+            sensor_offset_rad: estimate.sensor_offset_rad,
+            learned: true,
+        };
+        self.learned_since_ns.get_or_insert(time_ns);
+        let mut monitor = self.params.monitor.clone();
+        monitor.geometry = self.apply(&monitor.geometry);
+        monitor.sensor_offset_rad = estimate.sensor_offset_rad;
+        monitor.trailer_length_sigma_m = estimate.length_sigma_m();
+        self.monitor.set_params(monitor);
+    }
+
+    /// `geometry` with the trailer length and hitch offset in use.
+    pub fn apply(&self, geometry: &Geometry) -> Geometry {
+        Geometry {
+            trailer_length_m: self.in_use.trailer_length_m,
+            hitch_offset_m: self.in_use.hitch_offset_m,
+            ..*geometry
+        }
+    }
+}
