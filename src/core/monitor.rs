@@ -48,6 +48,8 @@ pub struct MonitorParams {
     /// A stuck reading: the model's change since the reading last moved
     /// exceeds this.
     pub stuck_change_rad: f64,
+    /// ... and the reading has not moved for this long.
+    pub stuck_min_ns: i64,
     /// Steady steering: within this of the angle the steady stretch began at.
     pub steady_steer_rad: f64,
     /// Off equilibrium by more than this (and 4 σ).
@@ -69,6 +71,7 @@ impl MonitorParams {
             cusum_slack: 1.0,
             cusum_limit: 25.0,
             stuck_change_rad: 3f64.to_radians(),
+            stuck_min_ns: 1_000_000_000,
             steady_steer_rad: 0.3f64.to_radians(),
             equilibrium_tolerance_rad: 2.5f64.to_radians(),
         }
@@ -155,8 +158,9 @@ pub struct HitchMonitor {
     pending_jump: Option<(f64, u32)>,
     cusum: (f64, f64),
     recent: Vec<Residual>,
-    /// The model's change since the reading last moved.
+    /// The model's change since the reading last moved, and since when.
     unchanged_for: f64,
+    unchanged_since_ns: Option<i64>,
     /// The steady-steering stretch: its steering and forward travel.
     steady: Option<(f64, f64)>,
     latched: Option<SensorFault>,
@@ -173,6 +177,7 @@ impl HitchMonitor {
             cusum: (0.0, 0.0),
             recent: Vec::with_capacity(SIGN_WINDOW + 1),
             unchanged_for: 0.0,
+            unchanged_since_ns: None,
             steady: None,
             latched: None,
             off_equilibrium: None,
@@ -196,6 +201,8 @@ impl HitchMonitor {
 
     /// Gaps, invalid inputs: the segment in progress is dropped.
     pub fn interrupt(&mut self) {
+        self.unchanged_for = 0.0;
+        self.unchanged_since_ns = None;
         self.last = None;
         self.open = None;
         self.steady = None;
@@ -262,13 +269,22 @@ impl HitchMonitor {
     fn watch_stuck(&mut self, last: &LearnSample, sample: &LearnSample, predicted: f64) {
         if sample.hitch_measured_rad == last.hitch_measured_rad {
             self.unchanged_for += predicted;
-            if self.unchanged_for.abs() > self.params.stuck_change_rad && self.latched.is_none() {
+            let since = *self.unchanged_since_ns.get_or_insert(last.time_ns);
+            // A reading held for less than a second is a late or lost
+            // frame the decoder still counts as valid (its timeout is
+            // shorter), not a stuck sensor.
+            let held_long = sample.time_ns.saturating_sub(since) >= self.params.stuck_min_ns;
+            if held_long
+                && self.unchanged_for.abs() > self.params.stuck_change_rad
+                && self.latched.is_none()
+            {
                 self.latched = Some(SensorFault::Stuck {
                     expected_rad: self.unchanged_for,
                 });
             }
         } else {
             self.unchanged_for = 0.0;
+            self.unchanged_since_ns = None;
         }
     }
 

@@ -7,13 +7,13 @@
 //! due on the recorded clock before each frame. No clock of its own, so the
 //! same frames at the same times give the same advisories live and offline.
 
+use crate::can::Role;
 use crate::can::{
     CanFrame, DecodePlan, Decoder, FrameKind, IngestOutcome, InputSnapshot, MessageEncoder,
     SignalId, TimedFrame,
 };
-use crate::can::Role;
 use crate::core::advisor::{Advisor, AdvisorParams, Advisory, CycleInputs};
-use crate::core::trailer::{TrailerParams, TrailerTracker};
+use crate::core::trailer::{HitchReading, TrailerParams, TrailerTracker};
 
 /// A signal `TRAILER_ADVISORY` must have and its DBC message lacks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
@@ -165,7 +165,8 @@ impl Pipeline {
     /// The caller builds them completely first, so a configuration error
     /// leaves the old pipeline running.
     pub fn reconfigure(&mut self, params: PipelineParams) {
-        let same_trailer = self.trailer.as_ref().map(TrailerTracker::params) == params.trailer.as_ref();
+        let same_trailer =
+            self.trailer.as_ref().map(TrailerTracker::params) == params.trailer.as_ref();
         let mut fresh = Self::new(params);
         if same_trailer {
             fresh.trailer = self.trailer.take();
@@ -219,7 +220,15 @@ impl Pipeline {
                 now_ns,
                 advisory.road_wheel_rad,
                 advisory.speed_mps,
-                measured_hitch.filter(|_| advisory.inputs.hitch_angle_rad.is_some()),
+                measured_hitch
+                    .filter(|_| advisory.inputs.hitch_angle_rad.is_some())
+                    .map(|measured_rad| HitchReading {
+                        measured_rad,
+                        received_ns: snapshot
+                            .get(Role::HitchAngle)
+                            .and_then(|r| r.timestamp_ns)
+                            .unwrap_or(now_ns),
+                    }),
                 advisory
                     .prediction
                     .as_ref()

@@ -33,6 +33,13 @@ pub struct TrailerParams {
     pub reconnect_ns: i64,
 }
 
+/// The hitch sensor's reading (`φ + c`) and when its frame arrived.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HitchReading {
+    pub measured_rad: f64,
+    pub received_ns: i64,
+}
+
 /// The trailer length, hitch offset and sensor offset the advisory uses.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InUse {
@@ -47,6 +54,7 @@ pub struct InUse {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrailerStatus {
     pub estimate: TrailerEstimate,
+    /// What this cycle's advisory was made with.
     pub in_use: InUse,
     /// Learning is on (`learning.enabled`).
     pub learning: bool,
@@ -105,6 +113,8 @@ pub struct TrailerTracker {
     in_use: InUse,
     /// Since when the learned values are in use.
     learned_since_ns: Option<i64>,
+    /// The receive time of the last reading taken.
+    last_received_ns: Option<i64>,
     /// Since when the hitch reading has been absent.
     hitch_absent_since_ns: Option<i64>,
     reconnections: u64,
@@ -122,6 +132,7 @@ impl TrailerTracker {
             in_use,
             learned_since_ns: None,
             hitch_absent_since_ns: None,
+            last_received_ns: None,
             reconnections: 0,
             before: Vec::new(),
             after: Vec::new(),
@@ -184,47 +195,65 @@ impl TrailerTracker {
     }
 
     /// One cycle: the road-wheel angle and signed speed the advisor used,
-    /// the sensor's raw reading, and the heading change the advisor
-    /// predicted (over the horizon, at the geometry in use). Returns the
-    /// status; when it changed the geometry in use, [`Self::geometry`]
-    /// gives the advisor's next one.
+    /// the sensor's raw reading with its receive time, and the heading
+    /// change the advisor predicted (over the horizon, at the geometry in
+    /// use). Returns the status; [`Self::apply`] gives the advisor's
+    /// geometry for the next cycle.
+    ///
+    /// The estimator and the monitor take a reading once, when it is new,
+    /// at its receive time: a reading the decoder still holds as valid
+    /// while its frames are late is not a sensor that stopped moving.
     pub fn observe(
         &mut self,
         time_ns: i64,
         road_wheel_rad: Option<f64>,
         speed_mps: Option<f64>,
-        hitch_measured_rad: Option<f64>,
+        hitch: Option<HitchReading>,
         predicted_heading_change_rad: Option<f64>,
     ) -> TrailerStatus {
-        let hitch_measured_rad = hitch_measured_rad.filter(|h| h.is_finite());
+        let hitch = hitch.filter(|h| h.measured_rad.is_finite());
+        let hitch_measured_rad = hitch.map(|h| h.measured_rad);
+        let fresh = hitch.filter(|h| Some(h.received_ns) != self.last_received_ns);
+        if let Some(h) = hitch {
+            self.last_received_ns = Some(h.received_ns);
+        }
+        // What this cycle's advisory was made with (adopting the estimate
+        // below changes the next cycle's).
+        let used = self.in_use;
         self.watch_connection(time_ns, hitch_measured_rad);
-        let sample = match (road_wheel_rad, speed_mps, hitch_measured_rad) {
-            (Some(d), Some(v), Some(h)) if d.is_finite() && v.is_finite() => Some(LearnSample {
-                time_ns,
+        let sample = |hitch_rad: f64, at_ns: i64| match (road_wheel_rad, speed_mps) {
+            (Some(d), Some(v)) if d.is_finite() && v.is_finite() => Some(LearnSample {
+                time_ns: at_ns,
                 speed_mps: v,
                 road_wheel_angle_rad: d,
-                hitch_measured_rad: h,
+                hitch_measured_rad: hitch_rad,
             }),
             _ => None,
         };
-        let fault = match sample {
-            Some(s) => {
+        let now = hitch_measured_rad.and_then(|h| sample(h, time_ns));
+        let fault = match (
+            hitch,
+            fresh.and_then(|h| sample(h.measured_rad, h.received_ns)),
+        ) {
+            (_, Some(s)) => {
                 self.estimator.observe(s);
                 self.monitor.observe(s)
             }
-            None => {
+            // A valid reading, not new: nothing to learn from this cycle.
+            (Some(_), None) if now.is_some() => self.monitor.fault(),
+            _ => {
                 self.estimator.interrupt();
                 self.monitor.interrupt();
                 self.monitor.fault()
             }
         }
         .filter(|_| self.params.monitoring);
-        let score = self.score(time_ns, sample, predicted_heading_change_rad, fault);
+        let score = self.score(time_ns, now, predicted_heading_change_rad, fault);
         let estimate = self.estimator.estimate();
         self.adopt(time_ns, &estimate);
         TrailerStatus {
             estimate,
-            in_use: self.in_use,
+            in_use: used,
             learning: self.params.learning,
             fault,
             score,
