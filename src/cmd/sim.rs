@@ -328,15 +328,41 @@ fn direction_panels(
 /// The first line of the ground-truth CSV (the replay reads it back).
 pub const TRUTH_CSV_HEADER: &str = "time_s,rear_x_m,rear_y_m,vehicle_yaw_deg,trailer_yaw_deg,hitch_deg,trailer_x_m,trailer_y_m,speed_mps,road_wheel_deg\n";
 
-/// One line of the ground-truth CSV `X.truth.csv`, after [`TRUTH_CSV_HEADER`].
-fn push_truth_line(
-    csv: &mut String,
-    s: &scenario::TruthSample,
-    geometry: &trailer_advisor::core::model::Geometry,
-) {
+/// The columns added after [`TRUTH_CSV_HEADER`]'s when the scenario has a
+/// `[plant]` or a `[[trailer_swap]]`: the true geometry in force and the
+/// road-wheel angle commanded (what the steering-wheel sensor reads; the
+/// true one, `road_wheel_deg`, lags it by `plant.steering_lag_ms`).
+/// `hitch_deg` is the true hitch angle either way, not the sensor's.
+pub const TRUTH_PLANT_COLUMNS: &str =
+    "true_trailer_length_m,true_hitch_offset_m,commanded_road_wheel_deg";
+
+/// What every ground-truth CSV opens with, with or without the plant's
+/// columns: how the output rule knows one.
+fn truth_csv_prefix() -> &'static str {
+    TRUTH_CSV_HEADER.trim_end()
+}
+
+/// The header of this scenario's ground-truth CSV.
+fn truth_header(scenario: &scenario::Scenario) -> String {
+    if plant_columns(scenario) {
+        format!("{},{TRUTH_PLANT_COLUMNS}\n", truth_csv_prefix())
+    } else {
+        TRUTH_CSV_HEADER.to_owned()
+    }
+}
+
+/// A scenario whose plant is not the config's model gets the plant's
+/// columns; one without is written as before.
+fn plant_columns(scenario: &scenario::Scenario) -> bool {
+    !scenario.plant.is_default() || !scenario.trailer_swaps.is_empty()
+}
+
+/// One line of the ground-truth CSV `X.truth.csv`, after its header: the
+/// key points from the true geometry in force.
+fn push_truth_line(csv: &mut String, s: &scenario::TruthSample, plant_columns: bool) {
     use std::fmt::Write as _;
-    let k = geometry.key_points(&s.state);
-    let _ = writeln!(
+    let k = s.geometry.key_points(&s.state);
+    let _ = write!(
         csv,
         "{:.2},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3}",
         s.time_s,
@@ -350,6 +376,16 @@ fn push_truth_line(
         s.controls.speed_mps,
         s.controls.road_wheel_angle_rad.to_degrees()
     );
+    if plant_columns {
+        let _ = write!(
+            csv,
+            ",{:.4},{:.4},{:.3}",
+            s.geometry.trailer_length_m,
+            s.geometry.hitch_offset_m,
+            s.commanded_road_wheel_rad.to_degrees()
+        );
+    }
+    csv.push('\n');
 }
 
 /// `sim SCENARIO [--out X.log | --to IFACE]`. The drive is streamed as it
@@ -366,7 +402,6 @@ fn drive(path: &Path, out: Option<&Path>, to: Option<&str>) -> Result<()> {
         return play(iface, &scenario, &config);
     }
     let Some(outputs) = outputs else {
-        let geometry = config.geometry();
         let mut last = None;
         trailer_advisor::sim::simulate_with(&scenario, &config, |sample, _| {
             last = Some(*sample);
@@ -374,7 +409,7 @@ fn drive(path: &Path, out: Option<&Path>, to: Option<&str>) -> Result<()> {
         })?;
         if let Some(last) = last {
             let mut line = String::new();
-            push_truth_line(&mut line, &last, &geometry);
+            push_truth_line(&mut line, &last, plant_columns(&scenario));
             print!("{line}");
         }
         return Ok(());
@@ -409,8 +444,8 @@ fn write_drive(
     use trailer_advisor::files::staged::{StagedFile, commit_files};
     let mut log = StagedFile::create(&outputs.log)?;
     let mut truth = StagedFile::create(&outputs.truth)?;
-    let geometry = config.geometry();
-    truth.write_all(TRUTH_CSV_HEADER.as_bytes())?;
+    let with_plant = plant_columns(scenario);
+    truth.write_all(truth_header(scenario).as_bytes())?;
     let (mut lines, mut csv, mut frames) = (Vec::new(), String::new(), 0usize);
     trailer_advisor::sim::simulate_with(scenario, config, |sample, due| {
         lines.clear();
@@ -424,7 +459,7 @@ fn write_drive(
         }
         log.write_all(&lines)?;
         csv.clear();
-        push_truth_line(&mut csv, sample, &geometry);
+        push_truth_line(&mut csv, sample, with_plant);
         truth.write_all(csv.as_bytes())?;
         frames += due.len();
         Ok::<(), anyhow::Error>(())
@@ -467,14 +502,14 @@ impl DriveOutputs {
                 out.to_owned(),
                 FileKind::Beside {
                     beside: truth.clone(),
-                    prefix: TRUTH_CSV_HEADER,
+                    prefix: truth_csv_prefix(),
                     what: "a drive log written by sim (with sim's ground-truth CSV beside it)",
                 },
             ),
             (
                 truth.clone(),
                 FileKind::Text {
-                    prefix: TRUTH_CSV_HEADER,
+                    prefix: truth_csv_prefix(),
                     what: "a ground-truth CSV sim wrote",
                 },
             ),

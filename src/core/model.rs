@@ -301,10 +301,18 @@ impl Geometry {
 
     /// The road-wheel angle that holds hitch angle `phi` (inverse of the
     /// equilibrium). Not clamped.
+    ///
+    /// `tan(delta) = L sin(phi) / (L_T + L_H cos(phi))`. The denominator is
+    /// negative for a hitch farther ahead of the axle than the trailer is
+    /// long (`L_H < -L_T`, near `phi = 0`), or farther behind it at more than
+    /// a right angle: the hold angle then steers the other way, which is
+    /// still the equilibrium. `None` only where it vanishes: there no
+    /// steering holds `phi`.
     pub fn hold_road_wheel_angle(&self, hitch_angle_rad: f64) -> Option<f64> {
         let (s, c) = hitch_angle_rad.sin_cos();
         let den = self.trailer_length_m + self.hitch_offset_m * c;
-        if den <= 0.0 {
+        let scale = self.trailer_length_m + self.hitch_offset_m.abs();
+        if den.abs() <= 1e-12 * scale {
             return None;
         }
         Some((self.wheelbase_m * s / den).atan())

@@ -1,11 +1,13 @@
 //! The simulator's bus: the true motion turned into the frames a real
 //! vehicle would send, through the configuration's own role mapping and
 //! DBC, at each message's cycle time, quantized by the DBC encoding, with
-//! optional noise and the scenario's faults.
+//! optional noise and the scenario's faults, through the plant's sensors
+//! (hitch-sensor errors, the wheel-speed scale, the commanded steering).
 
 use crate::can::{CanFrame, MessageEncoder, PlanErrors, SignalId, TimedFrame};
 use crate::config::Config;
 use crate::core::steering::SteeringTable;
+use crate::sim::plant::HitchSensor;
 use crate::sim::rng::Rng;
 use crate::sim::scenario::{FaultKind, Noise, Scenario, TruthSample};
 
@@ -76,6 +78,7 @@ pub struct BusEncoder {
     noise: Noise,
     rng: Rng,
     last_hitch_deg: Option<(f64, f64)>,
+    hitch_sensor: HitchSensor,
 }
 
 /// Why the bus could not be set up.
@@ -253,6 +256,7 @@ impl BusEncoder {
             noise: noise.clone(),
             rng: Rng::from_seed(noise.seed),
             last_hitch_deg: None,
+            hitch_sensor: HitchSensor::default(),
         })
     }
 
@@ -275,16 +279,18 @@ impl BusEncoder {
         out: &mut Vec<TimedFrame>,
     ) {
         let time_ns = (truth.time_s * 1e9).round() as i64;
-        let active = |kind: FaultKind| {
-            scenario
-                .faults
-                .iter()
-                .any(|f| f.kind == kind && f.active(truth.time_s))
-        };
+        let active = |kind: FaultKind| scenario.fault_active(kind, truth.time_s);
+        let plant = &scenario.plant;
         let v = truth.controls.speed_mps;
         let delta = truth.controls.road_wheel_angle_rad;
         let yaw_rate = v * delta.tan() / self.wheelbase_m;
-        let hitch_deg = truth.state.hitch_angle_rad().to_degrees();
+        // What the hitch sensor makes of the true angle, before its noise.
+        let hitch_deg = self.hitch_sensor.clean_reading(
+            plant,
+            truth.time_s,
+            truth.state.hitch_angle_rad().to_degrees(),
+        );
+        let speed_scale = plant.wheel_speed_scale;
         let hitch_rate = self.last_hitch_deg.map_or(0.0, |(t, h)| {
             if truth.time_s > t {
                 (hitch_deg - h) / (truth.time_s - t)
@@ -293,9 +299,11 @@ impl BusEncoder {
             }
         });
         self.last_hitch_deg = Some((truth.time_s, hitch_deg));
+        // The steering-wheel sensor sits on the column: it reads the
+        // commanded angle, which the road wheels follow with the lag.
         let swa_deg = self
             .steering
-            .steering_wheel_from_road_wheel(delta)
+            .steering_wheel_from_road_wheel(truth.commanded_road_wheel_rad)
             .to_degrees();
         let (n_swa, n_hitch, n_speed) = (
             self.noise.steering_wheel_deg,
@@ -323,9 +331,11 @@ impl BusEncoder {
                     Quantity::WheelSpeed { front, left } => {
                         let side = if left { -1.0 } else { 1.0 } * yaw_rate * self.track_m / 2.0;
                         let axle = if front { v / delta.cos() } else { v };
-                        ((axle + side).abs() + n_speed * self.rng.gaussian()).max(0.0)
+                        ((axle + side).abs() * speed_scale + n_speed * self.rng.gaussian()).max(0.0)
                     }
-                    Quantity::VehicleSpeed => (v.abs() + n_speed * self.rng.gaussian()).max(0.0),
+                    Quantity::VehicleSpeed => {
+                        (v.abs() * speed_scale + n_speed * self.rng.gaussian()).max(0.0)
+                    }
                     Quantity::Gear => {
                         let raw = if v < 0.0 {
                             self.gear.reverse
@@ -340,7 +350,11 @@ impl BusEncoder {
                         self.messages[index].encoder.set_raw(s.id, raw);
                         continue;
                     }
-                    Quantity::HitchDeg => hitch_deg + n_hitch * self.rng.gaussian(),
+                    Quantity::HitchDeg => {
+                        let noisy = hitch_deg + n_hitch * self.rng.gaussian();
+                        self.hitch_sensor.output(plant, truth.time_s, noisy)
+                    }
+                    Quantity::HitchRateDegS if self.hitch_sensor.stuck() => 0.0,
                     Quantity::HitchRateDegS => hitch_rate,
                     Quantity::HitchStatus => {
                         let raw = if active(FaultKind::HitchFaultStatus) {

@@ -3,6 +3,7 @@
 
 pub mod bus;
 pub mod interactive;
+pub mod plant;
 pub mod rng;
 pub mod scenario;
 pub mod study;

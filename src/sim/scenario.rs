@@ -5,7 +5,8 @@
 //! for the bus frames.
 
 use crate::config::{Config, ConfigError, short_number};
-use crate::core::model::{Controls, RigState};
+use crate::core::model::{Controls, Geometry, RigState};
+use crate::sim::plant::{self, Plant, TrailerSwap};
 use nalgebra::Point2;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -117,6 +118,13 @@ pub struct Scenario {
     /// the wheel, the rack does not jump): degrees of road-wheel angle per s.
     #[serde(default = "default_steer_rate")]
     pub steer_rate_deg_s: f64,
+    /// What the rig and its sensors really are (default: the config's
+    /// model, perfect sensors).
+    #[serde(default)]
+    pub plant: Plant,
+    /// Trailers swapped mid-drive, in time order.
+    #[serde(default, rename = "trailer_swap")]
+    pub trailer_swaps: Vec<TrailerSwap>,
     #[serde(skip)]
     pub source: PathBuf,
 }
@@ -215,6 +223,110 @@ impl Scenario {
         )?;
         in_range("noise.hitch_deg", n.hitch_deg, 0.0, 10.0, "deg")?;
         in_range("noise.wheel_speed_mps", n.wheel_speed_mps, 0.0, 10.0, "m/s")?;
+        self.validate_plant(config)?;
+        self.validate_swaps(config)
+    }
+
+    /// `[plant]`: each key in its range ([`plant`]'s constants).
+    fn validate_plant(&self, config: &Config) -> Result<(), String> {
+        let p = &self.plant;
+        let range = |key: &str, value: f64, (lo, hi): (f64, f64), unit: &str| {
+            in_range(&format!("plant.{key}"), value, lo, hi, unit)
+        };
+        if let Some(v) = p.trailer_length_m {
+            range("trailer_length_m", v, plant::TRAILER_LENGTH_M, "m")?;
+        }
+        if let Some(v) = p.hitch_offset_m {
+            hitch_offset_in_range("plant.hitch_offset_m", v, config)?;
+        }
+        range(
+            "hitch_offset_deg",
+            p.hitch_offset_deg,
+            plant::HITCH_OFFSET_DEG,
+            "deg",
+        )?;
+        range("hitch_scale", p.hitch_scale, plant::HITCH_SCALE, "")?;
+        if p.hitch_scale.abs() < plant::MIN_ABS_HITCH_SCALE {
+            return Err(format!(
+                "plant.hitch_scale = {}: expected at least {} in magnitude (a gain of zero is no sensor)",
+                short_number(&p.hitch_scale.to_string()),
+                plant::MIN_ABS_HITCH_SCALE
+            ));
+        }
+        range(
+            "hitch_quantization_deg",
+            p.hitch_quantization_deg,
+            plant::HITCH_QUANTIZATION_DEG,
+            "deg",
+        )?;
+        range(
+            "hitch_latency_ms",
+            p.hitch_latency_ms,
+            plant::HITCH_LATENCY_MS,
+            "ms",
+        )?;
+        if let Some(at) = p.hitch_stuck_at_s {
+            range("hitch_stuck_at_s", at, (0.0, MAX_DRIVE_S), "s")?;
+        }
+        range(
+            "hitch_bias_step_deg",
+            p.hitch_bias_step_deg,
+            plant::HITCH_BIAS_STEP_DEG,
+            "deg",
+        )?;
+        match p.hitch_bias_step_at_s {
+            Some(at) => range("hitch_bias_step_at_s", at, (0.0, MAX_DRIVE_S), "s")?,
+            None if p.hitch_bias_step_deg != 0.0 => {
+                return Err(
+                    "plant.hitch_bias_step_deg: expected plant.hitch_bias_step_at_s with it (when the step comes)"
+                        .into(),
+                );
+            }
+            None => {}
+        }
+        range(
+            "steering_lag_ms",
+            p.steering_lag_ms,
+            plant::STEERING_LAG_MS,
+            "ms",
+        )?;
+        range(
+            "wheel_speed_scale",
+            p.wheel_speed_scale,
+            plant::WHEEL_SPEED_SCALE,
+            "",
+        )
+    }
+
+    /// `[[trailer_swap]]`: in time order within the drive, each new trailer
+    /// a rig (its keys in the plant's ranges, its hitch angle within the
+    /// mechanical limit).
+    fn validate_swaps(&self, config: &Config) -> Result<(), String> {
+        let mut last = 0.0;
+        for (i, s) in self.trailer_swaps.iter().enumerate() {
+            let key = |k: &str| format!("trailer_swap[{i}].{k}");
+            in_range(
+                &key("at_s"),
+                s.at_s,
+                last,
+                self.duration_s(),
+                "s (after the swap before, within the drive)",
+            )?;
+            last = s.at_s;
+            let (lo, hi) = plant::TRAILER_LENGTH_M;
+            in_range(&key("trailer_length_m"), s.trailer_length_m, lo, hi, "m")?;
+            hitch_offset_in_range(&key("hitch_offset_m"), s.hitch_offset_m, config)?;
+            let limit = config.trailer.mechanical_hitch_limit_deg;
+            in_range(
+                &key("hitch_deg"),
+                s.hitch_deg,
+                -limit,
+                limit,
+                "deg (trailer.mechanical_hitch_limit_deg)",
+            )?;
+            let (lo, hi) = plant::DISCONNECT_S;
+            in_range(&key("disconnect_s"), s.disconnect_s, lo, hi, "s")?;
+        }
         Ok(())
     }
 
@@ -289,6 +401,16 @@ impl Scenario {
         Ok(())
     }
 
+    /// Whether a fault of `kind` is active at `time_s`: a `[[fault]]`, or
+    /// for [`FaultKind::HitchDropout`] also a trailer swap's disconnect.
+    pub fn fault_active(&self, kind: FaultKind, time_s: f64) -> bool {
+        self.faults
+            .iter()
+            .any(|f| f.kind == kind && f.active(time_s))
+            || (kind == FaultKind::HitchDropout
+                && self.trailer_swaps.iter().any(|s| s.disconnected(time_s)))
+    }
+
     pub fn duration_s(&self) -> f64 {
         self.segments.iter().map(|s| s.duration_s).sum()
     }
@@ -323,13 +445,34 @@ impl Scenario {
     }
 }
 
+/// `key = value` of a hitch offset: in the config's range and behind the
+/// front axle, as `vehicle.hitch_offset_m` must be.
+fn hitch_offset_in_range(key: &str, value: f64, config: &Config) -> Result<(), String> {
+    let (lo, hi) = plant::HITCH_OFFSET_M;
+    in_range(key, value, lo, hi, "m")?;
+    if -value >= config.vehicle.wheelbase_m {
+        return Err(format!(
+            "{key} = {}: expected a hitch behind the front axle: more than -vehicle.wheelbase_m = {}",
+            short_number(&value.to_string()),
+            short_number(&(-config.vehicle.wheelbase_m).to_string())
+        ));
+    }
+    Ok(())
+}
+
 /// One sample of the true motion.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TruthSample {
     pub time_s: f64,
     pub state: RigState,
-    /// The controls actually in force (speed 0 once collided).
+    /// The controls actually in force (speed 0 once collided): the true
+    /// road-wheel angle, behind the commanded one by the plant's lag.
     pub controls: Controls,
+    /// The road-wheel angle commanded (what the steering-wheel sensor
+    /// reports); the true one without a steering lag.
+    pub commanded_road_wheel_rad: f64,
+    /// The true geometry in force (the plant's trailer, after any swap).
+    pub geometry: Geometry,
     /// The hitch angle reached the mechanical limit: cab and trailer touch,
     /// and the rig stops there.
     pub collided: bool,
@@ -337,6 +480,8 @@ pub struct TruthSample {
 
 /// Integrates the scenario with RK4 at `physics_dt_s`, calling `visit` every
 /// `sample_dt_s` (which must be a multiple of the physics step), from t = 0.
+/// The plant is the scenario's: its trailer (swapped at each
+/// `[[trailer_swap]]`) and its steering lag; the config gives the rest.
 /// The first error `visit` returns ends the drive there and is returned.
 pub fn drive<E>(
     scenario: &Scenario,
@@ -345,40 +490,62 @@ pub fn drive<E>(
     sample_dt_s: f64,
     mut visit: impl FnMut(&TruthSample) -> Result<(), E>,
 ) -> Result<(), E> {
-    let geometry = config.geometry();
+    let mut geometry = scenario.plant.geometry(&config.geometry());
     let per_sample = (sample_dt_s / physics_dt_s).round().max(1.0) as usize;
     let dt = sample_dt_s / per_sample as f64;
     let samples = (scenario.duration_s() / sample_dt_s).round() as usize;
     let mut state = scenario.start_state();
     let mut collided = false;
     let max_step = scenario.steer_rate_deg_s.to_radians() * dt;
-    // The road-wheel angle actually reached, ramping towards the input.
-    let mut delta = scenario.controls_at(0.0).road_wheel_angle_rad;
+    let lag_s = scenario.plant.steering_lag_ms * 1e-3;
+    let mut swaps = scenario.trailer_swaps.iter().peekable();
+    // The road-wheel angle commanded, ramping towards the input, and the
+    // one actually reached, lagging behind it.
+    let mut commanded = scenario.controls_at(0.0).road_wheel_angle_rad;
+    let mut actual = commanded;
+    let mut swap =
+        |time: f64, state: &mut RigState, geometry: &mut Geometry, collided: &mut bool| {
+            while let Some(s) = swaps.next_if(|s| s.at_s <= time) {
+                geometry.trailer_length_m = s.trailer_length_m;
+                geometry.hitch_offset_m = s.hitch_offset_m;
+                let psi1 = state.vehicle_yaw_rad();
+                *state = RigState::new(state.rear_axle(), psi1, psi1 - s.hitch_deg.to_radians());
+                *collided = false;
+            }
+        };
     for i in 0..=samples {
         let t = i as f64 * sample_dt_s;
+        swap(t, &mut state, &mut geometry, &mut collided);
         let controls = Controls {
             speed_mps: if collided {
                 0.0
             } else {
                 scenario.controls_at(t).speed_mps
             },
-            road_wheel_angle_rad: delta,
+            road_wheel_angle_rad: actual,
         };
         visit(&TruthSample {
             time_s: t,
             state,
             controls,
+            commanded_road_wheel_rad: commanded,
+            geometry,
             collided,
         })?;
         for k in 0..per_sample {
-            let target = scenario.controls_at(t + k as f64 * dt);
-            delta += (target.road_wheel_angle_rad - delta).clamp(-max_step, max_step);
+            let tk = t + k as f64 * dt;
+            if k > 0 {
+                swap(tk, &mut state, &mut geometry, &mut collided);
+            }
+            let target = scenario.controls_at(tk);
+            commanded += (target.road_wheel_angle_rad - commanded).clamp(-max_step, max_step);
+            actual = plant::lag_step(actual, commanded, lag_s, dt);
             if collided {
                 continue;
             }
             let controls = Controls {
                 speed_mps: target.speed_mps,
-                road_wheel_angle_rad: delta,
+                road_wheel_angle_rad: actual,
             };
             let next = geometry.rk4_step(&state, controls, dt);
             if next.hitch_angle_rad().abs() >= geometry.mechanical_hitch_limit_rad {

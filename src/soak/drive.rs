@@ -176,6 +176,8 @@ impl Driver {
             time_s: t_ns as f64 * 1e-9,
             state: self.state,
             controls,
+            commanded_road_wheel_rad: self.road_wheel_rad,
+            geometry: self.geometry,
             collided: false,
         };
         let st = &mut self.stats;

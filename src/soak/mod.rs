@@ -961,6 +961,8 @@ mod tests {
                 speed_mps: -1.0,
                 road_wheel_angle_rad: 0.05,
             },
+            commanded_road_wheel_rad: 0.05,
+            geometry: config.geometry(),
             collided: false,
         };
         let t0 = 1_000_000_000;

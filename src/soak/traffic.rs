@@ -282,6 +282,8 @@ impl Traffic {
             faults: Vec::new(),
             noise: Noise::default(),
             steer_rate_deg_s: 40.0,
+            plant: Default::default(),
+            trailer_swaps: Vec::new(),
             source: PathBuf::new(),
         };
         let output = config
