@@ -298,8 +298,8 @@ fn a_stuck_sensor_keeps_its_value_from_then_on() {
     }
     .run();
     let readings = d.hitch_readings();
-    let (before, after): (Vec<&(f64, f64)>, Vec<&(f64, f64)>) =
-        readings.iter().partition(|(t, _)| *t < 5.0 - 1e-9);
+    let (before, after): (Vec<_>, Vec<_>) =
+        readings.into_iter().partition(|&(t, _)| t < 5.0 - 1e-9);
     let frozen = after[0].1;
     assert!(after.iter().all(|(_, r)| *r == frozen), "not frozen");
     // Before: the truth plus noise of sd 0.1 (5 sd).
