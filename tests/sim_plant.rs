@@ -808,3 +808,70 @@ fn plant_keys_out_of_range_or_unknown_are_refused_naming_them() {
         );
     }
 }
+
+/// Bisection of `f` on `[lo, hi]`, where it changes sign.
+fn bisect(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> f64 {
+    assert!(f(lo) * f(hi) <= 0.0, "no sign change");
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if f(lo) * f(mid) <= 0.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+#[test]
+fn side_slip_moves_the_steady_circle_where_slipping_axles_put_it() {
+    let (v, delta, k_deg) = (4.0_f64, 12.0_f64.to_radians(), 1.0_f64);
+    let segs = [(40.0, v, 12.0)];
+    let d = Scenario {
+        plant: "side_slip_deg_per_mps2 = 1.0",
+        segments: &segs,
+        ..Default::default()
+    }
+    .run();
+    // Steady state on a circle, from each axle's slip (k times its lateral
+    // acceleration, outward) in the vehicle frame: the yaw rate solves
+    // w = v (tan(delta - s) + tan(s)) / L with s = k v w; the trailer turns
+    // at the same rate where its axle's lateral velocity, w_H - L_T w, is
+    // -|u_H| tan(k u_H w).
+    let steady = |k: f64| {
+        let w = bisect(
+            |w| v * ((delta - k * v * w).tan() + (k * v * w).tan()) / WHEELBASE - w,
+            0.0,
+            2.0 * v * delta.tan() / WHEELBASE,
+        );
+        let w_rear = -v * (k * v * w).tan();
+        let lateral = w_rear - CONFIG_HITCH_OFFSET * w;
+        let phi = bisect(
+            |phi: f64| {
+                let u = v * phi.cos() - lateral * phi.sin();
+                let wh = v * phi.sin() + lateral * phi.cos();
+                (wh + u.abs() * (k * u * w).tan()) / CONFIG_TRAILER_LENGTH - w
+            },
+            0.0,
+            80_f64.to_radians(),
+        );
+        (w, phi.to_degrees())
+    };
+    let (w, phi) = steady(k_deg.to_radians());
+    let (w0, phi0) = steady(0.0);
+    let end = 40.0;
+    let got = d.true_hitch(end);
+    let yaw_rate =
+        (d.truth.at("vehicle_yaw_deg", end) - d.truth.at("vehicle_yaw_deg", end - 10.0)) / 10.0;
+    println!(
+        "side slip 1 deg per m/s^2 at 4 m/s, 12 deg: hitch {got:.4} deg (steady state {phi:.4}, \
+         without slip {phi0:.4}); yaw rate {yaw_rate:.4} deg/s ({:.4}, without slip {:.4})",
+        w.to_degrees(),
+        w0.to_degrees()
+    );
+    assert!((got - phi).abs() < 0.005, "{got} vs {phi}");
+    assert!((yaw_rate - w.to_degrees()).abs() < 0.002, "{yaw_rate}");
+    // Ten times the tolerance above: the slip is what the plant followed.
+    assert!((phi - phi0).abs() > 0.05, "{phi} vs {phi0}");
+    assert!((w - w0).to_degrees().abs() > 0.05);
+}

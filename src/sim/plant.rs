@@ -2,11 +2,13 @@
 //! not be what the advisor's config says. A scenario's `[plant]` table gives
 //! the true trailer (its length and hitch offset), the hitch sensor's errors
 //! (zero offset, scale, quantization, latency, a stuck value, a bias step),
-//! a steering lag and a wheel-speed scale error; `[[trailer_swap]]` swaps
+//! a steering lag, a wheel-speed scale error and low-speed tyre side-slip;
+//! `[[trailer_swap]]` swaps
 //! the trailer mid-drive. Without them the plant is the config's model with
 //! perfect sensors, as before.
 
-use crate::core::model::Geometry;
+use crate::core::model::{Controls, Geometry, RigState};
+use nalgebra::Vector4;
 use serde::Deserialize;
 use std::collections::VecDeque;
 
@@ -39,6 +41,10 @@ pub struct Plant {
     pub steering_lag_ms: f64,
     /// Tyre radius error: the wheel speeds reported are `scale * true`.
     pub wheel_speed_scale: f64,
+    /// Low-speed tyre side-slip: every axle (front, rear, trailer) moves at
+    /// this many degrees per m/s² of lateral acceleration off the direction
+    /// it rolls in, outward of the turn (0: none, the model's no-slip rig).
+    pub side_slip_deg_per_mps2: f64,
 }
 
 impl Default for Plant {
@@ -55,6 +61,7 @@ impl Default for Plant {
             hitch_bias_step_at_s: None,
             steering_lag_ms: 0.0,
             wheel_speed_scale: 1.0,
+            side_slip_deg_per_mps2: 0.0,
         }
     }
 }
@@ -98,6 +105,7 @@ pub const HITCH_BIAS_STEP_DEG: (f64, f64) = (-20.0, 20.0);
 pub const STEERING_LAG_MS: (f64, f64) = (0.0, 2000.0);
 pub const WHEEL_SPEED_SCALE: (f64, f64) = (0.5, 1.5);
 pub const DISCONNECT_S: (f64, f64) = (0.0, 60.0);
+pub const SIDE_SLIP_DEG_PER_MPS2: (f64, f64) = (0.0, 5.0);
 
 impl Plant {
     /// `true` when every key is at its default: the plant is the config's
@@ -206,6 +214,55 @@ pub fn lag_step(actual: f64, commanded: f64, lag_s: f64, dt_s: f64) -> f64 {
     actual + (commanded - actual) * (1.0 - (-dt_s / lag_s).exp())
 }
 
+/// Fixed-point iterations of the slip angles, which depend on the yaw
+/// rates they change: at low speed `k v^2` is small and a few suffice.
+const SLIP_ITERATIONS: usize = 6;
+
+/// The rig's state derivative with side-slip `k` (rad per m/s²): each axle's
+/// velocity leaves the direction its wheels roll in by `k` times the
+/// lateral acceleration (the axle's speed times its body's yaw rate),
+/// outward. In the vehicle frame the rear axle moves at `(v, w_R)` with
+/// `w_R = v tan(-sgn(v) s)`, the front axle along `delta - sgn(v) s`,
+/// `s = k v psi1'`, so `psi1' = v (tan(delta - sgn(v) s) + tan(sgn(v) s)) / L`;
+/// the trailer axle's lateral velocity is `-|u| tan(k u psi2')`, `u` its
+/// speed along the trailer. With `k = 0` this is eq. 5.
+pub fn slip_derivative(g: &Geometry, k: f64, state: &RigState, c: Controls) -> Vector4<f64> {
+    let v = c.speed_mps;
+    let delta = c.road_wheel_angle_rad;
+    let sigma = if v < 0.0 { -1.0 } else { 1.0 };
+    let mut yaw_rate = v * delta.tan() / g.wheelbase_m;
+    let mut slip = 0.0;
+    for _ in 0..SLIP_ITERATIONS {
+        slip = sigma * k * v * yaw_rate;
+        yaw_rate = v * ((delta - slip).tan() + slip.tan()) / g.wheelbase_m;
+    }
+    let w_rear = v * (-slip).tan();
+    let (s1, c1) = state.vehicle_yaw_rad().sin_cos();
+    let (s2, c2) = state.trailer_yaw_rad().sin_cos();
+    // Rear axle and hitch velocities in the world frame.
+    let rear = (v * c1 - w_rear * s1, v * s1 + w_rear * c1);
+    let lh = g.hitch_offset_m;
+    let hitch = (rear.0 + lh * yaw_rate * s1, rear.1 - lh * yaw_rate * c1);
+    let u = hitch.0 * c2 + hitch.1 * s2;
+    let w = -hitch.0 * s2 + hitch.1 * c2;
+    let mut trailer_rate = w / g.trailer_length_m;
+    for _ in 0..SLIP_ITERATIONS {
+        trailer_rate = (w + u.abs() * (k * u * trailer_rate).tan()) / g.trailer_length_m;
+    }
+    Vector4::new(rear.0, rear.1, yaw_rate, trailer_rate)
+}
+
+/// One RK4 step of [`slip_derivative`] with the controls held.
+pub fn slip_rk4_step(g: &Geometry, k: f64, state: &RigState, c: Controls, dt_s: f64) -> RigState {
+    let y = state.0;
+    let f = |y: Vector4<f64>| slip_derivative(g, k, &RigState(y), c);
+    let k1 = f(y);
+    let k2 = f(y + k1 * (dt_s / 2.0));
+    let k3 = f(y + k2 * (dt_s / 2.0));
+    let k4 = f(y + k3 * dt_s);
+    RigState(y + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt_s / 6.0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -239,6 +296,26 @@ mod tests {
         assert!((out[5] - 2.5).abs() < 1e-9, "{out:?}");
         assert!((out[10] - 7.5).abs() < 1e-9, "{out:?}");
         assert!(out[10..].iter().all(|v| *v == out[10]));
+    }
+
+    #[test]
+    fn without_slip_the_derivative_is_eq_5() {
+        let g = Geometry {
+            wheelbase_m: 2.8,
+            hitch_offset_m: 1.05,
+            trailer_length_m: 2.5,
+            max_road_wheel_angle_rad: 0.6,
+            mechanical_hitch_limit_rad: 1.3,
+        };
+        let state = RigState::new(nalgebra::Point2::new(1.0, 2.0), 0.4, 0.1);
+        for v in [-1.3, 0.0, 2.0] {
+            let c = Controls {
+                speed_mps: v,
+                road_wheel_angle_rad: 0.2,
+            };
+            let d = slip_derivative(&g, 0.0, &state, c) - g.state_derivative(&state, c);
+            assert!(d.norm() < 1e-12, "{d}");
+        }
     }
 
     #[test]

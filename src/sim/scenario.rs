@@ -291,6 +291,12 @@ impl Scenario {
             "ms",
         )?;
         range(
+            "side_slip_deg_per_mps2",
+            p.side_slip_deg_per_mps2,
+            plant::SIDE_SLIP_DEG_PER_MPS2,
+            "deg per m/s²",
+        )?;
+        range(
             "wheel_speed_scale",
             p.wheel_speed_scale,
             plant::WHEEL_SPEED_SCALE,
@@ -481,7 +487,8 @@ pub struct TruthSample {
 /// Integrates the scenario with RK4 at `physics_dt_s`, calling `visit` every
 /// `sample_dt_s` (which must be a multiple of the physics step), from t = 0.
 /// The plant is the scenario's: its trailer (swapped at each
-/// `[[trailer_swap]]`) and its steering lag; the config gives the rest.
+/// `[[trailer_swap]]`), its steering lag and side-slip; the config gives
+/// the rest.
 /// The first error `visit` returns ends the drive there and is returned.
 pub fn drive<E>(
     scenario: &Scenario,
@@ -498,6 +505,7 @@ pub fn drive<E>(
     let mut collided = false;
     let max_step = scenario.steer_rate_deg_s.to_radians() * dt;
     let lag_s = scenario.plant.steering_lag_ms * 1e-3;
+    let slip = scenario.plant.side_slip_deg_per_mps2.to_radians();
     let mut swaps = scenario.trailer_swaps.iter().peekable();
     // The road-wheel angle commanded, ramping towards the input, and the
     // one actually reached, lagging behind it.
@@ -547,7 +555,11 @@ pub fn drive<E>(
                 speed_mps: target.speed_mps,
                 road_wheel_angle_rad: actual,
             };
-            let next = geometry.rk4_step(&state, controls, dt);
+            let next = if slip > 0.0 {
+                plant::slip_rk4_step(&geometry, slip, &state, controls, dt)
+            } else {
+                geometry.rk4_step(&state, controls, dt)
+            };
             if next.hitch_angle_rad().abs() >= geometry.mechanical_hitch_limit_rad {
                 collided = true;
             } else {
