@@ -11,6 +11,9 @@
 //! any error the temporary file is removed. A target that exists and is not
 //! a regular file (`/dev/stdout`, `/dev/null`, `/dev/full`, a FIFO) is
 //! written in place: renaming over a device node would replace it.
+//! [`write_durably`] also syncs the directory, so the rename survives a
+//! power loss (state, not outputs), and [`remove_stale_temps`] clears the
+//! temporary files a killed writer left.
 //!
 //! [`outputs`] is the rule every command follows before it writes (what
 //! may be replaced, what is refused), and [`staged`] the folder built
@@ -152,11 +155,7 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
                 .map_err(error);
         }
     }
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    let tmp = temp_path(path, std::process::id());
     let result = (|| {
         let mut file = std::fs::File::create(&tmp)?;
         file.write_all(bytes)?;
@@ -167,6 +166,84 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
         let _ = std::fs::remove_file(&tmp);
     }
     result.map_err(error)
+}
+
+/// The temporary file [`write_atomically`] writes `path` under in process
+/// `pid`: `.NAME.tmp-PID` beside it.
+fn temp_path(path: &Path, pid: u32) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.tmp-{pid}"))
+}
+
+/// The writer's PID if `name` is a temporary file of [`write_atomically`].
+fn temp_pid(name: &str) -> Option<u32> {
+    let (_, digits) = name.strip_prefix('.')?.rsplit_once(".tmp-")?;
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    digits.parse().ok()
+}
+
+/// Whether `name` is the name of a temporary file of [`write_atomically`]
+/// (finished or not): a reader of the folder skips it.
+pub fn is_temp_name(name: &str) -> bool {
+    temp_pid(name).is_some()
+}
+
+/// [`write_atomically`], then the directory synced too, so the rename
+/// itself survives a power loss: once this returns, the new file is what
+/// a reboot finds. Without the directory's sync the rename may still be in
+/// the page cache when the power goes (the file would be the old one,
+/// whole: atomic, not durable). For state that must persist, where
+/// `write_atomically` is enough for outputs a command writes again anyway.
+pub fn write_durably(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+    write_atomically(path, bytes)?;
+    sync_dir(parent_dir(path)).map_err(|source| WriteError {
+        path: path.to_owned(),
+        source,
+    })
+}
+
+fn parent_dir(path: &Path) -> &Path {
+    path.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+}
+
+/// Syncs a directory's entries (a rename, a new or removed file) to the
+/// disk.
+pub fn sync_dir(dir: &Path) -> std::io::Result<()> {
+    std::fs::File::open(dir)?.sync_all()
+}
+
+/// Removes the temporary files of [`write_atomically`] in `dir` left by
+/// processes that are gone (killed mid-write, a power cut); returns how
+/// many. A live writer's file is left alone, and so is every temporary
+/// file where `/proc` cannot tell a live process from a dead one.
+pub fn remove_stale_temps(dir: &Path) -> usize {
+    if !Path::new("/proc/self").exists() {
+        return 0;
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let own = std::process::id();
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(pid) = temp_pid(&name) else {
+            continue;
+        };
+        let gone = pid != own && !Path::new(&format!("/proc/{pid}")).exists();
+        let is_file = entry.file_type().is_ok_and(|t| t.is_file());
+        if gone && is_file && std::fs::remove_file(entry.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
 }
 
 /// An error and its sources, `: `-separated, as anyhow's `{:#}` prints
@@ -185,7 +262,24 @@ pub fn error_chain(error: &dyn std::error::Error) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::human_bytes;
+    use super::{human_bytes, is_temp_name, temp_path, temp_pid};
+    use std::path::Path;
+
+    #[test]
+    fn temp_names_carry_the_writer_pid() {
+        let tmp = temp_path(Path::new("state/trailers/boat.toml"), 4242);
+        assert_eq!(tmp, Path::new("state/trailers/.boat.toml.tmp-4242"));
+        assert_eq!(temp_pid(".boat.toml.tmp-4242"), Some(4242));
+        assert_eq!(temp_pid(".a.tmp-b.tmp-7"), Some(7));
+        for not_temp in [
+            "boat.toml",
+            ".boat.toml.tmp-",
+            ".boat.toml.tmp-12x",
+            "boat.tmp-12",
+        ] {
+            assert!(!is_temp_name(not_temp), "{not_temp}");
+        }
+    }
 
     #[test]
     fn limits_read_as_units() {
