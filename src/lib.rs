@@ -9,8 +9,11 @@
 //!    the advisor, the warning rules and the pipeline. Plain values and
 //!    parameter structs, no clock, no I/O.
 //! 4. [`overlay`]: drawing only, a `Drawable` tree from a scene.
-//! 5. [`config`]: the only reader of TOML; builds every parameter struct.
-//! 6. Shells: [`bus`] (SocketCAN), [`sink`] (framebuffer device, PNG,
+//! 5. [`config`]: the only reader of configuration TOML; builds every
+//!    parameter struct.
+//! 6. [`profile`]: the trailer profiles in the state directory, written
+//!    atomically and durably; which trailer a run uses.
+//! 7. Shells: [`bus`] (SocketCAN), [`sink`] (framebuffer device, PNG,
 //!    dumps), [`logs`] (recorded drives), [`replay`], [`review`],
 //!    [`daemon`], [`sim`], [`soak`].
 
@@ -22,6 +25,7 @@ pub mod daemon;
 pub mod files;
 pub mod logs;
 pub mod overlay;
+pub mod profile;
 pub mod replay;
 pub mod review;
 pub mod sim;
