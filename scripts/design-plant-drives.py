@@ -96,13 +96,18 @@ def bias():
 def wrong(which):
     name, scale, seed = {"sign": ("hitch-wrong-sign", -1.0, 23),
                          "scale": ("hitch-wrong-scale", 1.5, 24)}[which]
-    fw = [(1.0, 0.0, 0.0)] + weave(3, 1.5) + [(1.0, 0.0, 0.0)]
+    # The scale shows at the forward equilibrium: 12 m of steady 10 deg
+    # steering (3 L_T = 7.5 m) before the reversing.
+    steady = [(8.0, 1.5, 10.0)] if which == "scale" else []
+    fw = [(1.0, 0.0, 0.0)] + weave(3, 1.5) + steady + [(1.0, 0.0, 0.0)]
     plant = f"hitch_scale = {scale}\n"
     rows = write(name, "tmp", fw, plant=plant, noise=(0.3, 0.1, 0.01, seed))
     rs = reverse_segments(float(rows[-1]["hitch_deg"]), 2.5, 12.0, speed=-0.8, amp=6.0, period_m=6.0)
     what = {"sign": "Hitch sensor with the wrong sign (hitch_scale = -1: it reads -phi)",
             "scale": "Hitch sensor with the wrong scale (hitch_scale = 1.5: it reads 1.5 phi)"}[which]
-    write(name, what + ": 13.5 m forward weaving +-10 deg at 1.5 m/s, then 9.6 m reversing at 0.8 m/s with -8..+15 deg of steering (the true hitch angle from 8.9 to -3.5 deg), from 11 s on.",
+    circle = ", 12 m at a steady 10 deg" if steady else ""
+    start = 11 + sum(x[0] for x in steady)
+    write(name, what + f": 13.5 m forward weaving +-10 deg at 1.5 m/s{circle}, then 9.6 m reversing at 0.8 m/s, from {start:g} s on.",
           fw + rs + [(1.0, 0.0, 0.0)], plant=plant, noise=(0.3, 0.1, 0.01, seed))
 
 

@@ -92,6 +92,11 @@ pub enum SensorFault {
         expected_rad: f64,
         measured_rad: f64,
     },
+    /// The learned hitch offset is far from the vehicle's: in the model a
+    /// sensor reading `k·φ` is the same as a hitch offset moved (for small
+    /// angles `1 + L_H'/L_T = k·(1 + L_H/L_T)`), so either the sensor's
+    /// scale is about `scale` or the hitch is not where the config says.
+    WrongScale { scale: f64 },
 }
 
 impl SensorFault {
@@ -114,6 +119,9 @@ impl SensorFault {
                 measured_rad.to_degrees(),
                 expected_rad.to_degrees()
             ),
+            Self::WrongScale { scale } => {
+                format!("HITCH SENSOR SCALE x{scale:.2}? CHECK HITCH")
+            }
         }
     }
 
@@ -124,6 +132,7 @@ impl SensorFault {
             Self::BiasStep { .. } => "bias_step",
             Self::WrongSign => "wrong_sign",
             Self::OffEquilibrium { .. } => "off_equilibrium",
+            Self::WrongScale { .. } => "wrong_scale",
         }
     }
 }

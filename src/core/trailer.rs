@@ -101,6 +101,12 @@ impl Percentiles {
     }
 }
 
+/// A learned hitch offset this far from the vehicle's (the drawbar moves
+/// the ball a few centimetres, an adjustable one a few decimetres) is a
+/// scale error, once the offset's σ is at most `SCALE_CHECK_SIGMA_M`.
+const MAX_HITCH_OFFSET_MOVE_M: f64 = 0.5;
+const SCALE_CHECK_SIGMA_M: f64 = 0.05;
+
 /// Errors kept per split (about an hour at 50 Hz).
 const MAX_SPLIT_ERRORS: usize = 200_000;
 
@@ -113,6 +119,8 @@ pub struct TrailerTracker {
     in_use: InUse,
     /// Since when the learned values are in use.
     learned_since_ns: Option<i64>,
+    /// The learned hitch offset says the sensor's scale is wrong.
+    scale_fault: Option<SensorFault>,
     /// The receive time of the last reading taken.
     last_received_ns: Option<i64>,
     /// Since when the hitch reading has been absent.
@@ -133,6 +141,7 @@ impl TrailerTracker {
             learned_since_ns: None,
             hitch_absent_since_ns: None,
             last_received_ns: None,
+            scale_fault: None,
             reconnections: 0,
             before: Vec::new(),
             after: Vec::new(),
@@ -164,7 +173,10 @@ impl TrailerTracker {
 
     /// The monitor's fault now (`None` while monitoring is off).
     pub fn fault(&self) -> Option<SensorFault> {
-        self.monitor.fault().filter(|_| self.params.monitoring)
+        self.monitor
+            .fault()
+            .or(self.scale_fault)
+            .filter(|_| self.params.monitoring)
     }
 
     pub fn estimate(&self) -> TrailerEstimate {
@@ -178,6 +190,7 @@ impl TrailerTracker {
 
     /// Starts over from the profile: a new hitch connection.
     pub fn reset(&mut self) {
+        self.scale_fault = None;
         self.estimator.reset();
         self.monitor.reset();
         self.monitor.set_params(self.params.monitor.clone());
@@ -231,23 +244,30 @@ impl TrailerTracker {
             _ => None,
         };
         let now = hitch_measured_rad.and_then(|h| sample(h, time_ns));
-        let fault = match (
-            hitch,
-            fresh.and_then(|h| sample(h.measured_rad, h.received_ns)),
-        ) {
-            (_, Some(s)) => {
+        let fresh_sample = fresh.and_then(|h| sample(h.measured_rad, h.received_ns));
+        // No new reading, or an input missing: nothing to take this cycle.
+        // Both bridge a gap of up to 0.2 s by its end points and start
+        // afresh after a longer one, so a reading the decoder refused for a
+        // cycle (a jump its rate check caught) still shows in the change
+        // across the gap.
+        if let Some(s) = fresh_sample {
+            let had_fault = self.monitor.fault().is_some() || self.scale_fault.is_some();
+            let fault = self.monitor.observe(s);
+            if fault.is_none() && !had_fault {
                 self.estimator.observe(s);
-                self.monitor.observe(s)
-            }
-            // A valid reading, not new: nothing to learn from this cycle.
-            (Some(_), None) if now.is_some() => self.monitor.fault(),
-            _ => {
-                self.estimator.interrupt();
-                self.monitor.interrupt();
-                self.monitor.fault()
+            } else if !had_fault {
+                // What was learned includes the fault's onset: back to
+                // the profile, and no learning until a new connection.
+                self.estimator.reset();
+                self.in_use = Self::prior_in_use(&self.params.learn);
+                self.learned_since_ns = None;
             }
         }
-        .filter(|_| self.params.monitoring);
+        let fault = self
+            .monitor
+            .fault()
+            .or(self.scale_fault)
+            .filter(|_| self.params.monitoring);
         let score = self.score(time_ns, now, predicted_heading_change_rad, fault);
         let estimate = self.estimator.estimate();
         self.adopt(time_ns, &estimate);
@@ -313,7 +333,27 @@ impl TrailerTracker {
             estimate.state,
             LearnState::Learned | LearnState::DiffersFromProfile
         );
-        if !self.params.learning || !learned {
+        if !learned || self.monitor.fault().is_some() || self.scale_fault.is_some() {
+            return;
+        }
+        // The hitch offset pinned far from the vehicle's: a scale error
+        // (or a hitch not where the config says), not a trailer to adopt.
+        let prior = &self.params.learn;
+        let moved = estimate.hitch_offset_m - prior.hitch_offset_m;
+        if self.params.monitoring
+            && estimate.hitch_offset_sigma_m() <= SCALE_CHECK_SIGMA_M
+            && moved.abs() > MAX_HITCH_OFFSET_MOVE_M
+        {
+            let b0 = prior.hitch_offset_m / estimate.trailer_length_m;
+            let b = estimate.hitch_offset_m / estimate.trailer_length_m;
+            self.scale_fault = Some(SensorFault::WrongScale {
+                scale: (1.0 + b) / (1.0 + b0),
+            });
+            self.in_use = Self::prior_in_use(prior);
+            self.learned_since_ns = None;
+            return;
+        }
+        if !self.params.learning {
             return;
         }
         self.in_use = InUse {
