@@ -29,7 +29,7 @@ use std::time::{Duration, Instant};
 use vcan_harness::{
     AdvisoryLayout, AdvisoryReader, BusInputs, CYCLE, Candump, Daemon, INPUT_CYCLE, InputMessage,
     InputSender, LoggedFrame, Received, SteeringFault, Timed, advisories_of, bin, bit,
-    burst_before, compare_with_replay, counter_gaps, default_config_path, first_input_ns,
+    burst_before, compare_with_replay, counter_gaps, default_config_path, first_input_ns, ip,
     load_config, manifest, ms, parse_log, percentile, playback, read_lag_ambiguous, replay,
     scratch, vcan, write_log,
 };
@@ -1604,4 +1604,150 @@ fn sync_cycle_latency_and_health_report() {
 #[test]
 fn unit_installs_and_starts() {
     vcan_deploy::unit_installs_and_starts();
+}
+
+/// The README's hand recipe, run as a user runs it: `scripts/vcan-recipe
+/// vcan12` as root (`TA_BIN` the harness's binary) on an interface that does
+/// not exist yet, so the script makes it. Its printed count of
+/// `TRAILER_ADVISORY` frames must equal the `3C0##` lines of the bus log it
+/// names, and be plausible against figures taken from the files, not from
+/// the daemon: at least [`MIN_RATE_SHARE`] of the drive's duration (the sum
+/// of `drives/jackknife.toml`'s segments) × `daemon.cycle_hz` (the config's,
+/// 50 when absent, as the README's table says), since the daemon runs for
+/// the whole drive; at most the script's wall time × the rate. The replay
+/// of the recorded bus must have succeeded: its review has `report.html`
+/// and a complete `summary.json` whose `cycles` are the recorded bus's span
+/// (first to last frame of the log) × the rate, + 1, within 2, and also at
+/// least the drive's; the advisories sent are at least [`MIN_RATE_SHARE`] of
+/// those cycles and at most one more than them; the interface seen is the
+/// recipe's; and the drive's jackknife shows as `jackknife_imminent` cycles.
+#[test]
+fn the_readme_recipe_runs_and_its_figures_hold() {
+    const IFACE: &str = "vcan12";
+    let scenario: toml::Value =
+        toml::from_str(&std::fs::read_to_string(manifest("drives/jackknife.toml")).unwrap())
+            .unwrap();
+    let drive_s: f64 = scenario["segment"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["duration_s"].as_float().unwrap())
+        .sum();
+    let config: toml::Value =
+        toml::from_str(&std::fs::read_to_string(default_config_path()).unwrap()).unwrap();
+    let cycle_hz = config
+        .get("daemon")
+        .and_then(|d| d.get("cycle_hz"))
+        .and_then(toml::Value::as_float)
+        .unwrap_or(50.0);
+    if Path::new("/sys/class/net").join(IFACE).exists() {
+        ip(&["link", "del", IFACE]);
+    }
+    let started = Instant::now();
+    let out = Command::new("bash")
+        .arg(manifest("scripts/vcan-recipe"))
+        .arg(IFACE)
+        .env("TA_BIN", bin())
+        .stdin(Stdio::null())
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run scripts/vcan-recipe: {e}"));
+    let wall_s = started.elapsed().as_secs_f64();
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    println!("---- scripts/vcan-recipe {IFACE} ({wall_s:.1} s) ----\n{stdout}{stderr}----");
+    let made = Path::new("/sys/class/net").join(IFACE).exists();
+    if made {
+        ip(&["link", "del", IFACE]);
+    }
+    assert!(out.status.success(), "scripts/vcan-recipe: {}", out.status);
+    assert!(made, "the recipe did not make {IFACE}");
+    let sent: usize = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("TRAILER_ADVISORY frames sent: "))
+        .unwrap_or_else(|| panic!("no `TRAILER_ADVISORY frames sent:` line"))
+        .trim()
+        .parse()
+        .unwrap();
+    let named = |key: &str| -> std::path::PathBuf {
+        let line = stdout.lines().last().unwrap_or_default();
+        let at = line
+            .find(key)
+            .unwrap_or_else(|| panic!("no `{key}` in the last line: {line}"))
+            + key.len();
+        let path = line[at..].split(';').next().unwrap().trim();
+        std::path::PathBuf::from(path)
+    };
+    let bus_log = named("recorded bus: ");
+    let report = named("review: ");
+    let review = report.parent().unwrap().to_path_buf();
+    let out_dir = review.parent().unwrap().to_path_buf();
+    let _cleanup = scopeguard(out_dir.clone());
+    assert_eq!(bus_log.parent(), Some(out_dir.as_path()));
+
+    // The count it printed is the bus log's.
+    let text = std::fs::read_to_string(&bus_log).unwrap();
+    let frames = parse_log(&text, &bus_log.display().to_string());
+    let advisory_lines = text.lines().filter(|l| l.contains(" 3C0##")).count();
+    assert_eq!(sent, advisory_lines, "the printed count against the log");
+    let min_sent = (drive_s * cycle_hz * MIN_RATE_SHARE).floor() as usize;
+    let max_sent = (wall_s * cycle_hz).ceil() as usize + 1;
+    assert!(
+        (min_sent..=max_sent).contains(&sent),
+        "{sent} advisories: expected {min_sent}..={max_sent} \
+         ({drive_s} s of drive and {wall_s:.1} s of recipe at {cycle_hz} Hz)"
+    );
+
+    // The replay of it.
+    assert!(report.is_file(), "no {}", report.display());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(review.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["complete"], true);
+    let span_s =
+        (frames.last().unwrap().timestamp_ns - frames.first().unwrap().timestamp_ns) as f64 / 1e9;
+    let expected_cycles = (span_s * cycle_hz).floor() as i64 + 1;
+    let cycles = summary["cycles"].as_i64().unwrap();
+    assert!(
+        (cycles - expected_cycles).abs() <= 2,
+        "{cycles} cycles replayed: the bus log spans {span_s:.3} s, {expected_cycles} at {cycle_hz} Hz"
+    );
+    assert!(
+        cycles as f64 >= drive_s * cycle_hz,
+        "{cycles} cycles: fewer than the {drive_s} s drive's"
+    );
+    assert!(
+        sent as f64 >= cycles as f64 * MIN_RATE_SHARE && sent as i64 <= cycles + 1,
+        "{sent} advisories sent against {cycles} cycles of the recorded bus"
+    );
+    assert_eq!(summary["frames"].as_u64(), Some(frames.len() as u64));
+    let interfaces: Vec<&str> = summary["interfaces"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(interfaces, [IFACE]);
+    let imminent = summary["warning_cycles"]["jackknife_imminent"]
+        .as_u64()
+        .unwrap();
+    assert!(imminent > 0, "the jackknife drive never reached imminent");
+    println!(
+        "MEASURED recipe: {sent} TRAILER_ADVISORY frames sent (expected {min_sent}..={max_sent}), \
+         {} frames on the bus over {span_s:.3} s, replay {cycles} cycles (expected {expected_cycles}), \
+         {imminent} imminent, recipe wall time {wall_s:.1} s",
+        frames.len()
+    );
+}
+
+/// Removes the recipe's output folder (it is made under /tmp) when dropped.
+fn scopeguard(dir: std::path::PathBuf) -> impl Drop {
+    struct Remove(std::path::PathBuf);
+    impl Drop for Remove {
+        fn drop(&mut self) {
+            if !std::thread::panicking() && self.0.starts_with("/tmp") {
+                let _ = std::fs::remove_dir_all(&self.0);
+            }
+        }
+    }
+    Remove(dir)
 }
