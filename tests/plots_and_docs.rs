@@ -392,6 +392,101 @@ fn a_constant_series_gets_a_readable_axis_and_no_tick_reads_minus_zero() {
     assert_eq!(tick_label(12.0, 100.0), "12");
 }
 
+/// The `Axes` iTXt chunk of a review plot: every panel's ranges and the
+/// tick labels drawn, as JSON.
+fn plot_axes(path: &Path) -> Vec<serde_json::Value> {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
+    let chunk = reader
+        .info()
+        .utf8_text
+        .iter()
+        .find(|t| t.keyword == "Axes")
+        .unwrap_or_else(|| panic!("{}: no Axes chunk", path.display()));
+    serde_json::from_str::<serde_json::Value>(&chunk.get_text().unwrap())
+        .unwrap()
+        .as_array()
+        .unwrap()
+        .clone()
+}
+
+/// Through the binary: `drives/jackknife.log` holds the steering at one
+/// value for the whole drive (`advisory.csv`'s `road_wheel_deg` is one
+/// number in every row: checked here). The review's `inputs.png` records
+/// the ticks it drew; the road-wheel panel's y axis must reach one unit each
+/// side of that value and carry at least three ticks, each a different
+/// number, increasing, inside the range (before the fix every tick read
+/// "-20.00178"). No tick of any plot of the review reads minus zero (the
+/// speed panel, -1.05..0.05 m/s, drew "-0.0" before).
+#[test]
+fn a_constant_input_in_a_replayed_drive_gets_distinct_ticks_and_no_minus_zero() {
+    let tmp = tempfile::tempdir().unwrap();
+    let review = replay("drives/jackknife.log", tmp.path());
+    let csv = std::fs::read_to_string(review.join("advisory.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "road_wheel_deg").unwrap();
+    let values: HashSet<&str> = lines.map(|l| l.split(',').nth(col).unwrap()).collect();
+    assert_eq!(values.len(), 1, "steering not constant: {values:?}");
+    let steer: f64 = values.iter().next().unwrap().parse().unwrap();
+    let number = |t: &serde_json::Value| -> f64 {
+        let text = t.as_str().unwrap();
+        text.parse()
+            .unwrap_or_else(|_| panic!("tick {text:?} is not a number"))
+    };
+    let mut checked = 0;
+    for plot in ["inputs.png", "hitch.png", "trajectory.png"] {
+        for axes in plot_axes(&review.join(plot)) {
+            for key in ["x_ticks", "y_ticks"] {
+                for tick in axes[key].as_array().unwrap() {
+                    let text = tick.as_str().unwrap();
+                    assert!(
+                        !(text.starts_with('-') && number(tick) == 0.0),
+                        "{plot} {}: a tick reads {text:?}",
+                        axes["panel"]
+                    );
+                    checked += 1;
+                }
+            }
+            if axes["panel"] != "(c) inputs: road-wheel angle" {
+                continue;
+            }
+            let range = &axes["y_range"];
+            let (lo, hi) = (range[0].as_f64().unwrap(), range[1].as_f64().unwrap());
+            assert!(
+                lo <= steer - 0.99 && hi >= steer + 0.99,
+                "y axis {lo}..{hi} for a constant {steer}"
+            );
+            let ticks: Vec<f64> = axes["y_ticks"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(number)
+                .collect();
+            let texts: HashSet<&str> = axes["y_ticks"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|t| t.as_str().unwrap())
+                .collect();
+            assert!(ticks.len() >= 3, "ticks {ticks:?}");
+            assert_eq!(texts.len(), ticks.len(), "repeated tick labels: {ticks:?}");
+            assert!(
+                ticks.windows(2).all(|w| w[1] > w[0]),
+                "ticks not increasing: {ticks:?}"
+            );
+            assert!(
+                ticks.iter().all(|t| (lo - 0.05..=hi + 0.05).contains(t)),
+                "ticks {ticks:?} outside {lo}..{hi}"
+            );
+            println!("road-wheel {steer} deg constant: y axis {lo:.3}..{hi:.3}, ticks {ticks:?}");
+        }
+    }
+    assert!(checked > 20, "only {checked} ticks recorded");
+}
+
 /// The status block's colour (its left-most pixels) in a `render` frame.
 fn status_block_color(extra: &[&str]) -> [u8; 3] {
     let tmp = tempfile::tempdir().unwrap();

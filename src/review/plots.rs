@@ -161,8 +161,10 @@ pub fn figure(
 ) -> Result<(), PlotError> {
     register_font().map_err(|e| err(path, e))?;
     let mut rgb = vec![0u8; width as usize * height as usize * 3];
-    draw(&mut rgb, path, width, height, columns, panels)?;
-    let bytes = crate::sink::png::encode_rgb8(width, height, &rgb).map_err(|e| err(path, e))?;
+    let axes = draw(&mut rgb, path, width, height, columns, panels)?;
+    let axes = serde_json::to_string(&axes).map_err(|e| err(path, e))?;
+    let bytes = crate::sink::png::encode_rgb8_with_text(width, height, &rgb, &[(AXES_KEY, &axes)])
+        .map_err(|e| err(path, e))?;
     crate::files::write_atomically(path, &bytes).map_err(|e| PlotError {
         path: path.display().to_string(),
         message: format!("cannot write: {}", e.source),
@@ -171,6 +173,23 @@ pub fn figure(
 
 /// An axis range, (from, to).
 type Range = (f64, f64);
+
+/// The PNG text chunk (iTXt) in which [`figure`] records every panel's
+/// axes as drawn: a JSON array of [`Axes`], so that a reader of the plot
+/// (a test, a script) can see its ranges and tick labels without reading
+/// pixels.
+pub const AXES_KEY: &str = "Axes";
+
+/// One panel's axes as drawn: its title, the ranges and the tick labels
+/// plotters drew on each axis, in the order drawn.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Axes {
+    pub panel: String,
+    pub x_range: Range,
+    pub y_range: Range,
+    pub x_ticks: Vec<String>,
+    pub y_ticks: Vec<String>,
+}
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
@@ -181,7 +200,7 @@ fn draw(
     height: u32,
     columns: usize,
     panels: &[Panel],
-) -> Result<(), PlotError> {
+) -> Result<Vec<Axes>, PlotError> {
     let root = BitMapBackend::with_buffer(rgb, (width, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     let rows = panels.len().div_ceil(columns.max(1));
@@ -191,11 +210,12 @@ fn draw(
     for panel in panels {
         legend_w = legend_w.max(legend_width(&root, path, panel)?);
     }
+    let mut axes = Vec::with_capacity(panels.len());
     for (panel, area) in panels.iter().zip(areas.iter()) {
-        draw_panel(area, path, panel, legend_w)?;
+        axes.push(draw_panel(area, path, panel, legend_w)?);
     }
     root.present().map_err(|e| err(path, e))?;
-    Ok(())
+    Ok(axes)
 }
 
 const LEGEND_FONT: u32 = 13;
@@ -247,7 +267,13 @@ fn legend_width(area: &Area<'_>, path: &Path, panel: &Panel) -> Result<u32, Plot
 
 /// The panel: its title, then the chart, and the legend in a column of
 /// its own on the right (`legend_w` pixels), where it covers no data.
-fn draw_panel(area: &Area<'_>, path: &Path, panel: &Panel, legend_w: u32) -> Result<(), PlotError> {
+/// Returns the axes as drawn.
+fn draw_panel(
+    area: &Area<'_>,
+    path: &Path,
+    panel: &Panel,
+    legend_w: u32,
+) -> Result<Axes, PlotError> {
     let area = area
         .titled(&panel.title, ("sans-serif", 18))
         .map_err(|e| err(path, e))?;
@@ -261,8 +287,11 @@ fn draw_panel(area: &Area<'_>, path: &Path, panel: &Panel, legend_w: u32) -> Res
         .map_err(|e| err(path, e))?;
     let x_span = x_range.1 - x_range.0;
     let y_span = y_range.1 - y_range.0;
-    let x_fmt = move |v: &f64| tick_label(*v, x_span);
-    let y_fmt = move |v: &f64| tick_label(*v, y_span);
+    // The labels as plotters asks for them: what the image shows.
+    let x_ticks = std::cell::RefCell::new(Vec::new());
+    let y_ticks = std::cell::RefCell::new(Vec::new());
+    let x_fmt = |v: &f64| record(&x_ticks, tick_label(*v, x_span));
+    let y_fmt = |v: &f64| record(&y_ticks, tick_label(*v, y_span));
     chart
         .configure_mesh()
         .x_desc(&panel.x_label)
@@ -305,7 +334,24 @@ fn draw_panel(area: &Area<'_>, path: &Path, panel: &Panel, legend_w: u32) -> Res
             .map_err(|e| err(path, e))?;
         }
     }
-    draw_legend(&legend_area, path, &keys, &font)
+    draw_legend(&legend_area, path, &keys, &font)?;
+    Ok(Axes {
+        panel: panel.title.clone(),
+        x_range,
+        y_range,
+        x_ticks: x_ticks.into_inner(),
+        y_ticks: y_ticks.into_inner(),
+    })
+}
+
+/// Keeps `label` in `seen` (once: plotters may format a tick more than
+/// once) and returns it.
+fn record(seen: &std::cell::RefCell<Vec<String>>, label: String) -> String {
+    let mut seen = seen.borrow_mut();
+    if !seen.contains(&label) {
+        seen.push(label.clone());
+    }
+    label
 }
 
 fn chart_builder<'a, 'b>(area: &'a Area<'b>) -> ChartBuilder<'a, 'b, BitMapBackend<'b>> {

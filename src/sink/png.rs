@@ -31,6 +31,16 @@ pub fn encode(frame: &Framebuffer) -> Result<Vec<u8>, PngError> {
 
 /// Packed 8-bit RGB rows as PNG bytes.
 pub fn encode_rgb8(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, PngError> {
+    encode_rgb8_with_text(width, height, rgb, &[])
+}
+
+/// [`encode_rgb8`] with more text chunks, `(keyword, text)`, as iTXt (UTF-8).
+pub fn encode_rgb8_with_text(
+    width: u32,
+    height: u32,
+    rgb: &[u8],
+    texts: &[(&str, &str)],
+) -> Result<Vec<u8>, PngError> {
     let mut out = Vec::with_capacity(rgb.len() / 8);
     {
         let mut encoder = ::png::Encoder::new(&mut out, width, height);
@@ -41,6 +51,9 @@ pub fn encode_rgb8(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, PngEr
         encoder.set_compression(::png::Compression::Fast);
         // How the output rule knows a PNG as ours (files::outputs).
         encoder.add_text_chunk("Software".into(), crate::files::outputs::WRITTEN_BY.into())?;
+        for (keyword, text) in texts {
+            encoder.add_itxt_chunk((*keyword).to_owned(), (*text).to_owned())?;
+        }
         let mut writer = encoder.write_header()?;
         writer.write_image_data(rgb)?;
         writer.finish()?;
