@@ -531,6 +531,10 @@ fn the_units_watchdog_comment_is_what_the_daemon_does() {
         period / 2.0,
         "the comment's half of WatchdogSec={period}s"
     );
+    assert!(
+        readme().contains(&format!("(Type=notify with a {period} s watchdog,")),
+        "README's Deployment does not give WatchdogSec={period}s"
+    );
     // The daemon under the unit's WatchdogSec, as systemd starts it
     // (NOTIFY_SOCKET, WATCHDOG_USEC), on an interface that does not exist:
     // the cycle, and its pings, run without a bus.
