@@ -1281,7 +1281,7 @@ fn huge_config_dbc_and_log_are_refused_from_their_size_unread() {
             vec!["replay", &log, "--out", bi::s(&out)],
             format!(
                 "error: {log}: 5368709120 bytes: expected at most 4294967296 bytes (4 GiB) for a \
-                 candump log (split it); {} left as it was",
+                 candump log (split it); {} not written",
                 out.display()
             ),
         ),
@@ -1340,7 +1340,7 @@ fn missing_dbc_and_log_name_the_file_once_and_other_logs_are_kept() {
     refused_with(
         &run,
         &format!(
-            "error: {log}: cannot read: No such file or directory (os error 2); {} left as it was",
+            "error: {log}: cannot read: No such file or directory (os error 2); {} not written",
             out.display()
         ),
     );
@@ -1367,7 +1367,7 @@ fn missing_dbc_and_log_name_the_file_once_and_other_logs_are_kept() {
         run.stderr.lines().collect::<Vec<_>>(),
         [
             format!(
-                "error: {log}: cannot read: No such file or directory (os error 2); {} left as it was",
+                "error: {log}: cannot read: No such file or directory (os error 2); {} not written",
                 out.join("none").display()
             ),
             "error: 1 of 2 logs failed".to_owned(),
@@ -1396,7 +1396,7 @@ fn read_only_output_folders_are_an_error_naming_them_and_nothing_is_left() {
     refused_with(
         &run,
         &format!(
-            "error: drives/jackknife.log: {}: {reason}; {} left as it was",
+            "error: drives/jackknife.log: {}: {reason}; {} not written",
             at("review"),
             at("review")
         ),
@@ -1587,7 +1587,7 @@ fn full_disk_outputs_fail_naming_the_file_and_leave_nothing_truncated() {
             "{first}"
         );
         assert!(
-            first.ends_with(&format!("{reason}; {review} left as it was")),
+            first.ends_with(&format!("{reason}; {review} not written")),
             "{first}"
         );
         assert_eq!(bi::files_under(&disk.path), Vec::<String>::new());

@@ -116,7 +116,7 @@ fn one_failed_log_gives_one_error_line() {
     assert_eq!(
         error_lines(&run.stderr),
         [format!(
-            "error: x/none.log: cannot read: No such file or directory (os error 2); {} left as it was",
+            "error: x/none.log: cannot read: No such file or directory (os error 2); {} not written",
             out.display()
         )]
     );
@@ -148,7 +148,7 @@ fn a_broken_scenario_is_one_first_line_with_the_excerpt_indented() {
     let lines: Vec<&str> = run.stderr.lines().collect();
     assert_eq!(
         lines[0],
-        "error: side/x.log: side/x.toml: TOML parse error at line 1, column 11: unclosed array, expected `]`; side-r left as it was"
+        "error: side/x.log: side/x.toml: TOML parse error at line 1, column 11: unclosed array, expected `]`; side-r not written"
     );
     assert_eq!(lines[1..], ["  1 | config = [", "    |           ^"]);
     assert_eq!(error_lines(&run.stderr).len(), 1);
@@ -174,7 +174,7 @@ fn an_out_through_a_regular_file_is_not_a_directory() {
     assert_eq!(
         run.first_line(),
         format!(
-            "error: drives/jackknife.log: {}: Not a directory (os error 20); {} left as it was",
+            "error: drives/jackknife.log: {}: Not a directory (os error 20); {} not written",
             review.display(),
             review.display()
         )
@@ -227,7 +227,7 @@ fn outside_a_clone_the_missing_default_config_says_what_to_pass() {
         "{first}"
     );
     assert!(first.contains("pass --config "), "{first}");
-    assert!(first.ends_with("; side-r left as it was"), "{first}");
+    assert!(first.ends_with("; side-r not written"), "{first}");
     assert_eq!(error_lines(&run.stderr).len(), 1, "{}", run.stderr);
 }
 

@@ -681,7 +681,14 @@ fn replay_named(log: &Path, out: &Path, args: &Args, progress: &Progress) -> Fin
         // The whole reason on the first line; details (a TOML excerpt)
         // after it.
         let (first, details) = text.split_once('\n').unwrap_or((&text, ""));
-        let mut text = format!("{first}; {} left as it was", out.display());
+        // "left as it was" only of a folder that is there (the staging
+        // folder is gone by now): of a new one, that it was not written.
+        let what = if std::fs::symlink_metadata(out).is_ok() {
+            "left as it was"
+        } else {
+            "not written"
+        };
+        let mut text = format!("{first}; {} {what}", out.display());
         if !details.is_empty() {
             text.push('\n');
             text.push_str(details);
