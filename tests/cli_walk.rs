@@ -80,6 +80,42 @@ fn a_refusal_into_a_closed_stderr_exits_2() {
     assert_eq!(status.code(), Some(2), "{status:?}");
 }
 
+/// `replay --progress-every 0 2>&1 | head -1`: the progress lines meet a
+/// closed stderr. The replay still writes its review whole and leaves no
+/// staging folder (it used to exit 2 at the first progress line, its
+/// `.NAME~HASH.partial-PID` folder left beside `--out`, no review).
+#[test]
+fn a_replay_whose_progress_meets_a_closed_stderr_writes_its_review_and_no_staging_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("review");
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let status = Command::new(BIN)
+        .args([
+            "replay",
+            "drives/jackknife.log",
+            "--progress-every",
+            "0",
+            "--no-render",
+            "--out",
+        ])
+        .arg(&out)
+        .current_dir(manifest(""))
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::from(writer))
+        .status()
+        .unwrap();
+    let entries: Vec<String> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(entries, ["review"], "beside --out ({status:?})");
+    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    assert!(summary.contains("\"complete\": true"), "{summary}");
+    assert_eq!(status.code(), Some(0), "{status:?}");
+}
+
 fn sim_study_in(cwd: &Path) -> (Option<i32>, String) {
     let out = Command::new(BIN)
         .args(["sim", "study", "virtual-steer", "--out", "study"])

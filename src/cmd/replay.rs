@@ -377,13 +377,17 @@ impl Progress {
             last_shown = Some(elapsed);
             let pct = (fraction * 100.0).floor().min(100.0);
             let text = format!("progress: {name}: {pct:.0}% replayed ({elapsed:.1} s){of}");
-            if !self.in_place {
-                eprintln!("{text}");
+            // Not eprintln!: progress is chatter, and a closed stderr
+            // (`2>&1 | head -1`) must not end the replay half way (the
+            // panic hook's exit would leave the staging folder behind).
+            let line = if !self.in_place {
+                format!("{text}\n")
             } else if done {
-                eprint!("\r\x1b[2K");
+                "\r\x1b[2K".to_owned()
             } else {
-                eprint!("\r\x1b[2K{text}");
-            }
+                format!("\r\x1b[2K{text}")
+            };
+            let _ = std::io::Write::write_all(&mut std::io::stderr(), line.as_bytes());
         }
     }
 }
