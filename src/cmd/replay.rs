@@ -378,13 +378,17 @@ impl Progress {
             last_shown = Some(elapsed);
             let pct = (fraction * 100.0).floor().min(100.0);
             let text = format!("progress: {name}: {pct:.0}% replayed ({elapsed:.1} s){of}");
-            if !self.in_place {
-                eprintln!("{text}");
+            // Not eprintln!: progress is chatter, and a closed stderr
+            // (`2>&1 | head -1`) must not end the replay half way (the
+            // panic hook's exit would leave the staging folder behind).
+            let line = if !self.in_place {
+                format!("{text}\n")
             } else if done {
-                eprint!("\r\x1b[2K");
+                "\r\x1b[2K".to_owned()
             } else {
-                eprint!("\r\x1b[2K{text}");
-            }
+                format!("\r\x1b[2K{text}")
+            };
+            let _ = std::io::Write::write_all(&mut std::io::stderr(), line.as_bytes());
         }
     }
 }
@@ -698,7 +702,14 @@ fn replay_named(log: &Path, out: &Path, args: &Args, progress: &Progress) -> Fin
         // The whole reason on the first line; details (a TOML excerpt)
         // after it.
         let (first, details) = text.split_once('\n').unwrap_or((&text, ""));
-        let mut text = format!("{first}; {} left as it was", out.display());
+        // "left as it was" only of a folder that is there (the staging
+        // folder is gone by now): of a new one, that it was not written.
+        let what = if std::fs::symlink_metadata(out).is_ok() {
+            "left as it was"
+        } else {
+            "not written"
+        };
+        let mut text = format!("{first}; {} {what}", out.display());
         if !details.is_empty() {
             text.push('\n');
             text.push_str(details);
