@@ -16,11 +16,13 @@ use embedded_graphics::Drawable;
 use nalgebra::Point2;
 use std::path::{Path, PathBuf};
 use trailer_advisor::config::Config;
+use trailer_advisor::core::learn::LearnState;
 use trailer_advisor::core::model::{Controls, RigState};
+use trailer_advisor::core::monitor::SensorFault;
 use trailer_advisor::core::predict::PredictionInput;
 use trailer_advisor::core::warning::warning_level;
-use trailer_advisor::overlay::StillState;
 use trailer_advisor::overlay::scene::{Direction, RigPose};
+use trailer_advisor::overlay::{LearnMark, StillState, StillTrailer};
 use trailer_advisor::{
     overlay::Framebuffer, overlay::Overlay, overlay::PixelFormat, overlay::Rotation,
     overlay::Scene, sink::png,
@@ -309,4 +311,115 @@ fn xrgb8888_and_rgb888_hold_the_same_picture_and_565_is_its_quantisation() {
         use embedded_graphics::prelude::RgbColor;
         assert_eq!([q.r(), q.g(), q.b()], [b[0], b[1], b[2]]);
     }
+}
+
+/// The `hitch20` state with a tracker's status, as the pipeline attaches
+/// it: the trailer's learning state, the estimate's length and its
+/// uncertainties.
+fn learning_scene(trailer: StillTrailer) -> Scene {
+    config("default.toml")
+        .still_scene(StillState::new(Some(20.0), 5.0, -1.0).with_trailer(trailer))
+        .unwrap()
+}
+
+fn trailer(
+    state: LearnState,
+    length_m: Option<f64>,
+    sigma_m: f64,
+    offset_sigma_deg: f64,
+) -> StillTrailer {
+    StillTrailer {
+        state,
+        trailer_length_m: length_m,
+        length_sigma_m: sigma_m,
+        sensor_offset_sigma_rad: offset_sigma_deg.to_radians(),
+        learning: true,
+        fault: None,
+    }
+}
+
+#[test]
+fn learn_prior() {
+    // The default rig's prior: 2.5 m known to 30 % (0.75 m), the sensor's
+    // zero to 3°: the band spans 1.0 m to 4.0 m trailers.
+    let scene = learning_scene(trailer(LearnState::Prior, None, 0.75, 3.0));
+    assert_eq!(scene.learn_mark, Some(LearnMark::Prior));
+    check_golden(
+        "learn_prior",
+        &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
+    );
+}
+
+#[test]
+fn learn_learning() {
+    // σ 0.08 m, from the prior's 0.75 m towards 1.5 % of the estimate's
+    // 2.6 m (0.039 m): in information (1/σ²)
+    // (156.25 - 1.78) / (657.46 - 1.78) = 23.6 %; the offset at 0.15°,
+    // from 3° towards 0.1°: (44.44 - 0.11) / (100 - 0.11) = 44 %. The
+    // smaller is shown.
+    let scene = learning_scene(trailer(LearnState::Learning, Some(2.6), 0.08, 0.15));
+    assert_eq!(scene.learn_mark, Some(LearnMark::Learning { percent: 23 }));
+    check_golden(
+        "learn_learning",
+        &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
+    );
+}
+
+#[test]
+fn learn_learned() {
+    let scene = learning_scene(trailer(LearnState::Learned, Some(2.52), 0.03, 0.08));
+    assert_eq!(scene.learn_mark, Some(LearnMark::Learned));
+    check_golden(
+        "learn_learned",
+        &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
+    );
+}
+
+#[test]
+fn learn_differs_from_profile() {
+    // Learned 3.1 m against the profile's 2.5 m: the advice is predicted
+    // with 3.1 m, and the driver is told to check the trailer.
+    let scene = learning_scene(trailer(
+        LearnState::DiffersFromProfile,
+        Some(3.1),
+        0.04,
+        0.08,
+    ));
+    assert_eq!(scene.learn_mark, Some(LearnMark::CheckTrailer));
+    check_golden(
+        "learn_differs",
+        &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
+    );
+}
+
+#[test]
+fn learning_off() {
+    let mut t = trailer(LearnState::Learning, Some(2.6), 0.08, 0.15);
+    t.learning = false;
+    let scene = learning_scene(t);
+    assert_eq!(scene.learn_mark, Some(LearnMark::Off));
+    check_golden(
+        "learning_off",
+        &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
+    );
+}
+
+#[test]
+fn sensor_fault_withdraws_the_advice() {
+    let mut t = trailer(LearnState::Learning, Some(2.6), 0.08, 0.15);
+    t.fault = Some(SensorFault::Stuck {
+        expected_rad: 12f64.to_radians(),
+    });
+    let scene = learning_scene(t);
+    assert!(scene.prediction.is_none());
+    assert!(scene.band.is_none());
+    assert_eq!(
+        scene.warning,
+        trailer_advisor::core::warning::WarningLevel::Unavailable
+    );
+    assert_eq!(scene.status, ["HITCH SENSOR STUCK (should have moved 12°)"]);
+    check_golden(
+        "sensor_fault",
+        &frame(&scene, 800, 480, PixelFormat::Rgb565, Rotation::Deg0),
+    );
 }

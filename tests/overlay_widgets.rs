@@ -149,6 +149,7 @@ fn status_line_block_has_the_warning_colour() {
             message: Rgb888::RED,
             quiet: Rgb888::WHITE,
         },
+        mark: None,
     }
     .draw(&mut display)
     .unwrap();
@@ -174,6 +175,7 @@ fn status_line_text_stays_inside_its_area() {
         font: Font::ProFont7,
         small_font: None,
         style: StatusStyle::for_level(trailer_advisor::core::warning::WarningLevel::Unavailable),
+        mark: None,
     }
     .draw(&mut display)
     .unwrap();

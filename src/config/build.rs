@@ -8,9 +8,9 @@ use super::can::{ConfigLocator, resolve_path};
 use super::{Config, ConfigError};
 use crate::can::{DbcFile, E2eKind, MessageEncoder, PlanError, PlanErrorKind, PlanErrors};
 use crate::core::advisor::{Advisor, AdvisorParams};
-use crate::core::pipeline::{AdvisoryEncoder, Pipeline, PipelineParams};
 use crate::core::learn::LearnParams;
 use crate::core::monitor::MonitorParams;
+use crate::core::pipeline::{AdvisoryEncoder, Pipeline, PipelineParams};
 use crate::core::score::ScoreParams;
 use crate::core::trailer::TrailerParams;
 use crate::core::warning::WarningThresholds;
@@ -424,6 +424,8 @@ impl Config {
             zones: self.jackknife_zones(),
             steering: self.steering_table()?,
             standstill_speed_mps: self.prediction.standstill_speed_mps,
+            predictor: self.predictor(),
+            learn: self.trailer_params().learn,
         })
     }
 

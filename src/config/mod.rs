@@ -678,21 +678,36 @@ impl Config {
 
     fn validate_learning(&self) -> Result<(), ConfigError> {
         let l = &self.learning;
-        self.check("learning.sensor_offset_deg", l.sensor_offset_deg, -20.0..=20.0, "deg")?;
+        self.check(
+            "learning.sensor_offset_deg",
+            l.sensor_offset_deg,
+            -20.0..=20.0,
+            "deg",
+        )?;
         self.check(
             "learning.length_sigma_percent",
             l.length_sigma_percent,
             0.1..=100.0,
             "%",
         )?;
-        self.check("learning.hitch_offset_sigma_m", l.hitch_offset_sigma_m, 0.001..=5.0, "m")?;
+        self.check(
+            "learning.hitch_offset_sigma_m",
+            l.hitch_offset_sigma_m,
+            0.001..=5.0,
+            "m",
+        )?;
         self.check(
             "learning.sensor_offset_sigma_deg",
             l.sensor_offset_sigma_deg,
             0.01..=20.0,
             "deg",
         )?;
-        self.check("learning.sensor_noise_deg", l.sensor_noise_deg, 0.01..=10.0, "deg")?;
+        self.check(
+            "learning.sensor_noise_deg",
+            l.sensor_noise_deg,
+            0.01..=10.0,
+            "deg",
+        )?;
         self.check("learning.reconnect_s", l.reconnect_s, 0.1..=600.0, "s")
     }
 

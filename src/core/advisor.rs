@@ -8,9 +8,9 @@
 
 use crate::can::{Gear, InputSnapshot};
 use crate::core::model::{Controls, RigState};
+use crate::core::monitor::SensorFault;
 use crate::core::predict::{Prediction, PredictionInput, Predictor, SteerAdvice};
 use crate::core::steering::SteeringTable;
-use crate::core::monitor::SensorFault;
 use crate::core::trailer::TrailerStatus;
 use crate::core::warning::{
     WarningLevel, WarningThresholds, jackknife_margin_rad, margin_warning, warning_level,

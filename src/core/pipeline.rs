@@ -7,11 +7,11 @@
 //! due on the recorded clock before each frame. No clock of its own, so the
 //! same frames at the same times give the same advisories live and offline.
 
+use crate::can::Role;
 use crate::can::{
     CanFrame, DecodePlan, Decoder, FrameKind, IngestOutcome, InputSnapshot, MessageEncoder,
     SignalId, TimedFrame,
 };
-use crate::can::Role;
 use crate::core::advisor::{Advisor, AdvisorParams, Advisory, CycleInputs};
 use crate::core::trailer::{TrailerParams, TrailerTracker};
 
@@ -165,7 +165,8 @@ impl Pipeline {
     /// The caller builds them completely first, so a configuration error
     /// leaves the old pipeline running.
     pub fn reconfigure(&mut self, params: PipelineParams) {
-        let same_trailer = self.trailer.as_ref().map(TrailerTracker::params) == params.trailer.as_ref();
+        let same_trailer =
+            self.trailer.as_ref().map(TrailerTracker::params) == params.trailer.as_ref();
         let mut fresh = Self::new(params);
         if same_trailer {
             fresh.trailer = self.trailer.take();

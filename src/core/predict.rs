@@ -263,6 +263,17 @@ impl Predictor {
         }
     }
 
+    /// The predicted paths alone, as [`Self::predict`] computes them for
+    /// the same input: what the overlay's uncertainty band needs from a
+    /// geometry copy, without the jackknife search and the advice.
+    pub fn predict_paths(&self, input: &PredictionInput) -> Paths {
+        self.paths(
+            RigState::at_origin(input.hitch_angle_rad),
+            self.preview_speed(input.speed_mps),
+            input.road_wheel_angle_rad,
+        )
+    }
+
     fn paths(&self, start: RigState, speed_mps: f64, delta: f64) -> Paths {
         let g = &self.geometry;
         let o = &self.outline;

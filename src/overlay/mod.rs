@@ -39,8 +39,11 @@ pub mod widgets;
 pub use framebuffer::{Framebuffer, FramebufferError, Rotation};
 pub use layout::{Layout, TopViewCamera};
 pub use pixel::PixelFormat;
-pub use scene::{Direction, JackknifeZones, Readouts, RigOutline, RigPose, Scene, SteeringHint};
-pub use scene_builder::{SceneBuilder, SceneParams, StillState};
+pub use scene::{
+    Direction, JackknifeZones, LearnMark, Readouts, RigOutline, RigPose, Scene, SteeringHint,
+    UncertaintyBand,
+};
+pub use scene_builder::{SceneBuilder, SceneParams, StillState, StillTrailer};
 
 use embedded_graphics::pixelcolor::Rgb888;
 use embedded_graphics::prelude::*;
@@ -159,6 +162,7 @@ impl Drawable for Overlay<'_> {
         let font = layout.fonts.value;
         let block_width = widgets::text_width("NO ADVICE", font) + 28;
         let (level, style) = status::status_block(self.scene.warning, &self.scene.status);
+        let mark_text = self.scene.learn_mark.map(scene::LearnMark::text);
         StatusLine {
             area: layout.status_line,
             block_width,
@@ -168,6 +172,13 @@ impl Drawable for Overlay<'_> {
             font,
             small_font: Some(layout.fonts.small),
             style,
+            mark: mark_text
+                .as_deref()
+                .zip(self.scene.learn_mark)
+                .map(|(text, m)| {
+                    let (color, fill) = palette::learn_mark(m);
+                    widgets::StatusMark { text, color, fill }
+                }),
         }
         .draw(target)
     }

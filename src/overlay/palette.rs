@@ -24,6 +24,10 @@ pub const WHEEL_TRACK: Rgb888 = Rgb888::new(110, 186, 255);
 pub const TRAILER_PATH: Rgb888 = Rgb888::new(0, 226, 196);
 pub const ENVELOPE_FILL: Rgb888 = Rgb888::new(66, 52, 22);
 pub const ENVELOPE_EDGE: Rgb888 = Rgb888::new(176, 136, 58);
+/// The uncertainty band around the trailer path: hatched in a dimmer
+/// teal, so the nominal path stays the brightest line in it.
+pub const BAND_HATCH: Rgb888 = Rgb888::new(0, 128, 112);
+pub const BAND_EDGE: Rgb888 = Rgb888::new(0, 176, 152);
 pub const HEADING: Rgb888 = Rgb888::new(255, 84, 224);
 pub const TRAIL: Rgb888 = Rgb888::new(170, 178, 198);
 pub const SLOT: Rgb888 = Rgb888::new(236, 236, 236);
@@ -58,6 +62,22 @@ pub fn on_warning(level: WarningLevel) -> Rgb888 {
         _ => TEXT,
     }
 }
+
+/// The learning mark's text colour, and its tag's fill when it has one
+/// (the driver should look: the learned trailer differs from its profile).
+pub fn learn_mark(mark: crate::overlay::scene::LearnMark) -> (Rgb888, Option<Rgb888>) {
+    use crate::overlay::scene::LearnMark;
+    match mark {
+        LearnMark::Prior => (TEXT_DIM, None),
+        LearnMark::Learning { .. } => (WHEEL_TRACK, None),
+        LearnMark::Learned => (ZONE_GREEN_TEXT, None),
+        LearnMark::CheckTrailer => (ON_MESSAGE, Some(MESSAGE)),
+        LearnMark::Off => (TEXT_MISSING, None),
+    }
+}
+
+/// The zones' green, lighter for text on the dark background.
+pub const ZONE_GREEN_TEXT: Rgb888 = Rgb888::new(64, 208, 112);
 
 /// `from` faded towards `to`; `t` in 0..=1 (1 = `to`).
 pub fn mix(from: Rgb888, to: Rgb888, t: f64) -> Rgb888 {

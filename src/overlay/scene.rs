@@ -170,6 +170,52 @@ impl JackknifeZones {
     }
 }
 
+/// How far the predicted trailer path can be trusted: the trailer-axle
+/// paths predicted with the shortest and the longest trailer length the
+/// estimator does not rule out (2σ either side, see
+/// [`super::scene_builder`]), in the rig frame of the prediction instant,
+/// as the prediction's own paths. The band between them is drawn around
+/// the nominal path.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UncertaintyBand {
+    /// The trailer length of each edge, metres.
+    pub short_length_m: f64,
+    pub long_length_m: f64,
+    pub short_path: Vec<Point2<f64>>,
+    pub long_path: Vec<Point2<f64>>,
+}
+
+/// Where learning the trailer stands, shown beside the trailer's name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LearnMark {
+    /// Nothing learned yet: the profile's geometry.
+    Prior,
+    /// Learning: the share (0..=99) of the information the learned state
+    /// needs that the drive has given so far.
+    Learning { percent: u8 },
+    /// Learned, and close to the profile.
+    Learned,
+    /// Learned, and off the profile: the driver should check the trailer
+    /// (or its profile).
+    CheckTrailer,
+    /// Learning is turned off (`[learning] enabled = false`): the
+    /// configured geometry, as given.
+    Off,
+}
+
+impl LearnMark {
+    /// The text drawn.
+    pub fn text(self) -> String {
+        match self {
+            Self::Prior => "PRIOR".to_owned(),
+            Self::Learning { percent } => format!("LEARNING {percent}%"),
+            Self::Learned => "LEARNED".to_owned(),
+            Self::CheckTrailer => "CHECK TRAILER".to_owned(),
+            Self::Off => "LEARNING OFF".to_owned(),
+        }
+    }
+}
+
 /// Everything one frame shows.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scene {
@@ -194,6 +240,10 @@ pub struct Scene {
     /// Short upper-case messages naming what is missing or invalid, e.g.
     /// "HITCH SENSOR LOST", most important first.
     pub status: Vec<String>,
+    /// `None` without a tracker status or a prediction.
+    pub band: Option<UncertaintyBand>,
+    /// `None` without a tracker status (an advisor alone).
+    pub learn_mark: Option<LearnMark>,
 }
 
 impl Scene {
@@ -212,6 +262,8 @@ impl Scene {
             warning: WarningLevel::Unavailable,
             steering_hint: None,
             status: Vec::new(),
+            band: None,
+            learn_mark: None,
         }
     }
 }

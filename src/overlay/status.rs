@@ -45,8 +45,8 @@ pub fn status_messages(output: &CycleOutput) -> Vec<String> {
             SetAside::RollingInNeutral => "NO DIRECTION IN NEUTRAL".to_owned(),
             // The speed's own reason is shown.
             SetAside::NoSpeedForGear => continue,
-            SetAside::Implausible => match output.advisory.sensor_fault() {
-                Some(fault) => fault.reason(),
+            SetAside::Implausible => match sensor_fault_message(&output.advisory) {
+                Some(text) => text,
                 None => continue,
             },
         };
@@ -55,6 +55,12 @@ pub fn status_messages(output: &CycleOutput) -> Vec<String> {
         }
     }
     messages
+}
+
+/// The status-line text of the hitch sensor's fault, when the tracker
+/// found one (the advice is then withdrawn).
+pub fn sensor_fault_message(advisory: &crate::core::advisor::Advisory) -> Option<String> {
+    advisory.sensor_fault().map(|fault| fault.reason())
 }
 
 /// What the status block beside the messages says, and in which colours.

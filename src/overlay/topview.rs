@@ -36,6 +36,11 @@ pub struct TopView<'a> {
 /// along the path) cover the sliver of a tighter turn's outer edge.
 const ENVELOPE_STEP_PX: f64 = 24.0;
 
+/// The uncertainty band's hatch: stripes `ON` pixels wide every `PERIOD`
+/// pixels along a row.
+pub const BAND_HATCH_PERIOD_PX: u32 = 5;
+pub const BAND_HATCH_ON_PX: u32 = 2;
+
 impl TopView<'_> {
     fn px(&self, world: Point2<f64>) -> Px {
         self.camera.to_screen(world, &self.panel)
@@ -157,6 +162,40 @@ impl TopView<'_> {
         for trace in &traces {
             widgets::path(target, trace, palette::ENVELOPE_EDGE, 1)?;
         }
+        Ok(())
+    }
+
+    /// The uncertainty band: the region between the nominal trailer-axle
+    /// path and each of the paths of the shortest and the longest trailer
+    /// the estimate allows, hatched, with those two paths as its thin
+    /// edges. Points of equal travel correspond (the paths are sampled
+    /// evenly in travel): the band is the union of the hulls of
+    /// corresponding chords, which starts along the trailer axis, where
+    /// the three axles are, and ends on the chord between the paths' ends.
+    /// A union, not one polygon, so paths that cross (a short trailer
+    /// folding) leave no even-odd holes. The nominal path is drawn over it.
+    fn band<D: DrawTarget<Color = Rgb888>>(
+        &self,
+        target: &mut D,
+        pose: &RigPose,
+    ) -> Result<(), D::Error> {
+        let (Some(band), Some(p)) = (&self.scene.band, &self.scene.prediction) else {
+            return Ok(());
+        };
+        let nominal = self.path_px(pose, &p.paths.trailer_axle);
+        let long = self.path_px(pose, &band.long_path);
+        let short = self.path_px(pose, &band.short_path);
+        let mut hulls: Vec<Vec<Px>> = Vec::new();
+        for edge in [&long, &short] {
+            band_hulls(&nominal, edge, &mut hulls);
+        }
+        widgets::fill_convex_union(
+            &mut widgets::Hatch::new(target, BAND_HATCH_PERIOD_PX, BAND_HATCH_ON_PX),
+            &hulls,
+            palette::BAND_HATCH,
+        )?;
+        widgets::path(target, &long, palette::BAND_EDGE, 1)?;
+        widgets::path(target, &short, palette::BAND_EDGE, 1)?;
         Ok(())
     }
 
@@ -315,6 +354,34 @@ impl TopView<'_> {
     }
 }
 
+/// Pushes the hulls between `nominal` and `edge` onto `hulls`: one per
+/// pair of corresponding chords, a chord where either path has moved
+/// [`BAND_STEP_PX`] (and the last). Points correspond by their share of
+/// the travel, as the two paths may hold different numbers of points (the
+/// step is finer for a shorter trailer).
+fn band_hulls(nominal: &[Px], edge: &[Px], hulls: &mut Vec<Vec<Px>>) {
+    let (n, m) = (nominal.len(), edge.len());
+    if n < 2 || m < 2 {
+        return;
+    }
+    let at = |i: usize| edge[(i * (m - 1) + (n - 1) / 2) / (n - 1)];
+    let mut last = 0;
+    for i in 1..n {
+        let due = i + 1 == n
+            || (nominal[i] - nominal[last]).norm() >= BAND_STEP_PX
+            || (at(i) - at(last)).norm() >= BAND_STEP_PX;
+        if due {
+            let quad = [nominal[last], nominal[i], at(i), at(last)];
+            hulls.push(widgets::convex_hull(&quad));
+            last = i;
+        }
+    }
+}
+
+/// The longest chord of the band's hulls, pixels: short enough that the
+/// hulls of a curving band's chords stay within a pixel of its edges.
+const BAND_STEP_PX: f64 = 6.0;
+
 impl Drawable for TopView<'_> {
     type Color = Rgb888;
     type Output = ();
@@ -338,6 +405,7 @@ impl Drawable for TopView<'_> {
         }
         if pose.trailer_yaw_rad.is_some() {
             self.envelope(target, &pose)?;
+            self.band(target, &pose)?;
         }
         if in_world {
             self.trail(target)?;

@@ -112,6 +112,86 @@ impl<D: DrawTarget> DrawTarget for Clip<'_, D> {
     }
 }
 
+/// A target that draws only the pixels of diagonal stripes: `on` pixels
+/// of every `period` along each row, the stripes running up to the right,
+/// so a shape filled through it is hatched and what lies under it shows
+/// between the stripes.
+#[derive(Debug)]
+pub struct Hatch<'a, D> {
+    parent: &'a mut D,
+    period: i32,
+    on: i32,
+}
+
+impl<'a, D: DrawTarget> Hatch<'a, D> {
+    pub fn new(parent: &'a mut D, period: u32, on: u32) -> Self {
+        let period = period.clamp(1, 64) as i32;
+        Self {
+            parent,
+            period,
+            on: (on as i32).clamp(1, period),
+        }
+    }
+
+    fn lit(&self, p: Point) -> bool {
+        (p.x + p.y).rem_euclid(self.period) < self.on
+    }
+}
+
+impl<D: DrawTarget> Dimensions for Hatch<'_, D> {
+    fn bounding_box(&self) -> Rectangle {
+        self.parent.bounding_box()
+    }
+}
+
+impl<D: DrawTarget> DrawTarget for Hatch<'_, D> {
+    type Color = D::Color;
+    type Error = D::Error;
+
+    fn draw_iter<I>(&mut self, pixels: I) -> Result<(), Self::Error>
+    where
+        I: IntoIterator<Item = Pixel<Self::Color>>,
+    {
+        let (period, on) = (self.period, self.on);
+        self.parent.draw_iter(
+            pixels
+                .into_iter()
+                .filter(move |p| (p.0.x + p.0.y).rem_euclid(period) < on),
+        )
+    }
+
+    fn fill_solid(&mut self, area: &Rectangle, color: Self::Color) -> Result<(), Self::Error> {
+        let (x0, w) = (area.top_left.x, area.size.width as i32);
+        for row in 0..area.size.height as i32 {
+            let y = area.top_left.y + row;
+            // The first stripe that reaches into the row at or before x0.
+            let phase = (x0 + y).rem_euclid(self.period);
+            let mut x = x0 - phase;
+            while x < x0 + w {
+                let from = x.max(x0);
+                let to = (x + self.on).min(x0 + w);
+                if to > from {
+                    self.parent.fill_solid(
+                        &Rectangle::new(Point::new(from, y), Size::new((to - from) as u32, 1)),
+                        color,
+                    )?;
+                }
+                x += self.period;
+            }
+        }
+        Ok(())
+    }
+
+    fn fill_contiguous<I>(&mut self, area: &Rectangle, colors: I) -> Result<(), Self::Error>
+    where
+        I: IntoIterator<Item = Self::Color>,
+    {
+        let pixels = area.points().zip(colors).map(|(p, c)| Pixel(p, c));
+        let lit: Vec<_> = pixels.filter(|p| self.lit(p.0)).collect();
+        self.parent.draw_iter(lit)
+    }
+}
+
 /// Clips segment `a`-`b` to `rect` grown by `margin` (Liang-Barsky); `None`
 /// when nothing of it is inside.
 pub fn clip_segment(a: Px, b: Px, rect: &Rectangle, margin: f64) -> Option<(Px, Px)> {
@@ -221,6 +301,25 @@ where
         from = p;
     }
     Ok(())
+}
+
+/// The points [`path`] draws chords between: each at least
+/// [`PATH_STEP_PX`] from the one before, and the last.
+pub fn thinned(points: &[Px]) -> Vec<Px> {
+    let Some((&first, rest)) = points.split_first() else {
+        return Vec::new();
+    };
+    let mut kept = vec![first];
+    let last = rest.len().saturating_sub(1);
+    let mut from = first;
+    for (i, &p) in rest.iter().enumerate() {
+        if (p - from).norm() < PATH_STEP_PX && i != last {
+            continue;
+        }
+        kept.push(p);
+        from = p;
+    }
+    kept
 }
 
 /// The shortest chord [`path`] draws, pixels.
@@ -722,6 +821,61 @@ pub struct StatusLine<'a> {
     /// Used for text too long for `font`.
     pub small_font: Option<Font>,
     pub style: StatusStyle,
+    /// At the line's right end, always (the messages get the room left):
+    /// the trailer's learning mark.
+    pub mark: Option<StatusMark<'a>>,
+}
+
+/// A short text at the status line's right end, on a tag when `fill` is
+/// given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StatusMark<'a> {
+    pub text: &'a str,
+    pub color: Rgb888,
+    pub fill: Option<Rgb888>,
+}
+
+/// Padding either side of a status mark's text on its tag, pixels.
+const MARK_PAD_PX: u32 = 8;
+
+impl StatusLine<'_> {
+    /// Draws the mark, returning the width it takes from the line's right.
+    fn draw_mark<D>(&self, target: &mut D, pad: u32) -> Result<u32, D::Error>
+    where
+        D: DrawTarget<Color = Rgb888>,
+    {
+        let Some(mark) = self.mark else {
+            return Ok(0);
+        };
+        let a = self.area;
+        let text_w = text_width(mark.text, self.font);
+        let tag_w = text_w + 2 * MARK_PAD_PX;
+        let right = a.top_left.x + a.size.width as i32 - pad as i32;
+        let left = right - tag_w as i32;
+        if let Some(fill) = mark.fill {
+            let inset = 4u32.min(a.size.height / 4);
+            target.fill_solid(
+                &Rectangle::new(
+                    Point::new(left, a.top_left.y + inset as i32),
+                    Size::new(tag_w, a.size.height.saturating_sub(2 * inset)),
+                ),
+                fill,
+            )?;
+        }
+        let font_h = self.font.character_size.height as i32;
+        label(
+            target,
+            mark.text,
+            Point::new(
+                left + MARK_PAD_PX as i32,
+                a.top_left.y + (a.size.height as i32 - font_h) / 2,
+            ),
+            self.font,
+            mark.color,
+            Alignment::Left,
+        )?;
+        Ok(tag_w + pad)
+    }
 }
 
 impl Drawable for StatusLine<'_> {
@@ -752,7 +906,8 @@ impl Drawable for StatusLine<'_> {
             )?;
         }
         let x = a.top_left.x + (block_w + pad) as i32;
-        let room = a.size.width.saturating_sub(block_w + 2 * pad);
+        let mark_w = self.draw_mark(target, pad)?;
+        let room = a.size.width.saturating_sub(block_w + 2 * pad + mark_w);
         let (whole, color) = if self.messages.is_empty() {
             (self.quiet_text.to_owned(), self.style.quiet)
         } else {
