@@ -24,6 +24,44 @@ fn scene(name: &str, hitch_deg: f64, steer_deg: f64) -> Option<Scene> {
         .ok()
 }
 
+/// The band's cost: the still scene with a tracker's status at the prior
+/// (the widest band: two path predictions, 1.0 m and 4.0 m trailers)
+/// against the same scene without one, and the frame drawn with it.
+fn band(c: &mut Criterion) {
+    use trailer_advisor::core::learn::LearnState;
+    use trailer_advisor::overlay::StillTrailer;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware-config/default.toml");
+    let Ok(config) = Config::load(&path) else {
+        return;
+    };
+    let plain = StillState::new(Some(20.0), 5.0, -1.0);
+    let prior = plain.with_trailer(StillTrailer {
+        state: LearnState::Prior,
+        trailer_length_m: None,
+        length_sigma_m: 0.75,
+        sensor_offset_sigma_rad: 3f64.to_radians(),
+        learning: true,
+        fault: None,
+    });
+    c.bench_function("scene/no_tracker", |b| {
+        b.iter(|| black_box(config.still_scene(black_box(plain)).ok()))
+    });
+    c.bench_function("scene/band_prior", |b| {
+        b.iter(|| black_box(config.still_scene(black_box(prior)).ok()))
+    });
+    let (Ok(scene), Some(mut fb)) = (
+        config.still_scene(prior),
+        buffer(800, 480, PixelFormat::Rgb565),
+    ) else {
+        return;
+    };
+    c.bench_function("frame/800x480_rgb565_band_prior", |b| {
+        b.iter(|| {
+            let Ok(()) = Overlay::new(black_box(&scene)).draw(&mut fb);
+        })
+    });
+}
+
 fn buffer(w: u32, h: u32, format: PixelFormat) -> Option<Framebuffer> {
     Framebuffer::new(w, h, format, Rotation::Deg0)
         .inspect_err(|e| eprintln!("{e}"))
@@ -93,5 +131,5 @@ fn bench(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench);
+criterion_group!(benches, bench, band);
 criterion_main!(benches);
