@@ -424,6 +424,8 @@ impl Config {
             zones: self.jackknife_zones(),
             steering: self.steering_table()?,
             standstill_speed_mps: self.prediction.standstill_speed_mps,
+            predictor: self.predictor(),
+            learn: self.trailer_params().learn,
         })
     }
 
