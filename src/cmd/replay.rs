@@ -130,9 +130,17 @@ impl FrameWriter {
             return;
         }
         // The replay predicts without paths; a drawn frame needs them.
+        // With the trailer in use, and never where the advice was withdrawn.
         let mut advisory = advisory.clone();
-        if let Some(input) = advisory.prediction_input() {
-            advisory.prediction = Some(self.predictor.predict(&input));
+        if let Some(input) = advisory.prediction_input()
+            && advisory.prediction.is_some()
+        {
+            let mut predictor = self.predictor.clone();
+            if let Some(t) = &advisory.trailer {
+                predictor.geometry.trailer_length_m = t.in_use.trailer_length_m;
+                predictor.geometry.hitch_offset_m = t.in_use.hitch_offset_m;
+            }
+            advisory.prediction = Some(predictor.predict(&input));
         }
         let scene = self.builder.scene(&advisory, status);
         let frame = match self.renderer.render(&scene) {
