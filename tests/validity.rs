@@ -384,11 +384,27 @@ fn the_review_says_where_the_prediction_was_capped() {
     let review = replay(dir.path(), &candump(&steps));
     let after = review.values("hitch_after_deg");
     let flags = review.values("past_hitch_limit");
+    let faults = review.values("sensor_fault");
     println!("{:?} {:?}", after[5], flags[5]);
-    for ((t, a), (_, flag)) in after.iter().zip(&flags).skip(1) {
-        assert_eq!(a, &format!("{limit:.3}"), "{t} s");
-        assert_eq!(flag, "hitch_after", "{t} s");
+    // A hitch angle that stays at 60° while the rig reverses straight
+    // cannot be (eq. 5 moves it by about 20° per metre there): within a
+    // second the sensor monitor finds it off the model (the residuals'
+    // CUSUM, a bias step, or stuck once it has held a second), and from
+    // then on the prediction is withdrawn. Until then it is capped.
+    let mut capped = 0;
+    for (((t, a), (_, flag)), (_, fault)) in after.iter().zip(&flags).zip(&faults).skip(1) {
+        if fault.is_empty() {
+            capped += 1;
+            assert_eq!(a, &format!("{limit:.3}"), "{t} s");
+            assert_eq!(flag, "hitch_after", "{t} s");
+        } else {
+            assert!(fault == "stuck" || fault == "bias_step", "{t} s: {fault}");
+            assert!(a.is_empty() && flag.is_empty(), "{t} s: {a} {flag}");
+        }
     }
+    // 50 Hz: at least half a second capped, the fault within 1.2 s.
+    assert!((25..=60).contains(&capped), "{capped} capped cycles");
+    assert!(faults.last().is_some_and(|(_, f)| !f.is_empty()));
     // And nothing is flagged at 5 deg.
     let review = replay(dir.path(), &candump(&steady(100, REVERSING)));
     for (t, flag) in review.values("past_hitch_limit").iter().skip(1) {

@@ -349,7 +349,9 @@ impl TrailerTracker {
             self.scale_fault = Some(SensorFault::WrongScale {
                 scale: (1.0 + b) / (1.0 + b0),
             });
-            self.in_use = Self::prior_in_use(prior);
+            // Not learned: what was fitted is the scale error.
+            self.estimator.reset();
+            self.in_use = Self::prior_in_use(&self.params.learn);
             self.learned_since_ns = None;
             return;
         }
