@@ -1334,7 +1334,7 @@ fn framebuffer_shows_render_of_the_bus_state_and_sigusr1_dumps() {
     let expected_png = dir.path().join("expected.png");
     run_ok(
         Command::new(bin())
-            .args(["render", "--config"])
+            .args(["render", "--learn-state", "prior", "--config"])
             .arg(&config_path)
             .args([
                 "--hitch-deg",

@@ -40,6 +40,12 @@ pub struct Args {
     /// Signed rear-axle speed, m/s (negative = reversing).
     #[arg(long, default_value_t = -1.0, allow_hyphen_values = true)]
     speed: f64,
+    /// Draw the trailer tracker's state as the daemon shows it before it
+    /// has learned anything: `prior` (the config's trailer, the learning
+    /// mark and the prior's uncertainty band; `[learning] enabled = false`
+    /// draws LEARNING OFF). Without it: the advisor alone, no mark.
+    #[arg(long, value_enum)]
+    learn_state: Option<LearnStateArg>,
     /// A status-line message (repeatable), e.g. "CRC ERRORS: STEERING".
     #[arg(long = "status", value_name = "TEXT")]
     status: Vec<String>,
@@ -68,6 +74,31 @@ pub struct Args {
     fb: Option<PathBuf>,
 }
 
+/// `render --learn-state`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LearnStateArg {
+    Prior,
+}
+
+/// The still state, with the tracker's status when `--learn-state` asks.
+fn still(config: &Config, args: &Args, hitch: Option<f64>, steer: f64, speed: f64) -> StillState {
+    let state = StillState::new(hitch, steer, speed);
+    match args.learn_state {
+        None => state,
+        Some(LearnStateArg::Prior) => {
+            let learn = config.trailer_params().learn;
+            state.with_trailer(trailer_advisor::overlay::scene_builder::StillTrailer {
+                state: trailer_advisor::core::learn::LearnState::Prior,
+                trailer_length_m: None,
+                length_sigma_m: learn.length_sigma_share * learn.trailer_length_m,
+                sensor_offset_sigma_rad: learn.sensor_offset_sigma_rad,
+                learning: config.learning.enabled,
+                fault: None,
+            })
+        }
+    }
+}
+
 pub fn run(args: &Args) -> Result<()> {
     if args.out.is_none() && args.raw.is_none() && args.fb.is_none() {
         bail!("nothing to write: give --out FILE.png, --raw FILE or --fb DEVICE");
@@ -79,10 +110,11 @@ pub fn run(args: &Args) -> Result<()> {
     let speed = state.speed(args.speed)?;
     let mut scene = match args.hitch_deg {
         Some(hitch) => {
-            config.still_scene(StillState::new(Some(state.hitch_deg(hitch)?), steer, speed))?
+            let hitch = Some(state.hitch_deg(hitch)?);
+            config.still_scene(still(&config, args, hitch, steer, speed))?
         }
         None => {
-            let mut scene = config.still_scene(StillState::new(None, steer, speed))?;
+            let mut scene = config.still_scene(still(&config, args, None, steer, speed))?;
             scene.status.push("HITCH SENSOR LOST".into());
             scene
         }
