@@ -159,7 +159,9 @@ prop_compose! {
         } else {
             -(lt + extra).min(l - 0.3).min(3.0)
         };
-        geometry(l, lh, lt.min(lh.abs()), lock)
+        // |L_H| at least L_T, but not L_H = -L_T: the trailer axle on the
+        // rear axle when straight is degenerate (and refused by `check`).
+        geometry(l, lh, lt.min(0.95 * lh.abs()), lock)
     }
 }
 
@@ -202,6 +204,10 @@ proptest! {
     /// hitch angle back while reversing; just beyond it none does.
     #[test]
     fn the_jackknife_angle_is_the_last_recoverable_one(g in long_hitch()) {
+        // L_H = -L_T puts the trailer axle on the vehicle's rear axle when
+        // straight: eq. 5 degenerates there, no jackknife angle exists and
+        // `check` refuses the rig ("a rig that can turn").
+        prop_assume!((g.trailer_length_m + g.hitch_offset_m).abs() > 0.05);
         let j = g.jackknife_limit();
         prop_assert!(j.angle_rad.is_finite() && j.angle_rad > 0.0);
         if j.source == JackknifeSource::Kinematic && j.angle_rad > DEG && j.angle_rad < 80.0 * DEG {
