@@ -1,5 +1,4 @@
-//! The README's facts that a new user found wrong (issue 18, "README facts
-//! that are wrong"), each checked against what the program does, through
+//! The README's facts a new user following it once found wrong, each checked against what the program does, through
 //! the binary: the README's words are read from the README, the program's
 //! behaviour from its outputs, and the two must agree.
 //!
