@@ -183,6 +183,7 @@ fn replay_over_a_previous_review_replaces_only_what_its_manifest_lists() {
         "inputs.png",
         "report.html",
         "summary.json",
+        "trailer.png",
         "trajectory.png",
     ];
     expected.sort_unstable();

@@ -10,6 +10,9 @@
 // Helpers outside #[test] functions are test code too: a panic is the report.
 #![allow(clippy::unwrap_used)]
 
+mod bad_input_support;
+
+use bad_input_support::plot_axes;
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -390,26 +393,6 @@ fn a_constant_series_gets_a_readable_axis_and_no_tick_reads_minus_zero() {
     assert_eq!(tick_label(-0.0, 50.0), "0");
     assert_eq!(tick_label(-0.1, 0.9), "-0.10");
     assert_eq!(tick_label(12.0, 100.0), "12");
-}
-
-/// The `Axes` iTXt chunk of a review plot: every panel's ranges and the
-/// tick labels drawn, as JSON.
-fn plot_axes(path: &Path) -> Vec<serde_json::Value> {
-    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let reader = png::Decoder::new(std::io::BufReader::new(file))
-        .read_info()
-        .unwrap();
-    let chunk = reader
-        .info()
-        .utf8_text
-        .iter()
-        .find(|t| t.keyword == "Axes")
-        .unwrap_or_else(|| panic!("{}: no Axes chunk", path.display()));
-    serde_json::from_str::<serde_json::Value>(&chunk.get_text().unwrap())
-        .unwrap()
-        .as_array()
-        .unwrap()
-        .clone()
 }
 
 /// Through the binary: `drives/jackknife.log` holds the steering at one

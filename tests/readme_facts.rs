@@ -288,17 +288,23 @@ fn report_html_shows_and_links_what_the_readme_says() {
         after.contains("`frames/` are not on the page"),
         "README cell: {cell}"
     );
-    assert!(cell.contains("the animation, the three plots, the events table and the summary"));
+    assert!(cell.contains("the plots, the events table and the summary"));
     let tmp = tempfile::tempdir().unwrap();
     let dir = review(tmp.path());
     let html = std::fs::read_to_string(dir.join("report.html")).unwrap();
     let hrefs: BTreeSet<String> = attributes(&html, "href").into_iter().collect();
     assert_eq!(hrefs, said_links, "report.html links against the README");
     let images: BTreeSet<String> = attributes(&html, "src").into_iter().collect();
-    let expected: BTreeSet<String> = ["animation.png", "trajectory.png", "hitch.png", "inputs.png"]
-        .into_iter()
-        .map(str::to_owned)
-        .collect();
+    let expected: BTreeSet<String> = [
+        "animation.png",
+        "trajectory.png",
+        "hitch.png",
+        "inputs.png",
+        "trailer.png",
+    ]
+    .into_iter()
+    .map(str::to_owned)
+    .collect();
     assert_eq!(images, expected, "report.html images");
     assert!(!html.contains("frames/"), "report.html refers to frames/");
     assert!(

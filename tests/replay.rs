@@ -327,6 +327,7 @@ fn no_arguments_replays_the_bundled_drive_into_review() {
         "trajectory.png",
         "hitch.png",
         "inputs.png",
+        "trailer.png",
     ] {
         assert!(
             dir.path().join("review").join(file).is_file(),

@@ -6,7 +6,7 @@
 
 mod bad_input_support;
 
-use bad_input_support::{BIN, Run, bin, manifest, run_for, s};
+use bad_input_support::{BIN, Run, bin, manifest, plot_axes, run_for, s};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -720,4 +720,97 @@ fn a_frame_stamped_at_the_end_of_time_does_not_hang_the_replay() {
         "{}",
         run.stderr
     );
+}
+
+/// The plant's drives (a trailer and a hitch sensor other than the
+/// config's) replay into summaries that say what the plant did: the
+/// length learned to within 3 % of the truth's (the scenario's `[plant]`,
+/// not our estimate), each faulty sensor named once with its fault, and
+/// the report's trailer table and `trailer.png` showing the same.
+#[test]
+fn plant_drives_replay_into_their_ground_truth_and_the_report_shows_the_trailer() {
+    // (drive, the fault the plant injects, the plant's true final length)
+    let drives: [(&str, Option<&str>, f64); 6] = [
+        ("learn-from-scratch", None, 3.5),
+        ("trailer-swap", None, 4.0),
+        ("hitch-stuck", Some("stuck"), 2.5),
+        ("hitch-bias-step", Some("bias_step"), 2.5),
+        ("hitch-wrong-sign", Some("wrong_sign"), 2.5),
+        ("hitch-wrong-scale", Some("wrong_scale"), 2.5),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    for (drive, fault, true_length) in drives {
+        let plant = std::fs::read_to_string(manifest(&format!("drives/{drive}.toml"))).unwrap();
+        assert!(
+            plant.contains("[plant]") || plant.contains("[[trailer_swap]]"),
+            "{drive}: not a plant drive"
+        );
+        let out = dir.path().join(drive);
+        ok(&bin(&[
+            "replay",
+            &format!("drives/{drive}.log"),
+            "--out",
+            s(&out),
+            "--no-render",
+        ]));
+        let sum = summary(&out);
+        let (t, truth) = (&sum["trailer"], &sum["truth"]);
+        assert_eq!(
+            truth["true_trailer_length_m"], true_length,
+            "{drive}: {truth}"
+        );
+        let faults = t["sensor_faults"].as_array().unwrap();
+        match fault {
+            None => {
+                assert!(faults.is_empty(), "{drive}: false alarm {faults:?}");
+                let learned = t["learned"]["length_m"].as_f64().unwrap();
+                assert!(
+                    (learned - true_length).abs() <= 0.03 * true_length,
+                    "{drive}: learned {learned} m, truth {true_length} m"
+                );
+                let error = truth["final_learned_length_error_m"].as_f64().unwrap();
+                assert!((error - (learned - true_length)).abs() < 1e-3, "{truth}");
+                assert_eq!(t["in_use"]["learned"], true, "{drive}: {t}");
+            }
+            Some(kind) => {
+                assert_eq!(faults.len(), 1, "{drive}: {faults:?}");
+                assert_eq!(faults[0]["fault"], kind, "{drive}: {faults:?}");
+                // A faulty sensor teaches nothing: the config's trailer is used.
+                assert_eq!(t["in_use"]["learned"], false, "{drive}: {t}");
+                assert_eq!(t["in_use"]["length_m"], true_length, "{drive}: {t}");
+            }
+        }
+        let report = std::fs::read_to_string(out.join("report.html")).unwrap();
+        assert!(
+            report.contains("<img class=\"plot\" src=\"trailer.png\""),
+            "{drive}"
+        );
+        let table = report
+            .split("<table id=\"trailer\">")
+            .nth(1)
+            .and_then(|rest| rest.split("</table>").next())
+            .unwrap_or_else(|| panic!("{drive}: no trailer table in the report"));
+        let learned_row = format!("<td>{} m ± ", t["learned"]["length_m"]);
+        assert!(
+            table.contains(&learned_row),
+            "{drive}: {learned_row:?} not in {table}"
+        );
+        assert!(
+            table.contains(&format!("<td>{true_length} m (learned − true: ")),
+            "{drive}: {table}"
+        );
+        assert!(
+            table.contains(&format!(
+                "<td>hitch-sensor faults</td><td>{}</td>",
+                faults.len()
+            )),
+            "{drive}: {table}"
+        );
+        // trailer.png's length panel spans the truth.
+        let axes = plot_axes(&out.join("trailer.png"));
+        assert_eq!(axes.len(), 2, "{drive}: {axes:?}");
+        let y = axes[0]["y_range"].as_array().unwrap();
+        let (lo, hi) = (y[0].as_f64().unwrap(), y[1].as_f64().unwrap());
+        assert!(lo < true_length && true_length < hi, "{drive}: {axes:?}");
+    }
 }

@@ -490,6 +490,9 @@ struct TruthRow {
     trailer_yaw_deg: f64,
     trailer_x_m: f64,
     trailer_y_m: f64,
+    /// The plant's trailer length, where the truth has the column
+    /// (`sim` with a `[plant]` writes it; it steps at a trailer swap).
+    trailer_length_m: Option<f64>,
 }
 
 /// The ground truth beside a log, and where it came from.
@@ -504,12 +507,20 @@ struct Truth {
 /// `trailer_y_m`; all must be numbers.
 const TRUTH_COLUMNS_READ: usize = 8;
 
+/// The truth's optional column of the plant's trailer length.
+const TRUTH_LENGTH_COLUMN: &str = "true_trailer_length_m";
+
 /// The ground truth beside a simulated log (`X.truth.csv` for `X.log`).
 fn load_truth(log: &Path) -> Result<Option<Truth>> {
     let Some(path) = side_file(&log.with_extension("truth.csv"), "a ground-truth CSV")? else {
         return Ok(None);
     };
     let text = read_capped_to_string(&path, MAX_LOG_BYTES, "a ground-truth CSV")?;
+    let length_column = text.lines().next().and_then(|header| {
+        header
+            .split(',')
+            .position(|c| c.trim() == TRUTH_LENGTH_COLUMN)
+    });
     let mut rows: Vec<TruthRow> = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let f: Vec<f64> = line
@@ -541,12 +552,24 @@ fn load_truth(log: &Path) -> Result<Option<Truth>> {
                 last.time_s
             );
         }
+        let trailer_length_m = match length_column {
+            None => None,
+            Some(c) => match f.get(c) {
+                Some(&l) if l.is_finite() && l > 0.0 => Some(l),
+                _ => bail!(
+                    "{}:{}: {TRUTH_LENGTH_COLUMN}: expected a positive length in metres",
+                    path.display(),
+                    i + 1
+                ),
+            },
+        };
         rows.push(TruthRow {
             time_s: f[0],
             hitch_deg: f[5],
             trailer_yaw_deg: f[4],
             trailer_x_m: f[6],
             trailer_y_m: f[7],
+            trailer_length_m,
         });
     }
     if rows.is_empty() {
@@ -1026,6 +1049,12 @@ fn write_review(
                 .map(|r| (r.trailer_x_m, r.trailer_y_m))
                 .collect()
         }),
+        true_trailer_length: inputs.truth.as_ref().map_or_else(Vec::new, |t| {
+            t.rows
+                .iter()
+                .filter_map(|r| r.trailer_length_m.map(|l| (r.time_s, l)))
+                .collect()
+        }),
     };
     let images = review::plots(dir, &sink.rows, &extras)?;
     let mut animation = None;
@@ -1051,6 +1080,7 @@ fn write_review(
         &images,
         animation,
         &sink.events.events,
+        &trailer_table(&summary["trailer"], &summary["truth"]),
     );
     let html_path = dir.join("report.html");
     std::fs::write(&html_path, html).map_err(io_error(&html_path))?;
@@ -1159,7 +1189,17 @@ fn compare_with_truth(
         "max_hitch_error_deg": round(max_hitch),
         "max_trailer_heading_error_deg": round(max_heading),
         "max_trailer_axle_error_m": round(max_position),
+        "true_trailer_length_m": t[t.len() - 1].trailer_length_m,
+        "final_learned_length_error_m": final_length_error(truth, rows),
     })
+}
+
+/// The learned length at the log's last cycle less the truth's length at
+/// its last sample, m (none without a tracker or a truth length column).
+fn final_length_error(truth: &Truth, rows: &[PlotRow]) -> Option<f64> {
+    let true_length = truth.rows.last()?.trailer_length_m?;
+    let learned = rows.last()?.learned_length_m?;
+    Some(((learned - true_length) * 1e4).round() / 1e4)
 }
 
 fn summary_json(
@@ -1210,6 +1250,108 @@ fn summary_json(
         "trailer": trailer_json(inputs, sink),
         "truth": truth,
     })
+}
+
+/// The report's "Trailer and prediction" rows, from `summary.json`'s
+/// `trailer` (and `truth`, for the true length): none without a tracker.
+fn trailer_table(trailer: &serde_json::Value, truth: &serde_json::Value) -> Vec<(String, String)> {
+    if trailer.is_null() {
+        return Vec::new();
+    }
+    let num = |v: &serde_json::Value| {
+        v.as_f64()
+            .map_or_else(|| "-".to_owned(), |x| format!("{x}"))
+    };
+    let learned = &trailer["learned"];
+    let in_use = &trailer["in_use"];
+    let mut rows = vec![
+        (
+            "trailer".to_owned(),
+            trailer["name"].as_str().unwrap_or("-").to_owned(),
+        ),
+        (
+            "learning".to_owned(),
+            format!(
+                "{} (state {})",
+                if trailer["learning"].as_bool() == Some(true) {
+                    "on"
+                } else {
+                    "off"
+                },
+                trailer["state"].as_str().unwrap_or("-")
+            ),
+        ),
+        (
+            "learned length L_T".to_owned(),
+            format!(
+                "{} m ± {} m (1σ), over {} m",
+                num(&learned["length_m"]),
+                num(&learned["length_sigma_m"]),
+                num(&learned["distance_m"])
+            ),
+        ),
+        (
+            "learned hitch offset L_H".to_owned(),
+            format!(
+                "{} m ± {} m",
+                num(&learned["hitch_offset_m"]),
+                num(&learned["hitch_offset_sigma_m"])
+            ),
+        ),
+        (
+            "learned sensor offset".to_owned(),
+            format!(
+                "{}° ± {}°",
+                num(&learned["sensor_offset_deg"]),
+                num(&learned["sensor_offset_sigma_deg"])
+            ),
+        ),
+        (
+            "used at the end".to_owned(),
+            format!(
+                "L_T {} m, L_H {} m, offset {}° ({})",
+                num(&in_use["length_m"]),
+                num(&in_use["hitch_offset_m"]),
+                num(&in_use["sensor_offset_deg"]),
+                if in_use["learned"].as_bool() == Some(true) {
+                    "learned"
+                } else {
+                    "the config's"
+                }
+            ),
+        ),
+    ];
+    if let Some(true_length) = truth["true_trailer_length_m"].as_f64() {
+        rows.push((
+            "true length (ground truth)".to_owned(),
+            format!(
+                "{true_length} m (learned − true: {} m)",
+                num(&truth["final_learned_length_error_m"])
+            ),
+        ));
+    }
+    let faults = trailer["sensor_faults"].as_array().map_or(0, Vec::len);
+    rows.push(("hitch-sensor faults".to_owned(), faults.to_string()));
+    let e = &trailer["prediction_error"];
+    rows.push((
+        format!("heading prediction error ({} s ahead)", num(&e["horizon_s"])),
+        if e.is_null() {
+            "not scored".to_owned()
+        } else {
+            format!(
+                "p50 {}°, p90 {}°, p95 {}°, max {}° over {} scored cycles ({} unscored); p90 before learning {}°, after {}°",
+                num(&e["p50_deg"]),
+                num(&e["p90_deg"]),
+                num(&e["p95_deg"]),
+                num(&e["max_deg"]),
+                num(&e["scored"]),
+                num(&e["unscored"]),
+                num(&e["before_learned"]["p90_deg"]),
+                num(&e["after_learned"]["p90_deg"])
+            )
+        },
+    ));
+    rows
 }
 
 /// `summary.json`'s `trailer`: what was learned (and what the advisory

@@ -42,6 +42,15 @@ pub struct PlotRow {
     pub road_wheel_deg: Option<f64>,
     pub speed_mps: Option<f64>,
     pub warning: WarningLevel,
+    /// The tracker's learned length and its σ (none without a tracker).
+    pub learned_length_m: Option<f64>,
+    pub learned_length_sigma_m: Option<f64>,
+    /// The length the advisory predicted with this cycle.
+    pub in_use_length_m: Option<f64>,
+    /// The heading prediction scored this cycle: predicted minus realised.
+    pub prediction_error_deg: Option<f64>,
+    /// A hitch-sensor fault held this cycle.
+    pub sensor_fault: bool,
 }
 
 impl PlotRow {
@@ -50,6 +59,7 @@ impl PlotRow {
         let p = advisory.pose;
         let axle = geometry.key_points(&p).trailer_axle;
         let prediction = advisory.prediction.as_ref();
+        let trailer = advisory.trailer.as_ref();
         Self {
             time_s: advisory.time_ns as f64 * 1e-9,
             rear_axle: (p.rear_axle().x, p.rear_axle().y),
@@ -63,6 +73,13 @@ impl PlotRow {
             road_wheel_deg: advisory.road_wheel_rad.map(f64::to_degrees),
             speed_mps: advisory.speed_mps,
             warning: advisory.warning,
+            learned_length_m: trailer.map(|t| t.estimate.trailer_length_m),
+            learned_length_sigma_m: trailer.map(|t| t.estimate.length_sigma_m()),
+            in_use_length_m: trailer.map(|t| t.in_use.trailer_length_m),
+            prediction_error_deg: trailer
+                .and_then(|t| t.score)
+                .map(|s| s.error_rad().to_degrees()),
+            sensor_fault: trailer.is_some_and(|t| t.fault.is_some()),
         }
     }
 }
@@ -354,6 +371,9 @@ pub struct PlotExtras {
     pub slot: Option<[Point2<f64>; 4]>,
     /// True trailer-axle path (from a simulator's ground truth).
     pub true_trailer_path: Vec<(f64, f64)>,
+    /// True trailer length against time (a simulator's ground truth with
+    /// a `true_trailer_length_m` column; it steps at a trailer swap).
+    pub true_trailer_length: Vec<(f64, f64)>,
 }
 
 /// The three paper-style figures (Figs. 11/12 (a), (b), (c)).
@@ -491,7 +511,99 @@ pub fn plots(
             },
         ],
     )?;
-    Ok(vec!["trajectory.png", "hitch.png", "inputs.png"])
+    let mut images = vec!["trajectory.png", "hitch.png", "inputs.png"];
+    if rows.iter().any(|r| r.learned_length_m.is_some()) {
+        trailer_plot(&dir.join("trailer.png"), rows, extras)?;
+        images.push("trailer.png");
+    }
+    Ok(images)
+}
+
+/// Shading of the cycles with a hitch-sensor fault (the advice withdrawn).
+pub const FAULT_SHADE: RGBColor = RGBColor(236, 214, 245);
+
+/// `trailer.png`: (d) the learned trailer length with its 2σ band, the
+/// length the advisory used and the truth where known; (e) each scored
+/// heading prediction's error. Both shade the sensor faults.
+fn trailer_plot(path: &Path, rows: &[PlotRow], extras: &PlotExtras) -> Result<(), ReviewError> {
+    let times: Vec<f64> = rows.iter().map(|r| r.time_s).collect();
+    let faults: Vec<bool> = rows.iter().map(|r| r.sensor_fault).collect();
+    let fault_shade = || Shade {
+        label: "hitch-sensor fault".into(),
+        color: FAULT_SHADE,
+        intervals: runs(&times, &faults),
+    };
+    let band = |k: f64| {
+        time_series(rows, |r| {
+            r.learned_length_m
+                .zip(r.learned_length_sigma_m)
+                .map(|(l, s)| l + k * s)
+        })
+    };
+    let mut length = vec![
+        Series {
+            label: "learned length".into(),
+            color: TRAILER,
+            points: time_series(rows, |r| r.learned_length_m),
+            dashed: false,
+        },
+        Series {
+            label: "learned length + 2 sigma".into(),
+            color: LIMIT,
+            points: band(2.0),
+            dashed: true,
+        },
+        Series {
+            label: "learned length - 2 sigma".into(),
+            color: LIMIT,
+            points: band(-2.0),
+            dashed: true,
+        },
+        Series {
+            label: "length the advisory used".into(),
+            color: VEHICLE,
+            points: time_series(rows, |r| r.in_use_length_m),
+            dashed: false,
+        },
+    ];
+    if !extras.true_trailer_length.is_empty() {
+        length.push(Series {
+            label: "true length (ground truth)".into(),
+            color: TRUTH,
+            points: extras.true_trailer_length.clone(),
+            dashed: true,
+        });
+    }
+    figure(
+        path,
+        900,
+        600,
+        1,
+        &[
+            Panel {
+                title: "(d) trailer length: learned, used, true".into(),
+                x_label: "time [s]".into(),
+                y_label: "L_T [m]".into(),
+                series: length,
+                shading: vec![fault_shade()],
+                equal_aspect: false,
+            },
+            Panel {
+                title: "(e) heading prediction error (predicted - realised)".into(),
+                x_label: "time [s]".into(),
+                y_label: "error [deg]".into(),
+                series: vec![Series {
+                    label: "scored prediction".into(),
+                    color: TRAILER,
+                    points: time_series(rows, |r| r.prediction_error_deg),
+                    dashed: false,
+                }],
+                shading: vec![fault_shade()],
+                equal_aspect: false,
+            },
+        ],
+    )?;
+    Ok(())
 }
 
 /// Escapes text for HTML.
@@ -509,6 +621,7 @@ pub fn report_html(
     images: &[&str],
     animation: Option<&str>,
     events: &[Event],
+    trailer: &[(String, String)],
 ) -> String {
     let mut html = String::new();
     let _ = write!(
@@ -525,6 +638,20 @@ table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:2px 8px;t
             "<h2>Animation</h2>\n<img id=\"animation\" src=\"{a}\" alt=\"overlay animation of the whole drive\">\n",
             a = html_escape(anim)
         );
+    }
+    if !trailer.is_empty() {
+        html.push_str(
+            "<h2>Trailer and prediction</h2>\n<table id=\"trailer\"><tr><th>what</th><th>value</th></tr>\n",
+        );
+        for (what, value) in trailer {
+            let _ = writeln!(
+                html,
+                "<tr><td>{}</td><td>{}</td></tr>",
+                html_escape(what),
+                html_escape(value)
+            );
+        }
+        html.push_str("</table>\n");
     }
     html.push_str("<h2>Plots</h2>\n");
     for image in images {

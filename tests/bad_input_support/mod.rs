@@ -398,3 +398,23 @@ pub fn wait_for(what: &str, done: impl Fn() -> bool) {
         std::thread::sleep(Duration::from_millis(5));
     }
 }
+
+/// The `Axes` iTXt chunk of a review plot: every panel's title, ranges
+/// and the tick labels drawn, as JSON.
+pub fn plot_axes(path: &Path) -> Vec<serde_json::Value> {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
+    let chunk = reader
+        .info()
+        .utf8_text
+        .iter()
+        .find(|t| t.keyword == "Axes")
+        .unwrap_or_else(|| panic!("{}: no Axes chunk", path.display()));
+    serde_json::from_str::<serde_json::Value>(&chunk.get_text().unwrap())
+        .unwrap()
+        .as_array()
+        .unwrap()
+        .clone()
+}
