@@ -47,8 +47,8 @@ fn report_shows_every_image_and_the_animation() {
             )
         });
     let (loaded, total) = counted.split_once('/').unwrap();
-    // Three plots and the animation.
-    assert_eq!(total, "4", "{counted}");
+    // Four plots (trajectory, hitch, inputs, trailer) and the animation.
+    assert_eq!(total, "5", "{counted}");
     assert_eq!(loaded, total, "only {counted} images loaded");
     assert!(dom.contains("id=\"animation\""), "no animation element");
     assert!(
