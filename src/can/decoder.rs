@@ -89,19 +89,30 @@ pub enum InvalidReason {
 }
 
 impl InvalidReason {
+    pub const NEVER_RECEIVED: &'static str = "never_received";
+    pub const TIMEOUT: &'static str = "timeout";
+    pub const COUNTER_JUMP: &'static str = "counter_jump";
+    pub const CRC_MISMATCH: &'static str = "crc_mismatch";
+    pub const SNA: &'static str = "sna";
+    pub const OUT_OF_RANGE: &'static str = "out_of_range";
+    pub const IMPLAUSIBLE_RATE: &'static str = "implausible_rate";
+    pub const MOSTLY_IMPLAUSIBLE_RATE: &'static str = "mostly_implausible_rate";
+    pub const STATUS_NOT_OK: &'static str = "status_not_ok";
+    pub const BAD_FRAME: &'static str = "bad_frame";
+
     /// Short name for counters and logs.
     pub fn name(&self) -> &'static str {
         match self {
-            InvalidReason::NeverReceived => "never_received",
-            InvalidReason::Timeout => "timeout",
-            InvalidReason::CounterJump { .. } => "counter_jump",
-            InvalidReason::CrcMismatch { .. } => "crc_mismatch",
-            InvalidReason::Sna { .. } => "sna",
-            InvalidReason::OutOfRange { .. } => "out_of_range",
-            InvalidReason::ImplausibleRate { .. } => "implausible_rate",
-            InvalidReason::MostlyImplausibleRate { .. } => "mostly_implausible_rate",
-            InvalidReason::StatusNotOk { .. } => "status_not_ok",
-            InvalidReason::BadFrame(_) => "bad_frame",
+            InvalidReason::NeverReceived => Self::NEVER_RECEIVED,
+            InvalidReason::Timeout => Self::TIMEOUT,
+            InvalidReason::CounterJump { .. } => Self::COUNTER_JUMP,
+            InvalidReason::CrcMismatch { .. } => Self::CRC_MISMATCH,
+            InvalidReason::Sna { .. } => Self::SNA,
+            InvalidReason::OutOfRange { .. } => Self::OUT_OF_RANGE,
+            InvalidReason::ImplausibleRate { .. } => Self::IMPLAUSIBLE_RATE,
+            InvalidReason::MostlyImplausibleRate { .. } => Self::MOSTLY_IMPLAUSIBLE_RATE,
+            InvalidReason::StatusNotOk { .. } => Self::STATUS_NOT_OK,
+            InvalidReason::BadFrame(_) => Self::BAD_FRAME,
         }
     }
 }
@@ -186,6 +197,21 @@ pub struct MessageCounters {
     pub status_not_ok: u64,
     /// Transitions into timeout seen by [`Decoder::tick`].
     pub timeouts: u64,
+}
+
+impl MessageCounters {
+    /// The refusal counters, each under its [`InvalidReason::name`].
+    pub fn refusals(&self) -> [(&'static str, u64); 7] {
+        [
+            (InvalidReason::BAD_FRAME, self.bad_frame),
+            (InvalidReason::CRC_MISMATCH, self.crc_mismatch),
+            (InvalidReason::COUNTER_JUMP, self.counter_jump),
+            (InvalidReason::SNA, self.sna),
+            (InvalidReason::OUT_OF_RANGE, self.out_of_range),
+            (InvalidReason::IMPLAUSIBLE_RATE, self.implausible_rate),
+            (InvalidReason::STATUS_NOT_OK, self.status_not_ok),
+        ]
+    }
 }
 
 /// Linux `CAN_ERR_*` classes in error-frame ids, in bit order.
@@ -571,15 +597,7 @@ impl Decoder {
         let mut by_reason = std::collections::BTreeMap::new();
         for m in &self.messages {
             let c = &m.counters;
-            for (name, count) in [
-                ("bad_frame", c.bad_frame),
-                ("crc_mismatch", c.crc_mismatch),
-                ("counter_jump", c.counter_jump),
-                ("sna", c.sna),
-                ("out_of_range", c.out_of_range),
-                ("implausible_rate", c.implausible_rate),
-                ("status_not_ok", c.status_not_ok),
-            ] {
+            for (name, count) in c.refusals() {
                 if count > 0 {
                     *by_reason.entry(name).or_insert(0) += count;
                 }
