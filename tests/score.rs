@@ -176,3 +176,57 @@ fn predictions_whose_inputs_changed_are_not_scored() {
     assert_eq!(s.scored, 225, "{s:?}");
     assert_eq!(s.unscored, 225, "{s:?}");
 }
+
+mod histogram {
+    use proptest::prelude::*;
+    use trailer_advisor::core::score::ErrorHistogram;
+
+    /// The exact nearest-rank quantile: sort, take rank round((n − 1)·q).
+    fn exact(errors: &[f64], q: f64) -> f64 {
+        let mut sorted: Vec<f64> = errors.iter().map(|e| e.abs()).collect();
+        sorted.sort_unstable_by(f64::total_cmp);
+        sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+    }
+
+    proptest! {
+        /// The constant-memory histogram's percentiles are within its stated
+        /// 0.5 % of the exact ones (or both under its 1e-6 rad floor), over
+        /// errors spanning six decades, and its maximum is exact.
+        #[test]
+        fn quantiles_are_within_half_a_percent_of_the_sorted_ones(
+            errors in prop::collection::vec(
+                (-6.0f64..0.49).prop_map(|e| 10f64.powf(e)).prop_flat_map(|m| prop_oneof![Just(m), Just(-m)]),
+                1..400,
+            ),
+            q in 0.0f64..=1.0,
+        ) {
+            let mut h = ErrorHistogram::new();
+            for &e in &errors {
+                h.add(e);
+            }
+            prop_assert_eq!(h.count(), errors.len() as u64);
+            let want = exact(&errors, q);
+            let got = h.quantile_rad(q).unwrap();
+            if want <= ErrorHistogram::FLOOR_RAD {
+                prop_assert!(got <= ErrorHistogram::FLOOR_RAD, "{} {}", got, want);
+            } else {
+                prop_assert!((got / want - 1.0).abs() <= 0.00500001, "q {}: {} against {}", q, got, want);
+            }
+            let max = errors.iter().fold(0f64, |m, e| m.max(e.abs()));
+            prop_assert_eq!(h.max_rad(), max);
+        }
+    }
+
+    #[test]
+    fn no_error_has_no_quantile_and_a_non_finite_one_is_not_counted() {
+        let mut h = ErrorHistogram::new();
+        assert_eq!(h.quantile_rad(0.5), None);
+        h.add(f64::NAN);
+        h.add(f64::INFINITY);
+        assert_eq!(h.count(), 0);
+        h.add(-0.01);
+        assert_eq!(h.count(), 1);
+        let q = h.quantile_rad(0.9).unwrap();
+        assert!((q / 0.01 - 1.0).abs() <= 0.005, "{q}");
+    }
+}

@@ -1364,22 +1364,25 @@ fn trailer_json(inputs: &LogInputs, sink: &ReviewSink) -> serde_json::Value {
     let deg4 = |v: f64| r4(v.to_degrees());
     let e = &t.estimate;
     let errors = sink.scores.map(|(split, _)| {
+        // No error has no percentile: null, not 0.
+        let deg_of = |count: u64, v: f64| (count > 0).then(|| deg4(v));
         let p = |x: &trailer_advisor::core::trailer::Percentiles| {
             serde_json::json!({
                 "count": x.count,
-                "p50_deg": deg4(x.p50_rad),
-                "p90_deg": deg4(x.p90_rad),
-                "p95_deg": deg4(x.p95_rad),
+                "p50_deg": deg_of(x.count, x.p50_rad),
+                "p90_deg": deg_of(x.count, x.p90_rad),
+                "p95_deg": deg_of(x.count, x.p95_rad),
             })
         };
+        let a = &split.all;
         serde_json::json!({
             "horizon_s": inputs.config.prediction.horizon_s,
-            "scored": split.all.scored,
-            "unscored": split.all.unscored,
-            "p50_deg": deg4(split.all.p50_rad),
-            "p90_deg": deg4(split.all.p90_rad),
-            "p95_deg": deg4(split.all.p95_rad),
-            "max_deg": deg4(split.all.max_rad),
+            "scored": a.scored,
+            "unscored": a.unscored,
+            "p50_deg": deg_of(a.scored, a.p50_rad),
+            "p90_deg": deg_of(a.scored, a.p90_rad),
+            "p95_deg": deg_of(a.scored, a.p95_rad),
+            "max_deg": deg_of(a.scored, a.max_rad),
             "before_learned": p(&split.before_learned),
             "after_learned": p(&split.after_learned),
         })

@@ -93,8 +93,89 @@ pub struct ScoreSummary {
     pub max_rad: f64,
 }
 
-/// Absolute errors kept for the percentiles (about an hour at 50 Hz).
-const MAX_ERRORS: usize = 200_000;
+/// The distribution of absolute errors in constant memory: counts in
+/// logarithmic bins 1 % wide from [`ErrorHistogram::FLOOR_RAD`] to π (a
+/// heading error cannot exceed a half turn), so a percentile is within
+/// 0.5 % of the exact nearest-rank one however long the drive, and the
+/// daemon's memory does not grow with its uptime. The maximum is exact.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ErrorHistogram {
+    counts: Vec<u64>,
+    count: u64,
+    max_rad: f64,
+}
+
+impl Default for ErrorHistogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ErrorHistogram {
+    /// Errors below this (10⁻⁶ rad, 0.00006°) fall in the first bin.
+    pub const FLOOR_RAD: f64 = 1e-6;
+    /// Each bin's upper edge is this times its lower one.
+    pub const RATIO: f64 = 1.01;
+
+    fn bins() -> usize {
+        ((std::f64::consts::PI / Self::FLOOR_RAD).ln() / Self::RATIO.ln()).ceil() as usize + 1
+    }
+
+    pub fn new() -> Self {
+        Self {
+            counts: vec![0; Self::bins()],
+            count: 0,
+            max_rad: 0.0,
+        }
+    }
+
+    /// Adds one error (its absolute value; a non-finite one is not counted).
+    pub fn add(&mut self, error_rad: f64) {
+        let e = error_rad.abs();
+        if !e.is_finite() {
+            return;
+        }
+        let bin = if e <= Self::FLOOR_RAD {
+            0
+        } else {
+            (((e / Self::FLOOR_RAD).ln() / Self::RATIO.ln()).floor() as usize + 1)
+                .min(self.counts.len() - 1)
+        };
+        self.counts[bin] += 1;
+        self.count += 1;
+        self.max_rad = self.max_rad.max(e);
+    }
+
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// The largest error added (0 when none).
+    pub fn max_rad(&self) -> f64 {
+        self.max_rad
+    }
+
+    /// The `q`-quantile by nearest rank (the error at rank
+    /// `round((n − 1)·q)` of the sorted errors), as its bin's geometric
+    /// centre, never above the maximum; `None` without errors.
+    pub fn quantile_rad(&self, q: f64) -> Option<f64> {
+        let n = self.count.checked_sub(1)?;
+        let rank = ((n as f64 * q.clamp(0.0, 1.0)).round() as u64).min(n);
+        let mut seen = 0u64;
+        for (bin, &c) in self.counts.iter().enumerate() {
+            seen += c;
+            if seen > rank {
+                let centre = if bin == 0 {
+                    Self::FLOOR_RAD / 2.0
+                } else {
+                    Self::FLOOR_RAD * Self::RATIO.powf(bin as f64 - 0.5)
+                };
+                return Some(centre.min(self.max_rad));
+            }
+        }
+        Some(self.max_rad)
+    }
+}
 
 #[derive(Debug, Clone)]
 pub struct PredictionScorer {
@@ -103,7 +184,7 @@ pub struct PredictionScorer {
     /// The vehicle's yaw, dead-reckoned, and the last input.
     vehicle_yaw_rad: f64,
     last: Option<(i64, Measured)>,
-    errors: Vec<f64>,
+    errors: ErrorHistogram,
     scored: u64,
     unscored: u64,
 }
@@ -115,7 +196,7 @@ impl PredictionScorer {
             pending: VecDeque::new(),
             vehicle_yaw_rad: 0.0,
             last: None,
-            errors: Vec::new(),
+            errors: ErrorHistogram::new(),
             scored: 0,
             unscored: 0,
         }
@@ -154,9 +235,7 @@ impl PredictionScorer {
                         realised_rad: realised,
                     };
                     self.scored += 1;
-                    if self.errors.len() < MAX_ERRORS {
-                        self.errors.push(s.error_rad().abs());
-                    }
+                    self.errors.add(s.error_rad());
                     score = Some(s);
                 }
                 _ => self.unscored += 1,
@@ -199,22 +278,14 @@ impl PredictionScorer {
 
     /// The errors so far.
     pub fn summary(&self) -> ScoreSummary {
-        let mut sorted = self.errors.clone();
-        sorted.sort_unstable_by(f64::total_cmp);
-        let at = |q: f64| -> f64 {
-            if sorted.is_empty() {
-                return 0.0;
-            }
-            let i = ((sorted.len() - 1) as f64 * q).round() as usize;
-            sorted[i.min(sorted.len() - 1)]
-        };
+        let at = |q: f64| self.errors.quantile_rad(q).unwrap_or(0.0);
         ScoreSummary {
             scored: self.scored,
             unscored: self.unscored,
             p50_rad: at(0.5),
             p90_rad: at(0.9),
             p95_rad: at(0.95),
-            max_rad: sorted.last().copied().unwrap_or(0.0),
+            max_rad: self.errors.max_rad(),
         }
     }
 }

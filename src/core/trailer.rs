@@ -16,7 +16,9 @@
 use super::learn::{LearnParams, LearnSample, LearnState, TrailerEstimate, TrailerEstimator};
 use super::model::Geometry;
 use super::monitor::{HitchMonitor, MonitorParams, SensorFault};
-use super::score::{Measured, PredictionScorer, Score, ScoreInput, ScoreParams, ScoreSummary};
+use super::score::{
+    ErrorHistogram, Measured, PredictionScorer, Score, ScoreInput, ScoreParams, ScoreSummary,
+};
 
 /// What a tracker is built from (the config module builds it).
 #[derive(Debug, Clone, PartialEq)]
@@ -83,17 +85,10 @@ pub struct Percentiles {
 }
 
 impl Percentiles {
-    fn of(errors: &[f64]) -> Self {
-        let mut sorted = errors.to_vec();
-        sorted.sort_unstable_by(f64::total_cmp);
-        let at = |q: f64| -> f64 {
-            match sorted.len() {
-                0 => 0.0,
-                n => sorted[(((n - 1) as f64 * q).round() as usize).min(n - 1)],
-            }
-        };
+    fn of(errors: &ErrorHistogram) -> Self {
+        let at = |q: f64| errors.quantile_rad(q).unwrap_or(0.0);
         Self {
-            count: sorted.len() as u64,
+            count: errors.count(),
             p50_rad: at(0.5),
             p90_rad: at(0.9),
             p95_rad: at(0.95),
@@ -106,9 +101,6 @@ impl Percentiles {
 /// scale error, once the offset's σ is at most `SCALE_CHECK_SIGMA_M`.
 const MAX_HITCH_OFFSET_MOVE_M: f64 = 0.5;
 const SCALE_CHECK_SIGMA_M: f64 = 0.05;
-
-/// Errors kept per split (about an hour at 50 Hz).
-const MAX_SPLIT_ERRORS: usize = 200_000;
 
 #[derive(Debug, Clone)]
 pub struct TrailerTracker {
@@ -126,8 +118,8 @@ pub struct TrailerTracker {
     /// Since when the hitch reading has been absent.
     hitch_absent_since_ns: Option<i64>,
     reconnections: u64,
-    before: Vec<f64>,
-    after: Vec<f64>,
+    before: ErrorHistogram,
+    after: ErrorHistogram,
 }
 
 impl TrailerTracker {
@@ -143,8 +135,8 @@ impl TrailerTracker {
             last_received_ns: None,
             scale_fault: None,
             reconnections: 0,
-            before: Vec::new(),
-            after: Vec::new(),
+            before: ErrorHistogram::new(),
+            after: ErrorHistogram::new(),
             params,
         }
     }
@@ -320,9 +312,7 @@ impl TrailerTracker {
         } else {
             &mut self.before
         };
-        if errors.len() < MAX_SPLIT_ERRORS {
-            errors.push(score.error_rad().abs());
-        }
+        errors.add(score.error_rad());
         Some(score)
     }
 
