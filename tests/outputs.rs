@@ -629,3 +629,33 @@ fn conflicting_outputs_and_flags_are_refused() {
     );
     assert_eq!(bi::entries(dir.path()), Vec::<String>::new());
 }
+
+/// Every PNG a review writes, the animation and the frames included,
+/// carries the `Software` chunk by which the output rule knows it as ours.
+#[test]
+fn every_png_of_a_review_says_it_is_ours() {
+    let dir = tempfile::tempdir().unwrap();
+    let review = dir.path().join("R");
+    let run = bi::bin(&[
+        "replay",
+        "drives/jackknife.log",
+        "--frames-every",
+        "100",
+        "--out",
+        bi::s(&review),
+    ]);
+    assert_eq!(run.code, Some(0), "{}", run.stderr);
+    let pngs: Vec<String> = bi::files_under(&review)
+        .into_iter()
+        .filter(|f| f.ends_with(".png"))
+        .collect();
+    assert!(pngs.iter().any(|f| f == "animation.png"), "{pngs:?}");
+    assert!(pngs.iter().any(|f| f.starts_with("frames/")), "{pngs:?}");
+    for png in &pngs {
+        assert_eq!(
+            bi::software_chunk(&review.join(png)).as_deref(),
+            Some("trailer-advisor"),
+            "{png}"
+        );
+    }
+}

@@ -12,7 +12,7 @@
 
 mod bad_input_support;
 
-use bad_input_support::plot_axes;
+use bad_input_support::{plot_axes, software_chunk};
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -660,20 +660,6 @@ fn the_readme_states_the_setup_facts_the_code_has() {
     let unit = std::fs::read_to_string(manifest("deploy/trailer-advisor.service")).unwrap();
     assert!(unit.contains("pings the watchdog from its advisory cycle, once every half"));
     assert!(!unit.contains("every cycle summary"));
-}
-
-/// The `Software` tEXt chunk of a PNG, if any.
-fn software_chunk(path: &Path) -> Option<String> {
-    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let reader = png::Decoder::new(std::io::BufReader::new(file))
-        .read_info()
-        .unwrap();
-    reader
-        .info()
-        .uncompressed_latin1_text
-        .iter()
-        .find(|t| t.keyword == "Software")
-        .map(|t| t.text.clone())
 }
 
 /// Runs the binary with `args`, asserting it succeeds.

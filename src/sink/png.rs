@@ -92,6 +92,7 @@ pub fn encode_apng(
         let count = u32::try_from(frames.len().max(1)).unwrap_or(u32::MAX);
         encoder.set_animated(count, 0)?;
         encoder.set_frame_delay(delay_num, delay_den.max(1))?;
+        encoder.add_text_chunk("Software".into(), crate::files::outputs::WRITTEN_BY.into())?;
         let mut writer = encoder.write_header()?;
         for frame in frames {
             writer.write_image_data(frame)?;

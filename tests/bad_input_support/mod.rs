@@ -418,3 +418,17 @@ pub fn plot_axes(path: &Path) -> Vec<serde_json::Value> {
         .unwrap()
         .clone()
 }
+
+/// The `Software` tEXt chunk of a PNG, if any.
+pub fn software_chunk(path: &Path) -> Option<String> {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
+    reader
+        .info()
+        .uncompressed_latin1_text
+        .iter()
+        .find(|t| t.keyword == "Software")
+        .map(|t| t.text.clone())
+}
