@@ -1431,8 +1431,8 @@ fn read_only_output_folders_are_an_error_naming_them_and_nothing_is_left() {
     refused_with(
         &run,
         &format!(
-            "error: {}: cannot create output folder: {reason}",
-            at("study")
+            "error: {s}: cannot create output folder: {reason}; {s} not written",
+            s = at("study")
         ),
     );
     // sim writes X.partial and renames it to X.log.
@@ -1629,8 +1629,8 @@ fn full_disk_outputs_fail_naming_the_file_and_leave_nothing_truncated() {
     refused_with(
         &run,
         &format!(
-            "error: {}/fig6-hitch-behind.png: cannot write: {reason}",
-            at("study")
+            "error: {s}/fig6-hitch-behind.png: cannot write: {reason}; {s} not written",
+            s = at("study")
         ),
     );
     assert_eq!(bi::files_under(&disk.path), filler);

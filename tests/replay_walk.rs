@@ -201,8 +201,8 @@ fn an_out_through_a_regular_file_is_not_a_directory() {
     assert_eq!(
         run.first_line(),
         format!(
-            "error: {}: cannot create output folder: Not a directory (os error 20)",
-            study.display()
+            "error: {s}: cannot create output folder: Not a directory (os error 20); {s} not written",
+            s = study.display()
         )
     );
     assert_eq!(std::fs::read_to_string(&keep).unwrap(), "mine\n");

@@ -62,3 +62,23 @@ pub fn review_targets(
     let folders = outputs::prepare_reviews(out, &names).map_err(left)?;
     Ok(logs.iter().cloned().zip(folders).collect())
 }
+
+/// `error` with what became of `out` after its first line: `; OUT left as
+/// it was` when something is there (the staging folder is never `out`),
+/// `; OUT not written` when nothing is. Details after the first line (a
+/// TOML excerpt) stay after it.
+pub fn with_outcome(error: &anyhow::Error, out: &Path) -> anyhow::Error {
+    let text = format!("{error:#}");
+    let (first, details) = text.split_once('\n').unwrap_or((&text, ""));
+    let what = if std::fs::symlink_metadata(out).is_ok() {
+        "left as it was"
+    } else {
+        "not written"
+    };
+    let mut text = format!("{first}; {} {what}", out.display());
+    if !details.is_empty() {
+        text.push('\n');
+        text.push_str(details);
+    }
+    anyhow!("{text}")
+}

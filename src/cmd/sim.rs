@@ -167,18 +167,21 @@ fn virtual_steer(behind: &Path, in_front: &Path, out: &Path) -> Result<()> {
     outputs::refuse_inputs("--out", out, true, &inputs).map_err(left_as_it_was)?;
     let staged = trailer_advisor::files::staged::StagedDir::new(out, FolderKind::VirtualSteerStudy)
         .map_err(|e| match e {
-            OutputError::Io { path, cause } => {
-                anyhow::anyhow!("{}: cannot create output folder: {cause}", path.display())
-            }
+            OutputError::Io { path, cause } => super::outputs::with_outcome(
+                &anyhow::anyhow!("{}: cannot create output folder: {cause}", path.display()),
+                out,
+            ),
             refused => left_as_it_was(refused),
         })?;
-    // Messages name the files by their final path, not the staging one's.
+    // Messages name the files by their final path, not the staging one's,
+    // and say what became of it.
     let staging = staged.path().display().to_string();
     let final_name = |e: anyhow::Error| {
-        anyhow::anyhow!(
+        let named = anyhow::anyhow!(
             "{}",
             format!("{e:#}").replace(&staging, &out.display().to_string())
-        )
+        );
+        super::outputs::with_outcome(&named, out)
     };
     let written = study_files(behind, in_front, staged.path()).map_err(final_name)?;
     staged.commit().map_err(|e| final_name(e.into()))?;
