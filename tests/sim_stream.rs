@@ -190,3 +190,20 @@ fn an_interrupted_drive_leaves_the_previous_log_as_it_was() {
         assert_eq!(&std::fs::read(out.join(name)).unwrap(), bytes, "{name}");
     }
 }
+
+/// `sim SCENARIO` with neither `--out` nor `--to` prints where the drive
+/// ended: the truth's header and its last row, the same two lines as the
+/// shipped `X.truth.csv` (made by `sim --out` when the drive was designed)
+/// begins and ends with.
+#[test]
+fn sim_without_an_output_prints_the_truths_header_and_last_row() {
+    for drive in ["jackknife", "learn-from-scratch"] {
+        let run = bi::bin(&["sim", &format!("drives/{drive}.toml")]);
+        assert_eq!(run.code, Some(0), "{}", run.stderr);
+        let truth =
+            std::fs::read_to_string(bi::manifest(&format!("drives/{drive}.truth.csv"))).unwrap();
+        let lines: Vec<&str> = truth.lines().collect();
+        let printed: Vec<&str> = run.stdout.lines().collect();
+        assert_eq!(printed, [lines[0], lines[lines.len() - 1]], "{drive}");
+    }
+}

@@ -395,7 +395,7 @@ fn push_truth_line(csv: &mut String, s: &scenario::TruthSample, plant_columns: b
 /// is simulated (bounded memory, whatever its length up to
 /// [`scenario::MAX_DRIVE_S`]): into staged files renamed into place once
 /// complete, onto the bus in real time, or, with neither, to its last
-/// ground-truth line on stdout.
+/// ground-truth line, under the truth's header, on stdout.
 fn drive(path: &Path, out: Option<&Path>, to: Option<&str>) -> Result<()> {
     let (scenario, config) = scenario::Scenario::load(path)?;
     let outputs = out
@@ -411,7 +411,7 @@ fn drive(path: &Path, out: Option<&Path>, to: Option<&str>) -> Result<()> {
             Ok::<(), anyhow::Error>(())
         })?;
         if let Some(last) = last {
-            let mut line = String::new();
+            let mut line = truth_header(&scenario);
             push_truth_line(&mut line, &last, plant_columns(&scenario));
             print!("{line}");
         }
