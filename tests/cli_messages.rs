@@ -455,11 +455,28 @@ fn outside_a_clone_the_default_config_is_the_installed_one_or_the_error_says_wha
     let first = stderr.lines().next().unwrap();
     for needle in [
         "firmware-config/default.toml",
-        "/etc/trailer-advisor/config.toml",
+        "there is no installed /etc/trailer-advisor/config.toml",
         "pass --config FILE",
     ] {
         assert!(first.contains(needle), "{needle} not in {first}");
     }
+    // render falls back to the clone's config only; its error says the same.
+    let raw = dir.path().join("frame.raw");
+    let (code, stderr) = run_with_stdout(
+        &[
+            "render",
+            "--hitch-deg",
+            "0",
+            "--steer-deg",
+            "0",
+            "--raw",
+            s(&raw),
+        ],
+        Stdio::null(),
+        dir.path(),
+    );
+    assert_eq!(code, Some(2), "{stderr}");
+    assert_eq!(stderr.lines().next(), Some(first), "{stderr}");
 }
 
 fn scenario_with(dir: &Path, start: &str, duration: &str) -> std::path::PathBuf {

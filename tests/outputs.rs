@@ -464,12 +464,13 @@ fn sim_interactive_writes_its_own_folder_and_a_scenario_that_replays() {
     let run = bi::bin(&["sim", bi::s(&recorded), "--out", bi::s(&log)]);
     assert_eq!(run.code, Some(0), "{}", run.stderr);
 
-    // A second session into the first one's folder replaces its files.
+    // A second session into the first one's folder replaces its files
+    // (quit at once: its first overlay, and no scenario without a step).
     let run = interactive(dir.path(), &["--config", bi::s(&config)], "q\n");
     assert_eq!(run.code, Some(0), "{}", run.stderr);
     assert_eq!(
         bi::entries(&dir.path().join("interactive")),
-        ["interactive.toml", "manifest.json", "step-000.png"]
+        ["manifest.json", "step-000.png"]
     );
 }
 
@@ -658,4 +659,31 @@ fn every_png_of_a_review_says_it_is_ours() {
             "{png}"
         );
     }
+}
+
+/// A session quit before its first step has no drive: no `interactive.toml`
+/// (a scenario without a segment would not load), and it says so.
+#[test]
+fn sim_interactive_quit_at_once_writes_no_scenario() {
+    let dir = tempfile::tempdir().unwrap();
+    let cwd = dir.path();
+    std::fs::create_dir(cwd.join("firmware-config")).unwrap();
+    std::fs::copy(
+        bi::manifest("firmware-config/default.toml"),
+        cwd.join("firmware-config/default.toml"),
+    )
+    .unwrap();
+    let run = interactive(
+        cwd,
+        &["--config", "firmware-config/default.toml", "--out", "s"],
+        "q\n",
+    );
+    assert_eq!(run.code, Some(0), "{}", run.stderr);
+    assert!(
+        run.stdout
+            .contains("no steps taken: s/interactive.toml not written"),
+        "{}",
+        run.stdout
+    );
+    assert!(!cwd.join("s/interactive.toml").exists());
 }

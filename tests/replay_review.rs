@@ -806,6 +806,15 @@ fn plant_drives_replay_into_their_ground_truth_and_the_report_shows_the_trailer(
             )),
             "{drive}: {table}"
         );
+        for f in faults {
+            let row = format!(
+                "<td>fault at {} s</td><td>{} ({})</td>",
+                f["time_s"].as_f64().unwrap(),
+                f["reason"].as_str().unwrap(),
+                f["fault"].as_str().unwrap()
+            );
+            assert!(table.contains(&row), "{drive}: {row:?} not in {table}");
+        }
         // trailer.png's length panel spans the truth.
         let axes = plot_axes(&out.join("trailer.png"));
         assert_eq!(axes.len(), 2, "{drive}: {axes:?}");

@@ -57,8 +57,8 @@ pub fn missing_default_hint(message: &str) -> Option<String> {
             )
         } else {
             format!(
-                "the default configuration is {CLONE_CONFIG} in the current folder (a clone) or \
-                 {INSTALLED_CONFIG} (deploy/install); neither exists: pass --config FILE"
+                "the default configuration is {CLONE_CONFIG} in the current folder (a clone), \
+                 and there is no installed {INSTALLED_CONFIG} (deploy/install) either: pass --config FILE"
             )
         }
     })

@@ -1262,6 +1262,11 @@ fn trailer_table(trailer: &serde_json::Value, truth: &serde_json::Value) -> Vec<
         v.as_f64()
             .map_or_else(|| "-".to_owned(), |x| format!("{x}"))
     };
+    // A percentile of nothing scored is null: said in words, not "-°".
+    let deg = |v: &serde_json::Value| {
+        v.as_f64()
+            .map_or_else(|| "none scored".to_owned(), |x| format!("{x}°"))
+    };
     let learned = &trailer["learned"];
     let in_use = &trailer["in_use"];
     let mut rows = vec![
@@ -1330,8 +1335,20 @@ fn trailer_table(trailer: &serde_json::Value, truth: &serde_json::Value) -> Vec<
             ),
         ));
     }
-    let faults = trailer["sensor_faults"].as_array().map_or(0, Vec::len);
-    rows.push(("hitch-sensor faults".to_owned(), faults.to_string()));
+    let faults = trailer["sensor_faults"]
+        .as_array()
+        .map_or(&[][..], Vec::as_slice);
+    rows.push(("hitch-sensor faults".to_owned(), faults.len().to_string()));
+    for fault in faults {
+        rows.push((
+            format!("fault at {} s", num(&fault["time_s"])),
+            format!(
+                "{} ({})",
+                fault["reason"].as_str().unwrap_or("-"),
+                fault["fault"].as_str().unwrap_or("-")
+            ),
+        ));
+    }
     let e = &trailer["prediction_error"];
     rows.push((
         format!("heading prediction error ({} s ahead)", num(&e["horizon_s"])),
@@ -1339,15 +1356,15 @@ fn trailer_table(trailer: &serde_json::Value, truth: &serde_json::Value) -> Vec<
             "not scored".to_owned()
         } else {
             format!(
-                "p50 {}°, p90 {}°, p95 {}°, max {}° over {} scored cycles ({} unscored); p90 before learning {}°, after {}°",
-                num(&e["p50_deg"]),
-                num(&e["p90_deg"]),
-                num(&e["p95_deg"]),
-                num(&e["max_deg"]),
+                "p50 {}, p90 {}, p95 {}, max {} over {} scored cycles ({} unscored); p90 before learning {}, after {}",
+                deg(&e["p50_deg"]),
+                deg(&e["p90_deg"]),
+                deg(&e["p95_deg"]),
+                deg(&e["max_deg"]),
                 num(&e["scored"]),
                 num(&e["unscored"]),
-                num(&e["before_learned"]["p90_deg"]),
-                num(&e["after_learned"]["p90_deg"])
+                deg(&e["before_learned"]["p90_deg"]),
+                deg(&e["after_learned"]["p90_deg"])
             )
         },
     ));

@@ -684,6 +684,15 @@ fn interactive(args: &Args) -> Result<()> {
             step_no += 1;
             Ok(())
         })?;
+    if segments.is_empty() {
+        // A scenario needs a segment: a session quit before its first step
+        // has no drive to replay.
+        println!(
+            "no steps taken: {} not written",
+            out.join("interactive.toml").display()
+        );
+        return Ok(());
+    }
     let config_ref = outputs::relative_to(&config.source, &out);
     let toml = trailer_advisor::sim::interactive::scenario_toml(
         &config_ref,

@@ -167,9 +167,9 @@ pub fn run(
             output,
             "t = {time_s:.0} s  hitch {:+.1} deg  trailer heading {:+.1} deg  predicted heading change {:+.2} deg \
              (reversing {:.0} s at {:.1} m/s)  jackknife {:.1} deg  distance to jackknife {}",
-            state.hitch_angle_rad().to_degrees(),
-            state.trailer_yaw_rad().to_degrees(),
-            p.trailer_heading_change_rad.to_degrees(),
+            no_minus_zero(state.hitch_angle_rad().to_degrees(), 1),
+            no_minus_zero(state.trailer_yaw_rad().to_degrees(), 1),
+            no_minus_zero(p.trailer_heading_change_rad.to_degrees(), 2),
             predictor.horizon.duration_s,
             p.preview_speed_mps.abs(),
             p.jackknife.angle_rad.to_degrees(),
@@ -205,6 +205,13 @@ pub fn run(
             steer_deg,
         });
     }
+}
+
+/// `value` rounded to `decimals`, with a value that rounds to zero made
+/// +0, so that `{:+.2}` prints `+0.00`, not `-0.00`.
+fn no_minus_zero(value: f64, decimals: i32) -> f64 {
+    let scale = 10f64.powi(decimals);
+    (value * scale).round() / scale + 0.0
 }
 
 #[cfg(test)]
