@@ -687,3 +687,36 @@ fn sim_interactive_quit_at_once_writes_no_scenario() {
     );
     assert!(!cwd.join("s/interactive.toml").exists());
 }
+
+/// Several logs, some failing: the folder's manifest claims only the
+/// reviews written, and a folder made by a run that wrote none is gone.
+#[test]
+fn several_logs_claim_only_the_reviews_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("none.log");
+    let out = dir.path().join("R");
+    let run = bi::bin(&[
+        "replay",
+        "drives/jackknife.log",
+        bi::s(&missing),
+        "--no-render",
+        "--out",
+        bi::s(&out),
+    ]);
+    assert_eq!(run.code, Some(2), "{}", run.stderr);
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["files"], serde_json::json!(["jackknife/"]));
+    assert_eq!(bi::entries(&out), ["jackknife", "manifest.json"]);
+
+    let nothing = dir.path().join("N");
+    let run = bi::bin(&[
+        "replay",
+        bi::s(&missing),
+        bi::s(&dir.path().join("other.log")),
+        "--out",
+        bi::s(&nothing),
+    ]);
+    assert_eq!(run.code, Some(2), "{}", run.stderr);
+    assert!(!nothing.exists(), "{:?}", bi::entries(&nothing));
+}

@@ -236,6 +236,7 @@ pub fn run(args: &Args) -> Result<()> {
     }
     // The output rule (files::outputs): refused before any work. Each log's
     // own scenario config is checked again once it is read.
+    let created = std::fs::symlink_metadata(&args.out).is_err();
     let targets = super::outputs::review_targets(&logs, &args.out, inputs, args.dbc.as_deref())?;
     let in_place = args.progress_every.is_none() && std::io::stderr().is_terminal();
     let next = std::sync::atomic::AtomicUsize::new(0);
@@ -269,6 +270,9 @@ pub fn run(args: &Args) -> Result<()> {
     });
     let mut results = results;
     results.sort_by_key(|(i, _)| *i);
+    if logs.len() > 1 {
+        trailer_advisor::files::outputs::settle_reviews(&args.out, created)?;
+    }
     report(&results, targets.len())
 }
 

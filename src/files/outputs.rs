@@ -512,6 +512,27 @@ pub fn prepare_reviews(out: &Path, names: &[String]) -> Result<Vec<PathBuf>, Out
     Ok(names.iter().map(|n| out.join(n)).collect())
 }
 
+/// After the reviews of [`prepare_reviews`]: the manifest lists only the
+/// subfolders (and older files) that are there, so one whose log failed is
+/// not claimed; a folder `created` by this run in which no review was
+/// written is removed again, so a run that wrote nothing leaves nothing.
+pub fn settle_reviews(out: &Path, created: bool) -> Result<(), OutputError> {
+    let files: Vec<String> = check_folder(out, FolderKind::Reviews)?
+        .map(|m| m.files)
+        .unwrap_or_default()
+        .into_iter()
+        .filter(|f| out.join(f).exists())
+        .collect();
+    if files.is_empty() && created {
+        let manifest = out.join(MANIFEST);
+        std::fs::remove_file(&manifest).map_err(io_error(&manifest))?;
+        // Only if empty: anything else there is not ours to remove.
+        let _ = std::fs::remove_dir(out);
+        return Ok(());
+    }
+    Manifest::new(FolderKind::Reviews, files).write(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
