@@ -6,114 +6,39 @@
 //! the estimator.
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::Command;
+#[path = "bad_input_support/mod.rs"]
+mod bad_input_support;
+mod common;
 
-fn manifest(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
-}
+use bad_input_support as bi;
+use common::drive_files::{HeadingErrors, Truth, csv, num, percentile, summary};
+use std::path::{Path, PathBuf};
+
+/// The default config's trailer length (`firmware-config/default.toml`),
+/// which every drive here starts from.
+const CONFIG_LENGTH_M: f64 = 2.5;
 
 /// Replays `drives/NAME.log` (its scenario's config) into `tmp/NAME`.
 fn replay(name: &str, tmp: &Path, extra: &[&str]) -> PathBuf {
     let out = tmp.join(name);
-    let output = Command::new(env!("CARGO_BIN_EXE_trailer-advisor"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .arg("replay")
-        .arg(manifest(&format!("drives/{name}.log")))
-        .arg("--out")
-        .arg(&out)
-        .arg("--no-render")
-        .args(extra)
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "{name}: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    let log = bi::manifest(&format!("drives/{name}.log"));
+    let mut args = vec!["replay", bi::s(&log), "--out", bi::s(&out), "--no-render"];
+    args.extend_from_slice(extra);
+    let run = bi::bin(&args);
+    assert_eq!(run.code, Some(0), "{name}: {}", run.stderr);
     out
-}
-
-fn summary(out: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
-}
-
-/// A CSV as rows of column name → text.
-fn csv(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<String> = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .map(str::to_owned)
-        .collect();
-    lines
-        .map(|l| {
-            header
-                .iter()
-                .cloned()
-                .zip(l.split(',').map(str::to_owned))
-                .collect()
-        })
-        .collect()
-}
-
-fn num(row: &std::collections::HashMap<String, String>, key: &str) -> Option<f64> {
-    row.get(key).and_then(|v| v.parse().ok())
 }
 
 /// The scenario's `[plant]` value (the truth the drive was made with).
 fn plant(name: &str, key: &str) -> Option<f64> {
-    let text = std::fs::read_to_string(manifest(&format!("drives/{name}.toml"))).unwrap();
+    let text = std::fs::read_to_string(bi::manifest(&format!("drives/{name}.toml"))).unwrap();
     let scenario: toml::Value = toml::from_str(&text).unwrap();
     scenario.get("plant")?.get(key)?.as_float()
 }
 
-/// Ground truth: time, |distance| travelled so far, signed speed, trailer
-/// yaw (deg).
-struct Truth {
-    time_s: Vec<f64>,
-    travel_m: Vec<f64>,
-    speed_mps: Vec<f64>,
-    trailer_yaw_deg: Vec<f64>,
-}
-
+/// The drive's ground truth.
 fn truth(name: &str) -> Truth {
-    let rows = csv(&manifest(&format!("drives/{name}.truth.csv")));
-    let mut t = Truth {
-        time_s: Vec::new(),
-        travel_m: Vec::new(),
-        speed_mps: Vec::new(),
-        trailer_yaw_deg: Vec::new(),
-    };
-    let mut travel = 0.0;
-    for r in &rows {
-        let time = num(r, "time_s").unwrap();
-        let v = num(r, "speed_mps").unwrap();
-        if let Some(&t0) = t.time_s.last() {
-            travel += v.abs() * (time - t0);
-        }
-        t.time_s.push(time);
-        t.travel_m.push(travel);
-        t.speed_mps.push(v);
-        t.trailer_yaw_deg.push(num(r, "trailer_yaw_deg").unwrap());
-    }
-    t
-}
-
-impl Truth {
-    fn at(&self, time_s: f64) -> usize {
-        self.time_s
-            .partition_point(|&t| t < time_s - 1e-6)
-            .min(self.time_s.len() - 1)
-    }
-}
-
-fn percentile(values: &mut [f64], q: f64) -> f64 {
-    values.sort_by(f64::total_cmp);
-    values[((values.len() - 1) as f64 * q).round() as usize]
+    Truth::read(&bi::manifest(&format!("drives/{name}.truth.csv")))
 }
 
 #[test]
@@ -128,7 +53,7 @@ fn a_drive_learns_the_true_trailer_and_sensor_offset_and_predicts_better() {
 
     // After 50 m of driving with steering (the drive's first 56 m weave),
     // the length is within 3 % and the 2σ band holds the truth.
-    let at_50 = truth.time_s[truth.travel_m.partition_point(|&d| d < 50.0)];
+    let at_50 = truth.time_at_travel(50.0);
     let row = rows
         .iter()
         .find(|r| num(r, "time_s").unwrap() >= at_50 - 1e-6)
@@ -136,7 +61,7 @@ fn a_drive_learns_the_true_trailer_and_sensor_offset_and_predicts_better() {
     let length = num(row, "learned_length_m").unwrap();
     let sigma = num(row, "learned_length_sigma_m").unwrap();
     eprintln!(
-        "at 50 m (t = {at_50:.2} s): L_T {length:.4} ± {sigma:.4} m (truth {true_length}, config 2.5)"
+        "at 50 m (t = {at_50:.2} s): L_T {length:.4} ± {sigma:.4} m (truth {true_length}, config {CONFIG_LENGTH_M})"
     );
     assert!(
         (length - true_length).abs() <= 0.03 * true_length,
@@ -161,29 +86,10 @@ fn a_drive_learns_the_true_trailer_and_sensor_offset_and_predicts_better() {
     // yaw change over the next second, where the speed and the steering
     // the prediction assumed held (as the truth says), before and after
     // the learned trailer is in use.
-    let horizon = 1.0;
-    let mut before = Vec::new();
-    let mut after = Vec::new();
-    for r in &rows {
-        let (Some(time), Some(predicted)) = (num(r, "time_s"), num(r, "pred_heading_change_deg"))
-        else {
-            continue;
-        };
-        let i = truth.at(time);
-        let j = truth.at(time + horizon);
-        if (truth.time_s[j] - time - horizon).abs() > 0.006 || truth.speed_mps[i].abs() < 0.2 {
-            continue;
-        }
-        let held = (i..=j).all(|k| (truth.speed_mps[k] - truth.speed_mps[i]).abs() < 0.05);
-        let steer = |k: usize| truth_road_wheel(name, k);
-        if !held || (i..=j).any(|k| (steer(k) - steer(i)).abs() > 0.5) {
-            continue;
-        }
-        let realised = truth.trailer_yaw_deg[j] - truth.trailer_yaw_deg[i];
-        let error = (predicted - realised).abs();
-        let learned = num(r, "in_use_length_m").unwrap() != 2.5;
-        if learned { &mut after } else { &mut before }.push(error);
-    }
+    let HeadingErrors {
+        mut before,
+        mut after,
+    } = HeadingErrors::of(&rows, &truth, 1.0, CONFIG_LENGTH_M);
     let (nb, na) = (before.len(), after.len());
     let p90_before = percentile(&mut before, 0.9);
     let p90_after = percentile(&mut after, 0.9);
@@ -193,31 +99,6 @@ fn a_drive_learns_the_true_trailer_and_sensor_offset_and_predicts_better() {
     assert!(na > 500 && nb > 50, "{nb} {na}");
     assert!(p90_after <= 0.25, "{p90_after}");
     assert!(p90_before > 2.0 * p90_after, "{p90_before} {p90_after}");
-}
-
-/// The truth's road-wheel angle at row `k` (read once per drive).
-fn truth_road_wheel(name: &str, k: usize) -> f64 {
-    use std::sync::OnceLock;
-    static CACHE: OnceLock<std::sync::Mutex<std::collections::HashMap<String, Vec<f64>>>> =
-        OnceLock::new();
-    let cache = CACHE.get_or_init(Default::default);
-    let mut cache = cache.lock().unwrap();
-    let column = cache.entry(name.to_owned()).or_insert_with(|| {
-        csv(&manifest(&format!("drives/{name}.truth.csv")))
-            .iter()
-            .map(|r| num(r, "road_wheel_deg").unwrap())
-            .collect()
-    });
-    column[k]
-}
-
-/// Travel between `from_s` and `to_s` (|distance|, or only reversing).
-fn travel(truth: &Truth, from_s: f64, to_s: f64, reversing_only: bool) -> f64 {
-    let (i, j) = (truth.at(from_s), truth.at(to_s));
-    (i..j)
-        .filter(|&k| !reversing_only || truth.speed_mps[k] < 0.0)
-        .map(|k| truth.speed_mps[k].abs() * (truth.time_s[k + 1] - truth.time_s[k]))
-        .sum()
 }
 
 fn first_fault(out: &Path) -> (String, f64) {
@@ -233,7 +114,8 @@ fn first_fault(out: &Path) -> (String, f64) {
 #[test]
 fn each_sensor_fault_is_found_within_its_travel_and_withdraws_the_advice() {
     let tmp = tempfile::tempdir().unwrap();
-    let length: f64 = 2.5; // the default config's trailer, the plant's too
+    // The config's trailer is the plant's too.
+    let length = CONFIG_LENGTH_M;
     for (name, fault, onset_key, limit_m, reversing_only) in [
         (
             "hitch-stuck",
@@ -260,7 +142,7 @@ fn each_sensor_fault_is_found_within_its_travel_and_withdraws_the_advice() {
             plant(name, onset_key).unwrap()
         };
         let truth = truth(name);
-        let travelled = travel(&truth, onset, at_s, reversing_only);
+        let travelled = truth.travel(onset, at_s, reversing_only);
         eprintln!(
             "{name}: {found} at {at_s:.2} s, {travelled:.2} m {}after the onset at {onset} s (limit {limit_m} m)",
             if reversing_only { "of reversing " } else { "" }
@@ -307,7 +189,7 @@ fn no_clean_drive_raises_a_sensor_fault() {
 fn a_new_trailer_hitched_mid_drive_is_learned_afresh() {
     let tmp = tempfile::tempdir().unwrap();
     let out = replay("trailer-swap", tmp.path(), &[]);
-    let text = std::fs::read_to_string(manifest("drives/trailer-swap.toml")).unwrap();
+    let text = std::fs::read_to_string(bi::manifest("drives/trailer-swap.toml")).unwrap();
     let scenario: toml::Value = toml::from_str(&text).unwrap();
     let swap = &scenario["trailer_swap"][0];
     let new_length = swap["trailer_length_m"].as_float().unwrap();
@@ -326,15 +208,15 @@ fn a_new_trailer_hitched_mid_drive_is_learned_afresh() {
         .find(|r| num(r, "time_s").unwrap() > at_s + 3.1 && !r["hitch_deg"].is_empty())
         .unwrap();
     assert_eq!(after["learn_state"], "prior", "{after:?}");
-    assert_eq!(num(after, "in_use_length_m"), Some(2.5));
+    assert_eq!(num(after, "in_use_length_m"), Some(CONFIG_LENGTH_M));
 }
 
 #[test]
 fn learning_off_keeps_the_config_as_given() {
     let tmp = tempfile::tempdir().unwrap();
     let config = tmp.path().join("no-learning.toml");
-    let text = std::fs::read_to_string(manifest("firmware-config/default.toml")).unwrap();
-    let dbc = manifest("dbc/reference.dbc");
+    let text = std::fs::read_to_string(bi::manifest("firmware-config/default.toml")).unwrap();
+    let dbc = bi::manifest("dbc/reference.dbc");
     let text = text.replace(
         "\"../dbc/reference.dbc\"",
         &format!("{:?}", dbc.display().to_string()),
