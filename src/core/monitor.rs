@@ -14,6 +14,11 @@
 //! - **off equilibrium**: after `3·L_T` of forward travel at a steady
 //!   steering angle the trailer must sit at that angle's equilibrium; a
 //!   reading far from it is a scale or offset error (or the wrong trailer).
+//!   The trailer settles over its true length, which may be up to 2σ longer
+//!   than the one in use, and from a large angle (driving off after a
+//!   parking manoeuvre) takes longer than `3·L_T`: the reading is judged
+//!   only once the start's deviation, decayed over that longer length,
+//!   would be within half the tolerance.
 //!
 //! The first three latch until [`HitchMonitor::reset`] (a new connection);
 //! the equilibrium check clears once the reading is back at equilibrium.
@@ -155,6 +160,16 @@ struct Open {
     predicted_flipped: f64,
 }
 
+/// A stretch of forward travel at steady steering.
+#[derive(Debug, Clone, Copy)]
+struct Steady {
+    steer_rad: f64,
+    travel_m: f64,
+    /// The reading's distance from the equilibrium when it began (offset
+    /// removed; a right angle when the steering has no equilibrium).
+    start_deviation_rad: f64,
+}
+
 /// Segments kept for the sign test: about a metre.
 const SIGN_WINDOW: usize = 4;
 
@@ -170,8 +185,8 @@ pub struct HitchMonitor {
     /// The model's change since the reading last moved, and since when.
     unchanged_for: f64,
     unchanged_since_ns: Option<i64>,
-    /// The steady-steering stretch: its steering and forward travel.
-    steady: Option<(f64, f64)>,
+    /// The steady-steering stretch being travelled.
+    steady: Option<Steady>,
     latched: Option<SensorFault>,
     off_equilibrium: Option<SensorFault>,
 }
@@ -300,16 +315,7 @@ impl HitchMonitor {
     fn watch_equilibrium(&mut self, sample: &LearnSample, ds: f64) {
         let p = &self.params;
         let steer = sample.road_wheel_angle_rad;
-        let steady = match self.steady {
-            Some((at, travel)) if ds > 0.0 && (steer - at).abs() <= p.steady_steer_rad => {
-                (at, travel + ds)
-            }
-            _ => (steer, 0.0),
-        };
-        self.steady = Some(steady);
-        if steady.1 < 3.0 * p.geometry.trailer_length_m {
-            return;
-        }
+        let measured = sample.hitch_measured_rad - p.sensor_offset_rad;
         // The equilibria of the lengths within 2σ bound the reading.
         let at_length = |length: f64| {
             Geometry {
@@ -318,6 +324,24 @@ impl HitchMonitor {
             }
             .equilibrium_hitch_angle(steer)
         };
+        let steady = match self.steady {
+            Some(s) if ds > 0.0 && (steer - s.steer_rad).abs() <= p.steady_steer_rad => Steady {
+                travel_m: s.travel_m + ds,
+                ..s
+            },
+            _ => Steady {
+                steer_rad: steer,
+                travel_m: 0.0,
+                // Reversing never settles: no equilibrium to look up.
+                start_deviation_rad: at_length(p.geometry.trailer_length_m)
+                    .filter(|_| ds > 0.0)
+                    .map_or(std::f64::consts::FRAC_PI_2, |e| (measured - e).abs()),
+            },
+        };
+        self.steady = Some(steady);
+        if steady.travel_m < 3.0 * p.geometry.trailer_length_m {
+            return;
+        }
         let spread = 2.0 * p.trailer_length_sigma_m;
         let (Some(expected), Some(short), Some(long)) = (
             at_length(p.geometry.trailer_length_m),
@@ -326,11 +350,20 @@ impl HitchMonitor {
         ) else {
             return;
         };
-        let measured = sample.hitch_measured_rad - p.sensor_offset_rad;
         let tolerance = p
             .equilibrium_tolerance_rad
             .max(4.0 * p.sensor_noise_rad)
             .max(0.1 * expected.abs());
+        // Forward, a deviation x from the equilibrium dies away as
+        // tan(x/2)·exp(−s·cos φ_e / L_T) (exact with the wheels straight,
+        // eq. 5 with δ = 0); bounded with the longest length within 2σ.
+        let settling_m = (p.geometry.trailer_length_m + spread) / expected.cos().max(0.1);
+        let left = 2.0
+            * (0.5 * steady.start_deviation_rad.min(3.0)).tan()
+            * (-steady.travel_m / settling_m).exp();
+        if left > 0.5 * tolerance {
+            return;
+        }
         let (low, high) = (short.min(long) - tolerance, short.max(long) + tolerance);
         self.off_equilibrium =
             (!(low..=high).contains(&measured)).then_some(SensorFault::OffEquilibrium {

@@ -47,12 +47,13 @@ pub fn summary(review: &Path) -> Value {
 
 /// Ground truth, one entry per 10 ms sample: time, |distance| travelled so
 /// far, signed speed, the true road-wheel angle (deg, behind the commanded
-/// one by any steering lag) and trailer yaw (deg).
+/// one by any steering lag), vehicle and trailer yaw (deg).
 pub struct Truth {
     pub time_s: Vec<f64>,
     pub travel_m: Vec<f64>,
     pub speed_mps: Vec<f64>,
     pub road_wheel_deg: Vec<f64>,
+    pub vehicle_yaw_deg: Vec<f64>,
     pub trailer_yaw_deg: Vec<f64>,
 }
 
@@ -63,6 +64,7 @@ impl Truth {
             travel_m: Vec::new(),
             speed_mps: Vec::new(),
             road_wheel_deg: Vec::new(),
+            vehicle_yaw_deg: Vec::new(),
             trailer_yaw_deg: Vec::new(),
         };
         let column = |r: &Row, key: &str| {
@@ -79,6 +81,7 @@ impl Truth {
             t.travel_m.push(travel);
             t.speed_mps.push(v);
             t.road_wheel_deg.push(column(r, "road_wheel_deg"));
+            t.vehicle_yaw_deg.push(column(r, "vehicle_yaw_deg"));
             t.trailer_yaw_deg.push(column(r, "trailer_yaw_deg"));
         }
         t
@@ -124,28 +127,10 @@ impl HeadingErrors {
             before: Vec::new(),
             after: Vec::new(),
         };
-        for r in rows {
-            let (Some(time), Some(predicted)) =
-                (num(r, "time_s"), num(r, "pred_heading_change_deg"))
-            else {
-                continue;
-            };
-            let i = truth.at(time);
-            let j = truth.at(time + horizon_s);
-            if (truth.time_s[j] - time - horizon_s).abs() > 0.006 || truth.speed_mps[i].abs() < 0.2
-            {
-                continue;
-            }
-            let held = (i..=j).all(|k| {
-                (truth.speed_mps[k] - truth.speed_mps[i]).abs() < 0.05
-                    && (truth.road_wheel_deg[k] - truth.road_wheel_deg[i]).abs() <= 0.5
-            });
-            if !held {
-                continue;
-            }
-            let realised = truth.trailer_yaw_deg[j] - truth.trailer_yaw_deg[i];
-            let error = (predicted - realised).abs();
-            let learned = num(r, "in_use_length_m").is_some_and(|l| l != config_length_m);
+        for w in windows(rows, truth, horizon_s) {
+            let error = (w.predicted_deg - w.realised_deg).abs();
+            let learned =
+                num(&rows[w.row], "in_use_length_m").is_some_and(|l| l != config_length_m);
             if learned {
                 errors.after.push(error);
             } else {
@@ -154,6 +139,50 @@ impl HeadingErrors {
         }
         errors
     }
+}
+
+/// A cycle whose prediction can be judged against the truth.
+pub struct Window {
+    /// Its index in the rows.
+    pub row: usize,
+    /// The truth's samples at the cycle and a horizon later.
+    pub from: usize,
+    pub to: usize,
+    pub predicted_deg: f64,
+    /// The trailer's true yaw change over the horizon.
+    pub realised_deg: f64,
+}
+
+/// The cycles of `rows` (`advisory.csv`) with a heading prediction over
+/// which the truth's speed and road-wheel angle held.
+pub fn windows(rows: &[Row], truth: &Truth, horizon_s: f64) -> Vec<Window> {
+    let mut out = Vec::new();
+    for (row, r) in rows.iter().enumerate() {
+        let (Some(time), Some(predicted_deg)) =
+            (num(r, "time_s"), num(r, "pred_heading_change_deg"))
+        else {
+            continue;
+        };
+        let i = truth.at(time);
+        let j = truth.at(time + horizon_s);
+        if (truth.time_s[j] - time - horizon_s).abs() > 0.006 || truth.speed_mps[i].abs() < 0.2 {
+            continue;
+        }
+        let held = (i..=j).all(|k| {
+            (truth.speed_mps[k] - truth.speed_mps[i]).abs() < 0.05
+                && (truth.road_wheel_deg[k] - truth.road_wheel_deg[i]).abs() <= 0.5
+        });
+        if held {
+            out.push(Window {
+                row,
+                from: i,
+                to: j,
+                predicted_deg,
+                realised_deg: truth.trailer_yaw_deg[j] - truth.trailer_yaw_deg[i],
+            });
+        }
+    }
+    out
 }
 
 /// The `q` quantile of `values` (nearest rank); sorts them.
