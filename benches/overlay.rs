@@ -1,7 +1,8 @@
 //! Overlay costs (the README's targets): a full frame at 800x480 RGB565
 //! (<= 1 ms) and 1280x720 XRGB8888 (<= 2 ms), the clear against a plain
 //! memset of the same buffer (<= 1.5x), and the PNG encode of an 800x480
-//! frame (<= 2 ms).
+//! frame (<= 2 ms). The uncertainty band's cost, and how many fills the
+//! frame makes with and without it (where its time goes).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use embedded_graphics::Drawable;
@@ -60,6 +61,61 @@ fn band(c: &mut Criterion) {
             let Ok(()) = Overlay::new(black_box(&scene)).draw(&mut fb);
         })
     });
+    if let Ok(without) = config.still_scene(plain) {
+        let (with, without) = (FillCount::of(&scene), FillCount::of(&without));
+        println!(
+            "fills of the 800x480 frame: {} covering {} pixels with the prior's band, {} covering {} without it",
+            with.fills, with.pixels, without.fills, without.pixels
+        );
+    }
+}
+
+/// A target that only counts what is drawn on it: calls to `fill_solid`
+/// (and single pixels) and the pixels they cover.
+#[derive(Default)]
+struct FillCount {
+    fills: u64,
+    pixels: u64,
+}
+
+impl FillCount {
+    fn of(scene: &Scene) -> Self {
+        let mut count = Self::default();
+        let Ok(()) = Overlay::new(scene).draw(&mut count);
+        count
+    }
+}
+
+impl embedded_graphics::prelude::OriginDimensions for FillCount {
+    fn size(&self) -> embedded_graphics::prelude::Size {
+        embedded_graphics::prelude::Size::new(800, 480)
+    }
+}
+
+impl DrawTarget for FillCount {
+    type Color = embedded_graphics::pixelcolor::Rgb888;
+    type Error = std::convert::Infallible;
+
+    fn draw_iter<I>(&mut self, pixels: I) -> Result<(), Self::Error>
+    where
+        I: IntoIterator<Item = embedded_graphics::Pixel<Self::Color>>,
+    {
+        for _ in pixels {
+            self.fills += 1;
+            self.pixels += 1;
+        }
+        Ok(())
+    }
+
+    fn fill_solid(
+        &mut self,
+        area: &embedded_graphics::primitives::Rectangle,
+        _color: Self::Color,
+    ) -> Result<(), Self::Error> {
+        self.fills += 1;
+        self.pixels += u64::from(area.size.width) * u64::from(area.size.height);
+        Ok(())
+    }
 }
 
 fn buffer(w: u32, h: u32, format: PixelFormat) -> Option<Framebuffer> {
