@@ -112,10 +112,9 @@ impl Truth {
 
 /// The 1 s heading prediction's absolute errors against the plant, deg:
 /// each cycle's `pred_heading_change_deg` against the trailer's true yaw
-/// change over the next `horizon_s`, where the speed and the road-wheel
-/// angle the prediction assumed held (as the truth says: within 0.05 m/s
-/// and 0.5°), split by whether the geometry in use was the config's
-/// (`config_length_m`) or a learned one.
+/// change over the next `horizon_s`, on the cycles of [`windows`], split
+/// by whether the geometry in use was the config's (`config_length_m`) or
+/// a learned one.
 pub struct HeadingErrors {
     pub before: Vec<f64>,
     pub after: Vec<f64>,
@@ -154,7 +153,8 @@ pub struct Window {
 }
 
 /// The cycles of `rows` (`advisory.csv`) with a heading prediction over
-/// which the truth's speed and road-wheel angle held.
+/// whose horizon the speed and the road-wheel angle it assumed held, as
+/// the truth says (within 0.05 m/s and 0.5°), moving at 0.2 m/s or more.
 pub fn windows(rows: &[Row], truth: &Truth, horizon_s: f64) -> Vec<Window> {
     let mut out = Vec::new();
     for (row, r) in rows.iter().enumerate() {
