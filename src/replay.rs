@@ -14,6 +14,11 @@ use std::collections::BTreeMap;
 /// Receives every cycle of a replay, in order.
 pub trait ReplaySink {
     fn cycle(&mut self, output: &CycleOutput);
+
+    /// After each frame (and the cycles it ran) and at the end: what the
+    /// sink decided from those cycles may change the pipeline (another
+    /// trailer's tracker, as the daemon changes it after a cycle).
+    fn after_frame(&mut self, _pipeline: &mut Pipeline) {}
 }
 
 impl<F: FnMut(&CycleOutput)> ReplaySink for F {
@@ -163,10 +168,6 @@ pub fn replay(
 ) -> Result<ReplayStats, ReplayError> {
     let mut stats = ReplayStats::default();
     let mut cycles = 0u64;
-    let mut forward = |out: CycleOutput| {
-        cycles += 1;
-        sink.cycle(&out);
-    };
     let total = log.len().max(1) as f64;
     // A byte-order mark costs no line: the offsets still count its bytes.
     let body = candump::strip_bom(log);
@@ -210,12 +211,20 @@ pub fn replay(
             count_reversal(&mut stats, line_no, last_ns, timed.timestamp_ns);
         }
         last_ns = last_ns.max(timed.timestamp_ns);
-        let outcome = pipeline.feed(&timed, &mut forward);
+        let outcome = pipeline.feed(&timed, &mut |out: CycleOutput| {
+            cycles += 1;
+            sink.cycle(&out);
+        });
+        sink.after_frame(pipeline);
         count_outcome(&mut stats, record.interface, outcome);
     }
     if last_ns > i64::MIN {
         stats.last_timestamp_ns = Some(last_ns);
-        pipeline.finish(last_ns, &mut forward);
+        pipeline.finish(last_ns, &mut |out: CycleOutput| {
+            cycles += 1;
+            sink.cycle(&out);
+        });
+        sink.after_frame(pipeline);
     }
     stats.rejected_frames = pipeline
         .decoder

@@ -322,15 +322,15 @@ impl InputSnapshot {
     /// What `TRAILER_ADVISORY.InputsValid` carries: bit [`Role::index`]
     /// set for each mapped role that reads valid (unmapped roles are 0).
     pub fn valid_mask(&self) -> u16 {
-        Role::ALL
+        Role::INPUTS
             .iter()
             .filter(|r| self.get(**r).is_some_and(Reading::is_valid))
             .fold(0, |mask, r| mask | (1 << r.index()))
     }
 
-    /// Mapped roles that are not valid, with why.
+    /// Mapped inputs ([`Role::INPUTS`]) that are not valid, with why.
     pub fn invalid_roles(&self) -> Vec<(Role, InvalidReason)> {
-        Role::ALL
+        Role::INPUTS
             .iter()
             .filter_map(|r| self.get(*r).and_then(|x| x.reason().map(|why| (*r, why))))
             .collect()

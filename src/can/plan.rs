@@ -32,10 +32,27 @@ pub enum Role {
     HitchAngle = 8,
     /// Hitch sensor status (OK or not).
     HitchStatus = 9,
+    /// Which trailer is hitched (`can.trailer_select`): a value the
+    /// trailer profiles are chosen by, not an input of the advisory, so it
+    /// has no `InputsValid` bit and no status text ([`Role::INPUTS`]).
+    TrailerSelect = 10,
 }
 
 impl Role {
-    pub const COUNT: usize = 10;
+    pub const COUNT: usize = 11;
+    /// The advisory's inputs: every role but [`Role::TrailerSelect`].
+    pub const INPUTS: [Role; 10] = [
+        Role::SteeringWheelAngle,
+        Role::SteeringWheelRate,
+        Role::WheelSpeedFrontLeft,
+        Role::WheelSpeedFrontRight,
+        Role::WheelSpeedRearLeft,
+        Role::WheelSpeedRearRight,
+        Role::VehicleSpeed,
+        Role::Direction,
+        Role::HitchAngle,
+        Role::HitchStatus,
+    ];
     pub const ALL: [Role; Role::COUNT] = [
         Role::SteeringWheelAngle,
         Role::SteeringWheelRate,
@@ -47,6 +64,7 @@ impl Role {
         Role::Direction,
         Role::HitchAngle,
         Role::HitchStatus,
+        Role::TrailerSelect,
     ];
 
     pub fn index(self) -> usize {
@@ -66,6 +84,7 @@ impl Role {
             Role::Direction => "can.direction",
             Role::HitchAngle => "can.hitch_angle",
             Role::HitchStatus => "can.hitch_status",
+            Role::TrailerSelect => "can.trailer_select",
         }
     }
 
@@ -82,7 +101,7 @@ impl Role {
             | Role::WheelSpeedRearLeft
             | Role::WheelSpeedRearRight
             | Role::VehicleSpeed => "m/s",
-            Role::Direction | Role::HitchStatus => "",
+            Role::Direction | Role::HitchStatus | Role::TrailerSelect => "",
         }
     }
 
@@ -97,7 +116,9 @@ impl Role {
             | Role::WheelSpeedRearLeft
             | Role::WheelSpeedRearRight
             | Role::VehicleSpeed => (-100.0, 100.0),
-            Role::Direction | Role::HitchStatus => (f64::NEG_INFINITY, f64::INFINITY),
+            Role::Direction | Role::HitchStatus | Role::TrailerSelect => {
+                (f64::NEG_INFINITY, f64::INFINITY)
+            }
         }
     }
 
@@ -114,7 +135,9 @@ impl Role {
             | Role::WheelSpeedRearLeft
             | Role::WheelSpeedRearRight
             | Role::VehicleSpeed => Some(150.0),
-            Role::SteeringWheelRate | Role::Direction | Role::HitchStatus => None,
+            Role::SteeringWheelRate | Role::Direction | Role::HitchStatus | Role::TrailerSelect => {
+                None
+            }
         }
     }
 }

@@ -18,6 +18,7 @@ use trailer_advisor::files::{
 };
 use trailer_advisor::overlay::hitchview::scene_hint_lines;
 use trailer_advisor::overlay::scene_builder::SceneBuilder;
+use trailer_advisor::profile::{Profile, TrailerName, TrailerSelection, TrailerSelector};
 use trailer_advisor::replay::{ReplayOptions, ReplaySink, ReplayStats, replay};
 use trailer_advisor::review::{
     self, CSV_HEADER, EventTracker, PlotExtras, PlotRow, ReviewCycle, StagedDir, io_error,
@@ -66,6 +67,16 @@ pub struct Args {
     /// Only frames at or before this log time (seconds, as the log writes them).
     #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
     to: Option<f64>,
+    /// Start from this trailer profile (`NAME.toml`, as a review's
+    /// `trailers/NAME.toml` or a state directory's) instead of the
+    /// config's geometry; refused, naming the file, when it is not a valid
+    /// profile. Only read: the review gets the profile learned.
+    #[arg(long, value_name = "FILE")]
+    state: Option<PathBuf>,
+    /// The trailer's name (its profile's): overrides a mapped CAN signal
+    /// and the config's `trailer.profile`.
+    #[arg(long, value_name = "NAME")]
+    trailer: Option<String>,
     /// Seconds between progress lines on stderr (0: at every percent).
     /// Default: every 2 s on a terminal, redrawn in place and erased when
     /// done; none when stderr is not a terminal.
@@ -223,12 +234,14 @@ pub fn run(args: &Args) -> Result<()> {
         bail!("--jobs {}: expected 1..=256", args.jobs);
     }
     check_flags(args)?;
+    let start = profile_start(args)?;
     // Fail early, before any work, on a broken config or DBC.
     let mut inputs = Vec::new();
     if let Some(path) = &args.config {
         let config = Config::load(path)?;
         config.pipeline(args.dbc.as_deref())?;
         inputs = super::outputs::config_inputs(&config);
+        check_state_fits(&start, &config)?;
     } else if let Some(dbc) = &args.dbc {
         // Each log's config is its scenario's: the DBC is parsed with it,
         // but an unreadable one is refused once, here.
@@ -236,6 +249,9 @@ pub fn run(args: &Args) -> Result<()> {
     }
     // The output rule (files::outputs): refused before any work. Each log's
     // own scenario config is checked again once it is read.
+    if let Some((path, _)) = &start.state {
+        inputs.push(("the state file", path.clone()));
+    }
     let targets = super::outputs::review_targets(&logs, &args.out, inputs, args.dbc.as_deref())?;
     let in_place = args.progress_every.is_none() && std::io::stderr().is_terminal();
     let next = std::sync::atomic::AtomicUsize::new(0);
@@ -256,7 +272,7 @@ pub fn run(args: &Args) -> Result<()> {
                             log_number: i + 1,
                             logs: targets.len(),
                         };
-                        done.push((i, replay_named(log, out, args, &progress)));
+                        done.push((i, replay_named(log, out, args, &start, &progress)));
                     }
                     done
                 })
@@ -425,9 +441,15 @@ struct ReviewSink {
     trailer: Option<TrailerStatus>,
     fault_onsets: Vec<serde_json::Value>,
     scores: Option<(ScoreSplit, u64)>,
+    /// The trailers used and what each learned (`trailers/NAME.toml`).
+    profiles: ReviewProfiles,
 }
 
 impl ReplaySink for ReviewSink {
+    fn after_frame(&mut self, pipeline: &mut trailer_advisor::core::pipeline::Pipeline) {
+        self.profiles.after_frame(self.trailer.as_ref(), pipeline);
+    }
+
     fn cycle(&mut self, out: &CycleOutput) {
         let a = &out.advisory;
         let t0 = *self.t0_ns.get_or_insert(a.time_ns);
@@ -468,6 +490,7 @@ impl ReplaySink for ReviewSink {
         if let Some(frames) = &mut self.frames {
             frames.cycle(a, &trailer_advisor::overlay::status::status_messages(out));
         }
+        self.profiles.cycle(out);
         if self.io_error.is_some() {
             return;
         }
@@ -719,9 +742,15 @@ fn same_file(a: &Path, b: &Path) -> bool {
 
 /// [`replay_one`] with its error naming the log once, the review by its
 /// final name (not the staging folder's), and saying nothing was kept.
-fn replay_named(log: &Path, out: &Path, args: &Args, progress: &Progress) -> Finished {
+fn replay_named(
+    log: &Path,
+    out: &Path,
+    args: &Args,
+    start: &ProfileStart,
+    progress: &Progress,
+) -> Finished {
     let mut warnings = Vec::new();
-    let result = replay_one(log, out, args, progress, &mut warnings).map_err(|e| {
+    let result = replay_one(log, out, args, start, progress, &mut warnings).map_err(|e| {
         let staging = StagedDir::staging_path(out).display().to_string();
         let text = format!("{e:#}").replace(&staging, &out.display().to_string());
         let name = log.display().to_string();
@@ -754,6 +783,7 @@ fn replay_one(
     log: &Path,
     out: &Path,
     args: &Args,
+    start: &ProfileStart,
     progress: &Progress,
     warnings: &mut Vec<String>,
 ) -> Result<String> {
@@ -769,8 +799,10 @@ fn replay_one(
         true,
         &super::outputs::config_inputs(config),
     )?;
+    check_state_fits(start, config)?;
     let mut pipeline = config.pipeline(args.dbc.as_deref())?;
     pipeline.advisor.set_paths(false);
+    let profiles = ReviewProfiles::start(start, config, &mut pipeline);
     if let Some(s) = &inputs.scenario {
         let start = s.start_state();
         pipeline.advisor.set_pose(
@@ -782,7 +814,7 @@ fn replay_one(
 
     let staged = StagedDir::new(out, trailer_advisor::files::outputs::FolderKind::Review)?;
     let dir = staged.path().to_owned();
-    let mut sink = review_sink(&dir, &inputs, args)?;
+    let mut sink = review_sink(&dir, &inputs, args, profiles)?;
     let name = log.display().to_string();
     let options = ReplayOptions {
         strict: args.strict,
@@ -802,6 +834,8 @@ fn replay_one(
         .trailer
         .as_ref()
         .map(|t| (t.scores(), t.reconnections()));
+    sink.profiles
+        .end(sink.trailer.as_ref(), stats.last_timestamp_ns);
     check_frames(log, &bytes, &stats, args, config)?;
     time_warnings(log, &stats, warnings);
     if let Some((path, e)) = sink.io_error.take() {
@@ -828,7 +862,12 @@ fn replay_one(
 
 /// The sink writing `advisory.csv`, `advisory.log` and (unless off) the
 /// overlay frames into `dir`.
-fn review_sink(dir: &Path, inputs: &LogInputs, args: &Args) -> Result<ReviewSink> {
+fn review_sink(
+    dir: &Path,
+    inputs: &LogInputs,
+    args: &Args,
+    profiles: ReviewProfiles,
+) -> Result<ReviewSink> {
     let config = &inputs.config;
     let create = |path: &Path| -> Result<BufWriter<File>> {
         Ok(BufWriter::new(File::create(path).map_err(io_error(path))?))
@@ -853,6 +892,7 @@ fn review_sink(dir: &Path, inputs: &LogInputs, args: &Args) -> Result<ReviewSink
         trailer: None,
         fault_onsets: Vec::new(),
         scores: None,
+        profiles,
     };
     if !args.no_render && args.frames_every > 0 {
         let frames_dir = dir.join("frames");
@@ -1056,6 +1096,7 @@ fn write_review(
                 .collect()
         }),
     };
+    sink.profiles.write(dir)?;
     let images = review::plots(dir, &sink.rows, &extras)?;
     let mut animation = None;
     let mut frames_summary = serde_json::Value::Null;
@@ -1248,6 +1289,7 @@ fn summary_json(
         "first_jackknife_imminent_s": sink.first_imminent_s,
         "events": sink.events.events.len(),
         "trailer": trailer_json(inputs, sink),
+        "trailer_profiles": sink.profiles.json(),
         "truth": truth,
     })
 }
@@ -1411,4 +1453,255 @@ fn trailer_json(inputs: &LogInputs, sink: &ReviewSink) -> serde_json::Value {
         "sensor_faults": sink.fault_onsets,
         "prediction_error": errors,
     })
+}
+
+/// What `--state` and `--trailer` give every log of a replay.
+#[derive(Debug, Default)]
+struct ProfileStart {
+    trailer: Option<TrailerName>,
+    /// The profile file and what it holds.
+    state: Option<(PathBuf, Profile)>,
+}
+
+/// `--trailer` and `--state` read and checked, before any work: a state
+/// file that is not a valid profile is refused naming it and why.
+fn profile_start(args: &Args) -> Result<ProfileStart> {
+    let trailer = super::run::trailer_arg(args.trailer.as_deref())?;
+    let state = match &args.state {
+        None => None,
+        Some(path) => {
+            let profile = trailer_advisor::profile::read_profile_file(path)
+                .map_err(|e| anyhow::anyhow!("--state: {e}"))?;
+            Some((path.clone(), profile))
+        }
+    };
+    if let (Some(name), Some((path, profile))) = (&trailer, &state)
+        && *name != profile.name
+    {
+        bail!(
+            "--trailer {name} --state {}: the file is trailer {}'s profile; expected {name}'s (or leave out --trailer: the state file names the trailer)",
+            path.display(),
+            profile.name
+        );
+    }
+    Ok(ProfileStart { trailer, state })
+}
+
+/// The state file fits the vehicle of `config` (its hitch offset, a rig
+/// that can turn), or is refused naming it.
+fn check_state_fits(start: &ProfileStart, config: &Config) -> Result<()> {
+    if let Some((path, profile)) = &start.state {
+        profile
+            .check_for(&config.trailer_params())
+            .map_err(|reason| {
+                anyhow::anyhow!(
+                    "--state: {}: {reason} (of {})",
+                    path.display(),
+                    config.source.display()
+                )
+            })?;
+    }
+    Ok(())
+}
+
+/// One trailer of a replay: its name, why, the profile it started from
+/// and, once it is done, what it learned.
+#[derive(Debug, Clone)]
+struct ReviewTrailer {
+    selection: TrailerSelection,
+    started_from: Option<String>,
+    learned: Option<Profile>,
+}
+
+/// The trailer profiles of one replay: the selection as the daemon makes
+/// it (`--trailer` or `--state`'s name, else the mapped CAN signal, else
+/// the config's `trailer.profile`, else `default`; no state directory),
+/// each trailer's tracker started from its prior (the `--state` profile,
+/// one learned earlier in this replay, else the config), and at the end
+/// `trailers/NAME.toml` for each, in the store's format.
+#[derive(Debug)]
+struct ReviewProfiles {
+    selector: TrailerSelector,
+    /// The config's tracker parameters (the prior without a profile).
+    params: trailer_advisor::core::trailer::TrailerParams,
+    learning: bool,
+    state: Option<(PathBuf, Profile)>,
+    trailers: Vec<ReviewTrailer>,
+    /// A change of trailer decided at a cycle, for after its frame.
+    change: Option<TrailerSelection>,
+    /// The latest cycle's time (the log's clock).
+    last_time_ns: Option<i64>,
+}
+
+impl ReviewProfiles {
+    fn start(
+        start: &ProfileStart,
+        config: &Config,
+        pipeline: &mut trailer_advisor::core::pipeline::Pipeline,
+    ) -> Self {
+        let cli = start
+            .trailer
+            .clone()
+            .or_else(|| start.state.as_ref().map(|(_, p)| p.name.clone()));
+        let table = config
+            .can
+            .as_ref()
+            .and_then(|c| c.trailer_select.as_ref())
+            .and_then(|s| s.table(&config.source).ok())
+            .unwrap_or_default();
+        let selector = TrailerSelector::new(cli, table, config.trailer.profile.clone(), None);
+        let mut profiles = Self {
+            selector,
+            params: config.trailer_params(),
+            learning: config.learning.enabled,
+            state: start.state.clone(),
+            trailers: Vec::new(),
+            change: None,
+            last_time_ns: None,
+        };
+        let first = profiles.selector.current().clone();
+        profiles.enter(first, pipeline);
+        profiles
+    }
+
+    /// A new tracker for `selection`, from its prior.
+    fn enter(
+        &mut self,
+        selection: TrailerSelection,
+        pipeline: &mut trailer_advisor::core::pipeline::Pipeline,
+    ) {
+        let earlier = self
+            .trailers
+            .iter()
+            .rev()
+            .find(|t| t.selection.name == selection.name)
+            .and_then(|t| t.learned.clone())
+            .filter(|p| {
+                matches!(
+                    p.state,
+                    trailer_advisor::core::learn::LearnState::Learned
+                        | trailer_advisor::core::learn::LearnState::DiffersFromProfile
+                )
+            })
+            .map(|p| (format!("this replay's {} learned before", p.name), p));
+        let from_state = self
+            .state
+            .as_ref()
+            .filter(|(_, p)| p.name == selection.name)
+            .map(|(path, p)| (path.display().to_string(), p.clone()));
+        let prior = earlier.or(from_state).filter(|_| self.learning);
+        let mut params = self.params.clone();
+        if let Some((_, profile)) = &prior {
+            profile.apply_to_trailer(&mut params);
+        }
+        pipeline.set_trailer(params);
+        self.trailers.push(ReviewTrailer {
+            selection,
+            started_from: prior.map(|(from, _)| from),
+            learned: None,
+        });
+    }
+
+    fn cycle(&mut self, out: &CycleOutput) {
+        self.last_time_ns = Some(out.advisory.time_ns);
+        let reading = out.inputs.valid(trailer_advisor::can::Role::TrailerSelect);
+        if let Some(selection) = self.selector.observe(out.advisory.time_ns, reading) {
+            self.change = Some(selection);
+        }
+    }
+
+    /// The trailer's estimate as of `last` (the last cycle's status) as
+    /// its profile, stamped `at_ns` (the log's clock).
+    fn record(&mut self, last: Option<&TrailerStatus>, at_ns: Option<i64>) {
+        let (Some(current), Some(status)) = (self.trailers.last_mut(), last) else {
+            return;
+        };
+        let profile = Profile::from_estimate(
+            current.selection.name.clone(),
+            &status.estimate,
+            at_ns.map_or(0, |t| t.div_euclid(1_000_000_000).max(0)),
+        );
+        current.learned = Some(profile);
+    }
+
+    fn after_frame(
+        &mut self,
+        last: Option<&TrailerStatus>,
+        pipeline: &mut trailer_advisor::core::pipeline::Pipeline,
+    ) {
+        if let Some(selection) = self.change.take() {
+            self.record(last, self.last_time_ns);
+            self.enter(selection, pipeline);
+        }
+    }
+
+    /// The end of the log: the last trailer's profile.
+    fn end(&mut self, last: Option<&TrailerStatus>, last_ns: Option<i64>) {
+        self.record(last, last_ns);
+    }
+
+    /// `trailers/NAME.toml` for each trailer (the latest of one used
+    /// twice), in the store's format: `replay --state` reads it back.
+    fn write(&self, dir: &Path) -> Result<()> {
+        if !self.learning {
+            return Ok(());
+        }
+        let learned: Vec<&Profile> = self.latest().into_iter().collect();
+        if learned.is_empty() {
+            return Ok(());
+        }
+        let folder = dir.join("trailers");
+        std::fs::create_dir(&folder).map_err(io_error(&folder))?;
+        for profile in learned {
+            let path = folder.join(format!("{}.toml", profile.name));
+            let text = profile
+                .to_toml()
+                .map_err(|reason| anyhow::anyhow!("{}: not written: {reason}", path.display()))?;
+            std::fs::write(&path, text).map_err(io_error(&path))?;
+        }
+        Ok(())
+    }
+
+    /// Each trailer's latest profile, in order of first use.
+    fn latest(&self) -> Vec<&Profile> {
+        let mut out: Vec<&Profile> = Vec::new();
+        for t in &self.trailers {
+            if let Some(p) = &t.learned {
+                match out.iter_mut().find(|q| q.name == p.name) {
+                    Some(q) => *q = p,
+                    None => out.push(p),
+                }
+            }
+        }
+        out
+    }
+
+    /// `summary.json`'s `trailer_profiles`.
+    fn json(&self) -> serde_json::Value {
+        let used: Vec<serde_json::Value> = self
+            .trailers
+            .iter()
+            .map(|t| {
+                serde_json::json!({
+                    "name": t.selection.name.as_str(),
+                    "chosen_by": t.selection.source.describe(),
+                    "started_from": t.started_from.as_deref().unwrap_or("the config"),
+                    "state": t.learned.as_ref().map(|p| p.state.name()),
+                })
+            })
+            .collect();
+        let written: Vec<String> = if self.learning {
+            self.latest()
+                .iter()
+                .map(|p| format!("trailers/{}.toml", p.name))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        serde_json::json!({
+            "started_from": self.state.as_ref().map(|(path, _)| path.display().to_string()),
+            "trailers": used,
+            "written": written,
+        })
+    }
 }

@@ -4,7 +4,7 @@ use anyhow::{Context, Result};
 use std::path::PathBuf;
 use trailer_advisor::bus::{SocketCanBus, TokioClock};
 use trailer_advisor::config::Config;
-use trailer_advisor::daemon::{self, Io, RunOptions, Systemd, UnixSignals};
+use trailer_advisor::daemon::{self, Io, ProfileOptions, RunOptions, Systemd, UnixSignals};
 use trailer_advisor::sink::screen::{Display, LiveDisplay};
 
 #[derive(Debug, clap::Args)]
@@ -21,9 +21,58 @@ pub struct Args {
     /// Run without drawing (CAN output only).
     #[arg(long)]
     no_display: bool,
+    /// Where the learned trailer profiles are kept (`trailers/NAME.toml`,
+    /// `active`); created if missing. Default: `$STATE_DIRECTORY`, which
+    /// systemd sets from the unit's `StateDirectory=`; with neither,
+    /// nothing is kept.
+    #[arg(long, value_name = "DIR")]
+    state_dir: Option<PathBuf>,
+    /// The trailer hitched (its profile's name), overriding a mapped CAN
+    /// signal, the config's `trailer.profile` and the last active one.
+    #[arg(long, value_name = "NAME")]
+    trailer: Option<String>,
+}
+
+/// `--trailer NAME` checked: a trailer name, or an error saying what one is.
+pub fn trailer_arg(name: Option<&str>) -> Result<Option<trailer_advisor::profile::TrailerName>> {
+    name.map(|n| {
+        trailer_advisor::profile::TrailerName::new(n).map_err(|e| {
+            anyhow::anyhow!(
+                "--trailer {:?}: expected a trailer name, the name its profile is kept under: 1 to 64 of A-Z a-z 0-9 _ -",
+                e.name
+            )
+        })
+    })
+    .transpose()
+}
+
+/// `--state-dir`, else systemd's `$STATE_DIRECTORY` (the first of a
+/// colon-separated list, as systemd gives several `StateDirectory=`).
+fn state_dir(arg: Option<&PathBuf>) -> Option<PathBuf> {
+    arg.cloned().or_else(|| {
+        std::env::var_os("STATE_DIRECTORY")
+            .and_then(|v| {
+                v.to_str()
+                    .map(|s| s.split(':').next().unwrap_or("").to_owned())
+            })
+            .filter(|s| !s.is_empty())
+            .map(PathBuf::from)
+    })
 }
 
 pub fn run(args: &Args) -> Result<()> {
+    let trailer = trailer_arg(args.trailer.as_deref())?;
+    if args
+        .state_dir
+        .as_ref()
+        .is_some_and(|d| d.as_os_str().is_empty())
+    {
+        anyhow::bail!("--state-dir \"\": expected a folder (created if missing)");
+    }
+    let profiles = ProfileOptions {
+        state_dir: state_dir(args.state_dir.as_ref()),
+        trailer,
+    };
     let config = Config::load(&args.config)?;
     let display: Option<Box<dyn Display + Send>> = if args.no_display {
         None
@@ -55,7 +104,7 @@ pub fn run(args: &Args) -> Result<()> {
             notifier: Systemd,
             display,
         };
-        daemon::run(config, options, io).await?;
+        daemon::run_with_profiles(config, options, profiles, io).await?;
         Ok(())
     })
 }

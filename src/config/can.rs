@@ -43,6 +43,9 @@ pub struct CanConfig {
     pub direction: Option<DirectionSignal>,
     pub hitch_angle: Option<RoleSignal>,
     pub hitch_status: Option<StatusSignal>,
+    /// A signal saying which trailer is hitched, and the trailer of each
+    /// of its values: the run's trailer profile follows it.
+    pub trailer_select: Option<TrailerSelectSignal>,
     /// Per-message checks, by DBC message name.
     #[serde(default)]
     pub messages: BTreeMap<Spanned<String>, MessageConfig>,
@@ -129,6 +132,74 @@ pub struct StatusSignal {
     pub ok: Vec<i64>,
     #[serde(default)]
     pub sna: Vec<i64>,
+}
+
+/// `[can.trailer_select]`: the signal that tells which trailer is hitched
+/// (a trailer id, trailer lights connected) and, in
+/// `[can.trailer_select.trailers]`, the trailer each of its values means
+/// (`1 = "boat"`): the value as the DBC scales it, a whole number. A value
+/// the table does not list (no trailer, lights off) names none, and the
+/// run falls back to the config's `trailer.profile`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrailerSelectSignal {
+    pub message: Spanned<String>,
+    pub signal: Spanned<String>,
+    /// Raw values meaning "not available", besides the DBC's SNA `VAL_`s.
+    #[serde(default)]
+    pub sna: Vec<i64>,
+    /// Signal value (the key, a whole number) to trailer name.
+    pub trailers: BTreeMap<String, crate::core::trailer_name::TrailerName>,
+}
+
+impl TrailerSelectSignal {
+    /// The table as (value, trailer), in value order; every key a whole
+    /// number, no value and no trailer twice. The first problem names its
+    /// key (`can.trailer_select.trailers.KEY`).
+    pub fn table(
+        &self,
+        path: &Path,
+    ) -> Result<Vec<(i64, crate::core::trailer_name::TrailerName)>, ConfigError> {
+        const KEY: &str = "can.trailer_select.trailers";
+        if self.trailers.is_empty() {
+            return Err(invalid(
+                path,
+                KEY,
+                "{}",
+                "at least one `VALUE = \"trailer\"` line: the trailer each value of the signal means",
+            ));
+        }
+        let mut table: Vec<(i64, crate::core::trailer_name::TrailerName, &str)> = Vec::new();
+        for (key, name) in &self.trailers {
+            let value: i64 = key.trim().parse().map_err(|_| {
+                invalid(
+                    path,
+                    &format!("{KEY}.{key}"),
+                    format!("{name:?}"),
+                    &format!("a whole number as the key (the signal's value), not {key:?}"),
+                )
+            })?;
+            if let Some((_, _, other)) = table.iter().find(|(v, _, _)| *v == value) {
+                return Err(invalid(
+                    path,
+                    &format!("{KEY}.{key}"),
+                    format!("{:?}", name.as_str()),
+                    &format!("a value of its own (key {other} is already value {value})"),
+                ));
+            }
+            if let Some((_, _, other)) = table.iter().find(|(_, n, _)| n == name) {
+                return Err(invalid(
+                    path,
+                    &format!("{KEY}.{key}"),
+                    format!("{:?}", name.as_str()),
+                    &format!("a trailer of its own (value {other} already selects it)"),
+                ));
+            }
+            table.push((value, name.clone(), key));
+        }
+        table.sort_by_key(|(v, _, _)| *v);
+        Ok(table.into_iter().map(|(v, n, _)| (v, n)).collect())
+    }
 }
 
 /// `[can.messages.NAME]`.
@@ -371,6 +442,9 @@ impl CanConfig {
                 "[]",
                 "the raw value(s) that mean the sensor is OK",
             ));
+        }
+        if let Some(select) = &self.trailer_select {
+            select.table(path)?;
         }
         for (name, m) in &self.messages {
             let key = format!("can.messages.{}", name.get_ref());

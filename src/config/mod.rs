@@ -256,6 +256,12 @@ pub struct VehicleConfig {
 #[serde(deny_unknown_fields)]
 pub struct TrailerConfig {
     pub name: String,
+    /// The name this trailer's learned profile is kept under in the state
+    /// directory (`trailers/<profile>.toml`); none: the last active
+    /// trailer's, else `default`. A mapped CAN signal
+    /// (`can.trailer_select`) or `--trailer` overrides it.
+    #[serde(default)]
+    pub profile: Option<crate::core::trailer_name::TrailerName>,
     /// Informative: ball, fifth_wheel, gooseneck, pintle.
     pub hitch_type: HitchType,
     /// `L_T`, hitch to trailer axle (for tandem axles, to the axle group's

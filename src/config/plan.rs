@@ -10,6 +10,7 @@
 use super::Config;
 use super::can::{
     CanConfig, ConfigLocator, DirectionSignal, MessageConfig, RoleSignal, StatusSignal,
+    TrailerSelectSignal,
 };
 use crate::can::dbc::{DbcFile, dbc_min_max, dbc_range, is_sna_description, key_of, layout_of};
 use crate::can::e2e::E2eKind;
@@ -133,6 +134,7 @@ enum Mapping<'a> {
     Value(&'a RoleSignal),
     Direction(&'a DirectionSignal),
     Status(&'a StatusSignal),
+    Select(&'a TrailerSelectSignal),
 }
 
 impl Mapping<'_> {
@@ -141,6 +143,7 @@ impl Mapping<'_> {
             Mapping::Value(r) => (&r.message, &r.signal),
             Mapping::Direction(d) => (&d.message, &d.signal),
             Mapping::Status(s) => (&s.message, &s.signal),
+            Mapping::Select(s) => (&s.message, &s.signal),
         }
     }
 
@@ -149,6 +152,7 @@ impl Mapping<'_> {
             Mapping::Value(r) => &r.sna,
             Mapping::Direction(d) => &d.sna,
             Mapping::Status(s) => &s.sna,
+            Mapping::Select(s) => &s.sna,
         }
     }
 }
@@ -179,6 +183,9 @@ fn role_mappings(can: &CanConfig) -> Vec<(Role, Mapping<'_>)> {
     value(&mut out, Role::HitchAngle, &can.hitch_angle);
     if let Some(s) = &can.hitch_status {
         out.push((Role::HitchStatus, Mapping::Status(s)));
+    }
+    if let Some(s) = &can.trailer_select {
+        out.push((Role::TrailerSelect, Mapping::Select(s)));
     }
     out
 }
@@ -673,6 +680,8 @@ impl<'a> Compiler<'a> {
                 role.default_range(),
                 None,
             ),
+            // The DBC's value as it is: the table's keys are in its units.
+            Mapping::Select(_) => (RoleKind::Value, false, 1.0, 0.0, role.default_range(), None),
         };
         self.messages[index].roles.push(role);
         Some(RolePlan {

@@ -13,4 +13,5 @@ pub mod predict;
 pub mod score;
 pub mod steering;
 pub mod trailer;
+pub mod trailer_name;
 pub mod warning;

@@ -185,6 +185,16 @@ impl Pipeline {
         *self = fresh;
     }
 
+    /// A new trailer tracker from `params` (another trailer's profile, or
+    /// the same trailer's once its profile is read): it starts from its
+    /// prior, and the next cycle already predicts with the prior's
+    /// geometry. Nothing else changes.
+    pub fn set_trailer(&mut self, params: TrailerParams) {
+        let tracker = TrailerTracker::new(params);
+        self.advisor.predictor.geometry = tracker.apply(&self.advisor.predictor.geometry);
+        self.trailer = Some(tracker);
+    }
+
     /// Places the rig at the origin pointing up the screen (+y), the pose
     /// `render` draws a state in: where `run` starts its world frame.
     pub fn place_upright(&mut self) {

@@ -99,7 +99,7 @@ impl Percentiles {
 /// A learned hitch offset this far from the vehicle's (the drawbar moves
 /// the ball a few centimetres, an adjustable one a few decimetres) is a
 /// scale error, once the offset's σ is at most `SCALE_CHECK_SIGMA_M`.
-const MAX_HITCH_OFFSET_MOVE_M: f64 = 0.5;
+pub const MAX_HITCH_OFFSET_MOVE_M: f64 = 0.5;
 const SCALE_CHECK_SIGMA_M: f64 = 0.05;
 
 #[derive(Debug, Clone)]

@@ -18,6 +18,7 @@ pub mod report;
 mod run;
 pub mod signals;
 pub mod state;
+pub mod trailers;
 
 pub use health::{
     Health, HealthEncoder, HealthMessageError, LATENCY_EDGES_US, LatencyStats, MemoryUsage,
@@ -26,9 +27,10 @@ pub use health::{
 pub use notify::{Notice, Notifier, Systemd};
 pub use pacer::FramePacer;
 pub use report::{Report, Summary};
-pub use run::{Io, MAX_FRAMES_PER_READ, run};
+pub use run::{Io, MAX_FRAMES_PER_READ, run, run_with_profiles};
 pub use signals::{Signal, SignalSource, UnixSignals};
 pub use state::{Action, DaemonState, Deadlines, Event, Outgoing, Setup};
+pub use trailers::{ProfileOptions, ProfileReport, StateDir, Trailers, WriteOutcome};
 
 use std::path::PathBuf;
 

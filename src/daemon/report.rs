@@ -65,6 +65,9 @@ pub enum Report {
         sent: u64,
     },
     Summary(Box<Summary>),
+    /// The trailer profiles: the state directory, the trailer chosen, a
+    /// profile read, refused or written.
+    Profile(super::trailers::ProfileReport),
 }
 
 /// The periodic summary: rates and counts of one interval, the cycle and
@@ -163,6 +166,7 @@ impl Report {
             Self::Stopping { signal } => info!("{signal}: stopping"),
             Self::Stopped { cycles, sent } => info!(cycles, sent, "stopped"),
             Self::Summary(summary) => summary.log(),
+            Self::Profile(report) => report.log(),
         }
     }
 }

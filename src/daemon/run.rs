@@ -6,9 +6,11 @@ use super::notify::Notifier;
 use super::report::Report;
 use super::signals::SignalSource;
 use super::state::{Action, DaemonState, Event, Setup};
+use super::trailers::{ProfileOptions, StateDir, WriteOutcome};
 use super::{DaemonError, RunOptions};
 use crate::bus::{Bus, Clock};
 use crate::config::Config;
+use crate::profile::ProfileStore;
 use crate::sink::screen::Display;
 use std::collections::VecDeque;
 use std::ops::ControlFlow;
@@ -36,23 +38,62 @@ impl<B: Bus, C, S, N> std::fmt::Debug for Io<B, C, S, N> {
 }
 
 /// Runs the daemon on `config` until SIGTERM or SIGINT comes from
-/// `io.signals`.
+/// `io.signals`, with the config's trailer only (no profiles).
 pub async fn run<B: Bus, C: Clock, S: SignalSource, N: Notifier>(
     config: Config,
     options: RunOptions,
     io: Io<B, C, S, N>,
 ) -> Result<(), DaemonError> {
-    let setup = Setup {
+    let setup = setup_of(options, &io);
+    let state = DaemonState::new(config, setup)?;
+    serve(state, None, io).await
+}
+
+/// [`run()`] with the trailer profiles: `profiles.state_dir` opened (made
+/// if missing) as the store the learned profiles are kept in; a directory
+/// that cannot be used is logged and the daemon runs without one.
+pub async fn run_with_profiles<B: Bus, C: Clock, S: SignalSource, N: Notifier>(
+    config: Config,
+    options: RunOptions,
+    profiles: ProfileOptions,
+    io: Io<B, C, S, N>,
+) -> Result<(), DaemonError> {
+    let setup = setup_of(options, &io);
+    let (store, dir) = match &profiles.state_dir {
+        None => (None, StateDir::None),
+        Some(path) => match ProfileStore::open(path) {
+            Ok(store) => (Some(store), StateDir::Open(path.clone())),
+            Err(e) => (
+                None,
+                StateDir::Failed {
+                    error: e.to_string(),
+                },
+            ),
+        },
+    };
+    let state = DaemonState::with_profiles(config, setup, profiles, dir)?;
+    serve(state, store, io).await
+}
+
+fn setup_of<B: Bus, C, S, N: Notifier>(options: RunOptions, io: &Io<B, C, S, N>) -> Setup {
+    Setup {
         config_path: options.config_path,
         dbc_override: options.dbc_override,
         bus_name: io.bus.name().to_owned(),
         display_fps: io.display.as_ref().map(|d| d.fps()),
         watchdog: io.notifier.watchdog_period(),
-    };
-    let state = DaemonState::new(config, setup)?;
+    }
+}
+
+async fn serve<B: Bus, C: Clock, S: SignalSource, N: Notifier>(
+    state: DaemonState,
+    store: Option<ProfileStore>,
+    io: Io<B, C, S, N>,
+) -> Result<(), DaemonError> {
     let mut shell = Shell {
         state,
         io,
+        store,
         signals_open: true,
     };
     let usage = ProcessUsage::now();
@@ -74,6 +115,8 @@ enum Wake {
 struct Shell<B, C, S, N> {
     state: DaemonState,
     io: Io<B, C, S, N>,
+    /// The trailer profiles' state directory, when one is open.
+    store: Option<ProfileStore>,
     /// The signal stream has not ended.
     signals_open: bool,
 }
@@ -215,9 +258,47 @@ impl<B: Bus, C: Clock, S: SignalSource, N: Notifier> Shell<B, C, S, N> {
                 report.log(io.clock.now_ns());
                 None
             }
+            Action::ReadActive => self
+                .store
+                .as_ref()
+                .map(|store| Event::ActiveRead(store.active().map_err(|e| e.to_string()))),
+            Action::LoadProfile(name) => self.store.as_ref().map(|store| Event::ProfileLoaded {
+                path: store.path_of(&name),
+                result: store.load(&name).map_err(|e| e.to_string()),
+                name,
+            }),
+            Action::SaveProfile {
+                mut profile,
+                reason,
+            } => self.store.as_mut().map(|store| {
+                profile.updated_unix_s = unix_now_s();
+                Event::ProfileWritten(WriteOutcome {
+                    result: store.save(&profile).map_err(|e| e.to_string()),
+                    profile: Some(profile),
+                    reason: Some(reason),
+                })
+            }),
+            Action::SetActive(name) => self.store.as_mut().map(|store| {
+                Event::ProfileWritten(WriteOutcome {
+                    result: store
+                        .set_active(&name)
+                        .map(|()| store.active_path())
+                        .map_err(|e| e.to_string()),
+                    profile: None,
+                    reason: None,
+                })
+            }),
         };
         ControlFlow::Continue(answer)
     }
+}
+
+/// The wall clock, for a profile's `updated_unix_s` (the state keeps no
+/// clock of its own; a clock before 1970 reads 0).
+fn unix_now_s() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_secs()).unwrap_or(i64::MAX))
 }
 
 /// Sleeps until `at`; never wakes for `None`.

@@ -12,12 +12,14 @@ use super::notify::Notice;
 use super::pacer::FramePacer;
 use super::report::{Report, Summary};
 use super::signals::Signal;
+use super::trailers::{ProfileOptions, StateDir, Trailers, WriteOutcome};
 use crate::bus::{BusFilter, SendError};
 use crate::can::{CanFrame, IngestOutcome, TimedFrame};
 use crate::config::{Config, ConfigError};
 use crate::core::advisor::Advisory;
 use crate::core::pipeline::{CycleOutput, Pipeline};
 use crate::overlay::status::status_messages;
+use crate::profile::{Profile, TrailerName, WriteReason};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -76,6 +78,17 @@ pub enum Event {
     Signal(Signal),
     /// The configuration file read after a SIGHUP ([`Action::LoadConfig`]).
     ConfigLoaded(Result<Box<Config>, ConfigError>),
+    /// The state directory's `active` file read ([`Action::ReadActive`]).
+    ActiveRead(Result<Option<TrailerName>, String>),
+    /// A trailer's profile read ([`Action::LoadProfile`]): `None` when it
+    /// has none; the error names the file and the reason.
+    ProfileLoaded {
+        name: TrailerName,
+        path: PathBuf,
+        result: Result<Option<Profile>, String>,
+    },
+    /// What became of an [`Action::SaveProfile`] or [`Action::SetActive`].
+    ProfileWritten(WriteOutcome),
     /// The loop is done with this wake-up and about to wait again.
     Settle,
 }
@@ -113,6 +126,20 @@ pub enum Action {
     LoadConfig(PathBuf),
     Notify(Notice),
     Log(Report),
+    /// Read the state directory's `active` file; answer with
+    /// [`Event::ActiveRead`].
+    ReadActive,
+    /// Read a trailer's profile; answer with [`Event::ProfileLoaded`].
+    LoadProfile(TrailerName),
+    /// Write a trailer's profile (the loop stamps the wall-clock time);
+    /// answer with [`Event::ProfileWritten`].
+    SaveProfile {
+        profile: Box<Profile>,
+        reason: WriteReason,
+    },
+    /// Record the trailer in use in `active`; answer with
+    /// [`Event::ProfileWritten`].
+    SetActive(TrailerName),
     /// Stop the daemon.
     Exit,
 }
@@ -193,6 +220,9 @@ pub struct DaemonState {
     /// When the timer cycle of this wake-up began.
     timer_cycle_began_ns: Option<i64>,
     reload_began_ns: i64,
+    /// The trailer profiles (`None`: the config's trailer only, nothing
+    /// read or kept).
+    trailers: Option<Trailers>,
 }
 
 fn every_ns(seconds: f64) -> i64 {
@@ -233,7 +263,32 @@ impl DaemonState {
             pending_input_ns: None,
             timer_cycle_began_ns: None,
             reload_began_ns: 0,
+            trailers: None,
         })
+    }
+
+    /// [`Self::new`] with the trailer profiles: the trailer chosen and its
+    /// profile read at the start (before the bus is opened), the learned
+    /// profile written back to `dir`.
+    pub fn with_profiles(
+        config: Config,
+        setup: Setup,
+        options: ProfileOptions,
+        dir: StateDir,
+    ) -> Result<Self, DaemonError> {
+        let mut state = Self::new(config, setup)?;
+        state.trailers = Some(Trailers::new(&state.config, options, dir));
+        Ok(state)
+    }
+
+    /// The trailer profiles' part (`None` without them).
+    pub fn trailers(&self) -> Option<&Trailers> {
+        self.trailers.as_ref()
+    }
+
+    /// The pipeline (its tracker holds what is being learned).
+    pub fn pipeline(&self) -> &Pipeline {
+        &self.pipeline
     }
 
     /// The configuration in force.
@@ -285,6 +340,18 @@ impl DaemonState {
             Event::SummaryDue { usage } => self.summarise(now_ns, usage),
             Event::Signal(signal) => self.signal(now_ns, signal),
             Event::ConfigLoaded(loaded) => self.reload(now_ns, loaded),
+            Event::ActiveRead(result) => match self.trailers.as_mut() {
+                Some(t) => t.active_read(&self.config, result),
+                None => Vec::new(),
+            },
+            Event::ProfileLoaded { name, path, result } => match self.trailers.as_mut() {
+                Some(t) => t.profile_loaded(&self.config, &mut self.pipeline, &name, path, result),
+                None => Vec::new(),
+            },
+            Event::ProfileWritten(outcome) => match self.trailers.as_mut() {
+                Some(t) => t.written(outcome),
+                None => Vec::new(),
+            },
             Event::Settle => self.settle(now_ns),
         }
     }
@@ -295,15 +362,17 @@ impl DaemonState {
         self.summary.usage_at_ns = now_ns;
         self.watchdog_last_ns = now_ns;
         let d = &self.config.daemon;
-        vec![
-            Action::Log(Report::Starting {
-                config: self.setup.config_path.clone(),
-                iface: self.setup.bus_name.clone(),
-                cycle_hz: d.cycle_hz,
-                sync_message: d.sync_message.clone(),
-            }),
-            Action::OpenBus(self.filters()),
-        ]
+        let mut actions = vec![Action::Log(Report::Starting {
+            config: self.setup.config_path.clone(),
+            iface: self.setup.bus_name.clone(),
+            cycle_hz: d.cycle_hz,
+            sync_message: d.sync_message.clone(),
+        })];
+        if let Some(t) = self.trailers.as_mut() {
+            actions.extend(t.start());
+        }
+        actions.push(Action::OpenBus(self.filters()));
+        actions
     }
 
     /// The bus filters: the mapped messages' ids.
@@ -400,6 +469,9 @@ impl DaemonState {
             });
         }
         let status = status_messages(&out);
+        if let Some(t) = self.trailers.as_mut() {
+            actions.extend(t.cycle(now_ns, &self.config, &mut self.pipeline, &out));
+        }
         self.drawable = Some((out.advisory, status));
         if let Some(period) = self.setup.watchdog
             && now_ns.saturating_sub(self.watchdog_last_ns) >= (period / 2).as_nanos() as i64
@@ -535,17 +607,24 @@ impl DaemonState {
                 vec![Action::RequestDump, Action::Log(Report::DumpRequested)]
             }
             Signal::User1 => vec![Action::Log(Report::NoDisplayToDump)],
-            Signal::Terminate | Signal::Interrupt => vec![
-                Action::Log(Report::Stopping {
-                    signal: signal.name(),
-                }),
-                Action::Notify(Notice::Stopping),
-                Action::Log(Report::Stopped {
+            Signal::Terminate | Signal::Interrupt => {
+                let mut actions = vec![
+                    Action::Log(Report::Stopping {
+                        signal: signal.name(),
+                    }),
+                    Action::Notify(Notice::Stopping),
+                ];
+                // What was learned since the last write, before the exit.
+                if let Some(t) = self.trailers.as_mut() {
+                    actions.extend(t.finish(now_ns));
+                }
+                actions.push(Action::Log(Report::Stopped {
                     cycles: self.stats.cycles,
                     sent: self.stats.sent,
-                }),
-                Action::Exit,
-            ],
+                }));
+                actions.push(Action::Exit);
+                actions
+            }
         }
     }
 
@@ -557,7 +636,12 @@ impl DaemonState {
         // leaves the old configuration running whole.
         let candidate = loaded.map_err(DaemonError::from).and_then(|config| {
             let health = HealthEncoder::new(&config, dbc)?;
-            let params = config.pipeline_params(dbc)?;
+            let mut params = config.pipeline_params(dbc)?;
+            // The trailer's profile stays the prior: the tracker is kept
+            // when the config's trailer did not change.
+            if let Some(t) = &self.trailers {
+                params.trailer = Some(t.trailer_params(&config));
+            }
             Ok((config, health, params))
         });
         let mut actions = Vec::new();
@@ -570,6 +654,9 @@ impl DaemonState {
                     actions.push(Action::ReconfigureDisplay(config.clone()));
                 }
                 self.config = *config;
+                if let Some(t) = self.trailers.as_mut() {
+                    actions.extend(t.reconfigure(now_ns, &self.config, &mut self.pipeline));
+                }
                 // The bus's filters follow the new plan: reopen at once.
                 if self.link.open {
                     actions.push(Action::CloseBus);

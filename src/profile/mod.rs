@@ -43,17 +43,22 @@
 //! The TOML here is the state file's own format, not configuration: the
 //! vehicle config is still read by [`crate::config`] alone.
 
+mod policy;
 mod select;
 mod store;
 
+pub use policy::{WritePolicy, WriteReason, Writes};
 pub use select::{
-    SelectionInputs, TrailerSelection, TrailerSource, select_trailer, trailer_for_signal,
+    DEFAULT_TRAILER, SELECT_SETTLE_NS, SelectionInputs, TrailerSelection, TrailerSelector,
+    TrailerSource, select_trailer, trailer_for_signal,
 };
-pub use store::{MAX_PROFILE_BYTES, ProfileError, ProfileStore};
+pub use store::{MAX_PROFILE_BYTES, ProfileError, ProfileStore, load_file, read_profile_file};
+
+pub use crate::core::trailer_name::{NameError, TrailerName};
 
 use crate::core::learn::{LearnParams, LearnState, TrailerEstimate};
+use crate::core::trailer::{MAX_HITCH_OFFSET_MOVE_M, TrailerParams, TrailerTracker};
 use serde::{Deserialize, Serialize};
-use std::fmt;
 
 /// The file format's version, `format_version` in every profile. A file
 /// of another version is refused (named), not guessed at.
@@ -97,62 +102,6 @@ const _: fn(LearnState) = |state| match state {
     | LearnState::Learned
     | LearnState::DiffersFromProfile => {}
 };
-
-/// A trailer's name: 1 to 64 of `A-Z a-z 0-9 _ -`, so it is a file name
-/// on every file system, never a path, never hidden.
-#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct TrailerName(String);
-
-/// A name that is not a [`TrailerName`], and why.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("trailer name {name:?}: {reason}")]
-pub struct NameError {
-    pub name: String,
-    pub reason: &'static str,
-}
-
-impl TrailerName {
-    pub const MAX_LEN: usize = 64;
-
-    pub fn new(name: &str) -> Result<Self, NameError> {
-        let refuse = |reason| {
-            Err(NameError {
-                name: name.chars().take(Self::MAX_LEN + 16).collect(),
-                reason,
-            })
-        };
-        if name.is_empty() {
-            return refuse("empty: expected 1 to 64 of A-Z a-z 0-9 _ -");
-        }
-        if name.len() > Self::MAX_LEN {
-            return refuse("longer than 64 characters");
-        }
-        if !name
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
-        {
-            return refuse("expected only A-Z a-z 0-9 _ -");
-        }
-        Ok(Self(name.to_owned()))
-    }
-
-    pub fn as_str(&self) -> &str {
-        &self.0
-    }
-}
-
-impl fmt::Display for TrailerName {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::str::FromStr for TrailerName {
-    type Err = NameError;
-    fn from_str(s: &str) -> Result<Self, NameError> {
-        Self::new(s)
-    }
-}
 
 /// One trailer's learned values (see the module docs for the file).
 #[derive(Debug, Clone, PartialEq)]
@@ -267,6 +216,67 @@ impl Profile {
         params.length_sigma_share = prior.length_sigma_m / prior.trailer_length_m;
         params.hitch_offset_sigma_m = prior.hitch_offset_sigma_m;
         params.sensor_offset_sigma_rad = prior.sensor_offset_sigma_rad;
+    }
+
+    /// Seeds a tracker's parameters with this profile: the estimator's
+    /// prior ([`Profile::apply_to`]), and the monitor's geometry, sensor
+    /// offset and length σ, which follow the prior as they follow the
+    /// config's values without a profile.
+    pub fn apply_to_trailer(&self, params: &mut TrailerParams) {
+        self.apply_to(&mut params.learn);
+        let learn = &params.learn;
+        let monitor = &mut params.monitor;
+        monitor.geometry.trailer_length_m = learn.trailer_length_m;
+        monitor.geometry.hitch_offset_m = learn.hitch_offset_m;
+        monitor.sensor_offset_rad = learn.sensor_offset_rad;
+        monitor.trailer_length_sigma_m = learn.length_sigma_share * learn.trailer_length_m;
+    }
+
+    /// Whether the profile fits the vehicle `params` were built for (the
+    /// config's, before [`Profile::apply_to_trailer`]): a learned hitch
+    /// offset more than [`MAX_HITCH_OFFSET_MOVE_M`] from the vehicle's is
+    /// what the tracker takes for a scale error and never learns, so a
+    /// profile holding one is of another vehicle (or was edited by hand).
+    /// The reason, as `key = value: expected ...`.
+    pub fn check_for(&self, params: &TrailerParams) -> Result<(), String> {
+        let vehicle = params.learn.hitch_offset_m;
+        if (self.hitch_offset_m - vehicle).abs() > MAX_HITCH_OFFSET_MOVE_M {
+            return Err(format!(
+                "hitch_offset_m = {}: expected within {MAX_HITCH_OFFSET_MOVE_M} m of the \
+                 vehicle's hitch offset {vehicle} m (a profile of another vehicle?)",
+                self.hitch_offset_m
+            ));
+        }
+        let geometry = crate::core::model::Geometry {
+            trailer_length_m: self.trailer_length_m,
+            hitch_offset_m: self.hitch_offset_m,
+            ..params.monitor.geometry
+        };
+        let jackknife_deg = geometry.jackknife_limit().angle_rad.to_degrees();
+        if !(jackknife_deg.is_finite() && jackknife_deg >= 1.0) {
+            return Err(format!(
+                "trailer_length_m = {}: expected a rig that can turn (its jackknife angle is \
+                 {jackknife_deg:.2} deg with this vehicle)",
+                self.trailer_length_m
+            ));
+        }
+        Ok(())
+    }
+
+    /// What a tracker has to keep as trailer `name`'s profile: its
+    /// estimate, only while that estimate is learned and in use and the
+    /// hitch sensor has no fault (a fault resets the estimate; a learned
+    /// value the tracker refused, a scale error, is never in use). `None`
+    /// otherwise: nothing worth writing over the profile on disk.
+    /// `updated_unix_s` is 0: the writer stamps the wall-clock time.
+    pub fn learned_by(tracker: &TrailerTracker, name: &TrailerName) -> Option<Self> {
+        let estimate = tracker.estimate();
+        let learned = matches!(
+            estimate.state,
+            LearnState::Learned | LearnState::DiffersFromProfile
+        );
+        (learned && tracker.in_use().learned && tracker.fault().is_none())
+            .then(|| Self::from_estimate(name.clone(), &estimate, 0))
     }
 
     /// Every value finite and physical; the first that is not, as

@@ -13,6 +13,8 @@ pub enum TrailerSource {
     Config,
     /// The state directory's `active` file: the trailer used last.
     LastActive,
+    /// Nothing named one: [`DEFAULT_TRAILER`].
+    Default,
 }
 
 impl TrailerSource {
@@ -23,6 +25,7 @@ impl TrailerSource {
             Self::CanSignal => "the CAN signal",
             Self::Config => "the config",
             Self::LastActive => "the last active trailer",
+            Self::Default => "nothing names one: the default",
         }
     }
 }
@@ -104,4 +107,145 @@ pub fn select_trailer(inputs: &SelectionInputs<'_>) -> Option<TrailerSelection> 
     inputs
         .last_active
         .map(|name| chosen(name, TrailerSource::LastActive))
+}
+
+/// The trailer a run uses when nothing names one: its profile is still
+/// kept (`trailers/default.toml`), so a vehicle that only ever tows one
+/// trailer needs no name anywhere.
+pub const DEFAULT_TRAILER: &str = "default";
+
+/// How long the mapped CAN signal must keep selecting another trailer,
+/// reading valid all along, before the run changes to it: a connector
+/// plugged in chatters, and every change restarts the learning.
+pub const SELECT_SETTLE_NS: i64 = 1_000_000_000;
+
+/// [`select_trailer`] through a run: the choice at the start (without the
+/// CAN signal, not yet read), then again at each valid reading of the
+/// mapped signal. A reading that is not valid (timed out, never
+/// received, SNA) keeps the trailer in use: a lost frame is not an
+/// unhitched trailer. Another trailer is taken only once the readings
+/// have selected it for [`SELECT_SETTLE_NS`] without a break. When
+/// nothing names a trailer, [`DEFAULT_TRAILER`] ([`TrailerSource::Default`]).
+#[derive(Debug, Clone)]
+pub struct TrailerSelector {
+    cli: Option<TrailerName>,
+    table: Vec<(i64, TrailerName)>,
+    config: Option<TrailerName>,
+    last_active: Option<TrailerName>,
+    current: TrailerSelection,
+    /// Another trailer the readings select, since when.
+    pending: Option<(TrailerSelection, i64)>,
+}
+
+impl TrailerSelector {
+    /// The choice without the CAN signal: `--trailer`, the config's name,
+    /// the last active, else the default.
+    pub fn new(
+        cli: Option<TrailerName>,
+        table: Vec<(i64, TrailerName)>,
+        config: Option<TrailerName>,
+        last_active: Option<TrailerName>,
+    ) -> Self {
+        let mut selector = Self {
+            cli,
+            table,
+            config,
+            last_active,
+            current: TrailerSelection {
+                name: default_name(),
+                source: TrailerSource::Default,
+            },
+            pending: None,
+        };
+        selector.current = selector.choose(None);
+        selector
+    }
+
+    fn choose(&self, can_signal: Option<f64>) -> TrailerSelection {
+        select_trailer(&SelectionInputs {
+            cli: self.cli.as_ref(),
+            can_signal,
+            can_table: &self.table,
+            config: self.config.as_ref(),
+            last_active: self.last_active.as_ref(),
+        })
+        .unwrap_or_else(|| TrailerSelection {
+            name: default_name(),
+            source: TrailerSource::Default,
+        })
+    }
+
+    /// The trailer in use.
+    pub fn current(&self) -> &TrailerSelection {
+        &self.current
+    }
+
+    /// Whether a mapped CAN signal can change the choice (one is mapped
+    /// and `--trailer` does not override it).
+    pub fn follows_signal(&self) -> bool {
+        self.cli.is_none() && !self.table.is_empty()
+    }
+
+    /// One reading of the mapped signal at `now_ns` (`None`: not valid).
+    /// The new selection when the run changes trailer now.
+    pub fn observe(&mut self, now_ns: i64, can_signal: Option<f64>) -> Option<TrailerSelection> {
+        if !self.follows_signal() {
+            return None;
+        }
+        let Some(value) = can_signal else {
+            self.pending = None;
+            return None;
+        };
+        let chosen = self.choose(Some(value));
+        if chosen.name == self.current.name {
+            // The same trailer, perhaps for another reason now.
+            self.current.source = chosen.source;
+            self.pending = None;
+            return None;
+        }
+        match &self.pending {
+            Some((pending, since))
+                if pending.name == chosen.name
+                    && now_ns.saturating_sub(*since) >= SELECT_SETTLE_NS =>
+            {
+                self.pending = None;
+                self.current = chosen;
+                Some(self.current.clone())
+            }
+            Some((pending, _)) if pending.name == chosen.name => None,
+            _ => {
+                self.pending = Some((chosen, now_ns));
+                None
+            }
+        }
+    }
+
+    /// New inputs (a configuration reloaded): the choice they give without
+    /// the CAN signal, kept when the signal chose the trailer in use and
+    /// still may. The new selection when it changes.
+    pub fn reconfigure(
+        &mut self,
+        table: Vec<(i64, TrailerName)>,
+        config: Option<TrailerName>,
+    ) -> Option<TrailerSelection> {
+        self.table = table;
+        self.config = config;
+        self.pending = None;
+        if self.current.source == TrailerSource::CanSignal && self.follows_signal() {
+            return None;
+        }
+        let chosen = self.choose(None);
+        if chosen.name == self.current.name {
+            self.current.source = chosen.source;
+            return None;
+        }
+        self.current = chosen;
+        Some(self.current.clone())
+    }
+}
+
+fn default_name() -> TrailerName {
+    // A literal of valid characters: never refused.
+    TrailerName::new(DEFAULT_TRAILER)
+        .unwrap_or_else(|_| unreachable!("{DEFAULT_TRAILER:?} is a trailer name"))
 }

@@ -38,6 +38,58 @@ pub enum ProfileError {
     },
 }
 
+/// The profile in `path`, which must be trailer `name`'s; `None` if there
+/// is no such file. A file that is there but unreadable, too large or
+/// invalid is an error naming it.
+pub fn load_file(path: &Path, name: &TrailerName) -> Result<Option<Profile>, ProfileError> {
+    match files::read_capped(path, MAX_PROFILE_BYTES, "a trailer profile") {
+        Ok(bytes) => parse_file(path, &bytes, name).map(Some),
+        Err(ReadError::Io { error, .. }) if error.kind() == std::io::ErrorKind::NotFound => {
+            Ok(None)
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+fn parse_file(path: &Path, bytes: &[u8], name: &TrailerName) -> Result<Profile, ProfileError> {
+    let invalid = |reason| ProfileError::Invalid {
+        path: path.to_owned(),
+        reason,
+    };
+    let text = std::str::from_utf8(bytes)
+        .map_err(|_| invalid("not UTF-8 text: not a trailer profile".into()))?;
+    Profile::from_toml(text, name).map_err(invalid)
+}
+
+/// A profile file given by path (`replay --state FILE`): `NAME.toml`
+/// holding trailer `NAME`'s profile, as the store keeps them and a review
+/// writes them (`trailers/NAME.toml`). Refused, naming the file, when it
+/// cannot be read, is not named after a trailer, or is not a valid
+/// profile of that trailer.
+pub fn read_profile_file(path: &Path) -> Result<Profile, ProfileError> {
+    let invalid = |reason: String| ProfileError::Invalid {
+        path: path.to_owned(),
+        reason,
+    };
+    let stem = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .and_then(|n| n.strip_suffix(".toml"))
+        .ok_or_else(|| {
+            invalid(
+                "expected a profile file NAME.toml (as trailers/NAME.toml in a state directory or a review)"
+                    .into(),
+            )
+        })?;
+    let name = TrailerName::new(stem).map_err(|e| {
+        invalid(format!(
+            "expected a profile file NAME.toml, NAME a trailer name ({e})"
+        ))
+    })?;
+    let bytes = files::read_capped(path, MAX_PROFILE_BYTES, "a trailer profile")?;
+    parse_file(path, &bytes, &name)
+}
+
 /// The trailer profiles of one state directory.
 ///
 /// One process writes a store (the daemon, under systemd's
@@ -156,21 +208,7 @@ impl ProfileStore {
     /// (the caller then uses the config). Temporary files of a killed
     /// write are never read.
     pub fn load(&self, name: &TrailerName) -> Result<Option<Profile>, ProfileError> {
-        let path = self.path_of(name);
-        let bytes = match files::read_capped(&path, MAX_PROFILE_BYTES, "a trailer profile") {
-            Ok(bytes) => bytes,
-            Err(ReadError::Io { error, .. }) if error.kind() == std::io::ErrorKind::NotFound => {
-                return Ok(None);
-            }
-            Err(e) => return Err(e.into()),
-        };
-        let invalid = |reason| ProfileError::Invalid {
-            path: path.clone(),
-            reason,
-        };
-        let text = std::str::from_utf8(&bytes)
-            .map_err(|_| invalid("not UTF-8 text: not a trailer profile".into()))?;
-        Profile::from_toml(text, name).map(Some).map_err(invalid)
+        load_file(&self.path_of(name), name)
     }
 
     /// Writes `profile` to its file: a temporary file in the same folder,
