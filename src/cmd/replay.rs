@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use trailer_advisor::can::frame::FrameKind;
 use trailer_advisor::config::Config;
+use trailer_advisor::core::learn::LearnState;
 use trailer_advisor::core::model::Geometry;
 use trailer_advisor::core::pipeline::CycleOutput;
 use trailer_advisor::core::trailer::{ScoreSplit, TrailerStatus};
@@ -18,7 +19,9 @@ use trailer_advisor::files::{
 };
 use trailer_advisor::overlay::hitchview::scene_hint_lines;
 use trailer_advisor::overlay::scene_builder::SceneBuilder;
-use trailer_advisor::profile::{Profile, TrailerName, TrailerSelection, TrailerSelector};
+use trailer_advisor::profile::{
+    Profile, TrailerName, TrailerSelection, TrailerSelector, TrailerSource,
+};
 use trailer_advisor::replay::{ReplayOptions, ReplaySink, ReplayStats, replay};
 use trailer_advisor::review::{
     self, CSV_HEADER, EventTracker, PlotExtras, PlotRow, ReviewCycle, StagedDir, io_error,
@@ -1526,6 +1529,8 @@ struct ReviewProfiles {
     params: trailer_advisor::core::trailer::TrailerParams,
     learning: bool,
     state: Option<(PathBuf, Profile)>,
+    /// `--state` alone named the trailer (no `--trailer`).
+    named_by_state: bool,
     trailers: Vec<ReviewTrailer>,
     /// A change of trailer decided at a cycle, for after its frame.
     change: Option<TrailerSelection>,
@@ -1555,6 +1560,7 @@ impl ReviewProfiles {
             params: config.trailer_params(),
             learning: config.learning.enabled,
             state: start.state.clone(),
+            named_by_state: start.trailer.is_none() && start.state.is_some(),
             trailers: Vec::new(),
             change: None,
             last_time_ns: None,
@@ -1579,8 +1585,7 @@ impl ReviewProfiles {
             .filter(|p| {
                 matches!(
                     p.state,
-                    trailer_advisor::core::learn::LearnState::Learned
-                        | trailer_advisor::core::learn::LearnState::DiffersFromProfile
+                    LearnState::Learned | LearnState::DiffersFromProfile
                 )
             })
             .map(|p| (format!("this replay's {} learned before", p.name), p));
@@ -1662,11 +1667,13 @@ impl ReviewProfiles {
         Ok(())
     }
 
-    /// Each trailer's latest profile, in order of first use.
+    /// Each trailer's latest profile, in order of first use; none of a
+    /// trailer that learned nothing (its estimate still the prior: a
+    /// second before the CAN signal was read, a drive standing still).
     fn latest(&self) -> Vec<&Profile> {
         let mut out: Vec<&Profile> = Vec::new();
         for t in &self.trailers {
-            if let Some(p) = &t.learned {
+            if let Some(p) = t.learned.as_ref().filter(|p| p.state != LearnState::Prior) {
                 match out.iter_mut().find(|q| q.name == p.name) {
                     Some(q) => *q = p,
                     None => out.push(p),
@@ -1684,7 +1691,10 @@ impl ReviewProfiles {
             .map(|t| {
                 serde_json::json!({
                     "name": t.selection.name.as_str(),
-                    "chosen_by": t.selection.source.describe(),
+                    "chosen_by": match t.selection.source {
+                        TrailerSource::Cli if self.named_by_state => "--state",
+                        source => source.describe(),
+                    },
                     "started_from": t.started_from.as_deref().unwrap_or("the config"),
                     "state": t.learned.as_ref().map(|p| p.state.name()),
                 })

@@ -349,7 +349,10 @@ impl Trailers {
             return Vec::new();
         };
         let name = &self.selector.current().name;
-        let candidate = Profile::learned_by(tracker, name);
+        // Only what would be read back: a hitch offset the tracker has not
+        // yet found to be a scale error (its σ still wide) is not kept.
+        let candidate = Profile::learned_by(tracker, name)
+            .filter(|p| p.check_for(&config.trailer_params()).is_ok());
         let distance_m = tracker.estimate().distance_m;
         let fault = tracker.fault().is_some();
         match self.writes.observe(now_ns, candidate, distance_m, fault) {
