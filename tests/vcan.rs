@@ -18,6 +18,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod can_support;
+#[path = "profile_support/mod.rs"]
+mod profile_support;
 #[path = "vcan_deploy/mod.rs"]
 mod vcan_deploy;
 mod vcan_harness;
@@ -1061,6 +1063,214 @@ fn sigterm_and_sigint_exit_cleanly() {
         assert!(log.contains("stopping") && log.contains("stopped"), "{log}");
     }
     println!("MEASURED {}", figures.join("; "));
+}
+
+/// The first 19 s of `drives/learn-from-scratch.toml` (40 m of weaving
+/// at 2.5 m/s, 5 m straight, a stop: the length and offset are learned
+/// within it) as a scenario in `dir`, its config path absolute.
+fn learning_scenario(dir: &Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(manifest("drives/learn-from-scratch.toml")).unwrap();
+    let head = text.split("[[segment]]").next().unwrap().to_owned();
+    let scenario: toml::Value = toml::from_str(&text).unwrap();
+    let mut out = head.replace(
+        "config = \"../firmware-config/default.toml\"",
+        &format!("config = {:?}", default_config_path().display().to_string()),
+    );
+    let mut t = 0.0;
+    for segment in scenario["segment"].as_array().unwrap() {
+        if t >= 19.0 {
+            break;
+        }
+        t += segment["duration_s"].as_float().unwrap();
+        out.push_str("[[segment]]\n");
+        out.push_str(&toml::to_string(segment).unwrap());
+    }
+    assert!(
+        (t - 19.0).abs() < 1e-9,
+        "the weave and the stop end at 19 s, not {t}"
+    );
+    let path = dir.join("learning.toml");
+    std::fs::write(&path, out).unwrap();
+    path
+}
+
+/// The heading change of a trailer `length_m` long over `horizon_s` of
+/// reversing at 1 m/s with the wheels straight from hitch angle
+/// `hitch_deg` (eq. 5 with tan δ = 0: dψ2/dt = V/L_T sin φ, φ = ψ1 − ψ2,
+/// ψ1 fixed), by RK4 at 1 ms: what `TRAILER_ADVISORY` predicts standing
+/// still in park, computed here.
+fn straight_reverse_heading_change_deg(length_m: f64, hitch_deg: f64, horizon_s: f64) -> f64 {
+    let speed = -1.0;
+    let rate = |phi: f64| -speed / length_m * phi.sin();
+    let (mut phi, dt) = (hitch_deg.to_radians(), 1e-3);
+    let steps = (horizon_s / dt).round() as usize;
+    for _ in 0..steps {
+        let k1 = rate(phi);
+        let k2 = rate(phi + 0.5 * dt * k1);
+        let k3 = rate(phi + 0.5 * dt * k2);
+        let k4 = rate(phi + dt * k3);
+        phi += dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    }
+    // ψ2 changes by the opposite of φ.
+    -(phi.to_degrees() - hitch_deg)
+}
+
+/// The daemon learns the trailer from a drive played onto the bus and
+/// keeps it across a restart: `sim` plays the first 19 s of
+/// `drives/learn-from-scratch` (true L_T 3.5 m, sensor offset 1.5°; the
+/// config says 2.5 m and 0°) onto vcan20 while `run --state-dir` listens;
+/// after SIGTERM (exit 0) `trailers/default.toml` holds L_T within 3 % and
+/// the offset within 0.2° of the truth (the scenario's `[plant]`), and
+/// `active` names it. Restarted on the same directory, the daemon reads it
+/// as the prior: standing in park with the hitch reading 10° and the
+/// wheels straight, its first advisories predict the heading change of
+/// the learned trailer from the corrected angle (10° less the learned
+/// offset), computed here by RK4, not the config's.
+#[test]
+fn the_learned_profile_survives_sigterm_and_is_the_prior_after_a_restart() {
+    let iface = vcan("vcan20");
+    let dir = scratch();
+    let state = dir.path().join("state");
+    let scenario = learning_scenario(dir.path());
+    let config_path = default_config_path();
+    let config = load_config(&config_path);
+    let layout = AdvisoryLayout::of(&config);
+    let truth: toml::Value = toml::from_str(
+        &std::fs::read_to_string(manifest("drives/learn-from-scratch.toml")).unwrap(),
+    )
+    .unwrap();
+    let true_length = truth["plant"]["trailer_length_m"].as_float().unwrap();
+    let true_offset = truth["plant"]["hitch_offset_deg"].as_float().unwrap();
+
+    let state_arg = [std::ffi::OsStr::new("--state-dir"), state.as_os_str()];
+    let mut daemon = vcan_harness::Daemon::start_with_args(&iface, &config_path, &state_arg);
+    let reader = AdvisoryReader::start(&iface, &layout);
+    assert!(
+        reader
+            .wait_for(Instant::now(), Duration::from_secs(10), |_| true)
+            .is_some(),
+        "no advisory before the drive"
+    );
+    drop(reader);
+    run_ok(
+        player()
+            .arg(bin())
+            .arg("sim")
+            .arg(&scenario)
+            .arg("--to")
+            .arg(&iface),
+        "trailer-advisor sim --to",
+    );
+    daemon.assert_running("after the drive");
+    let (status, took) = daemon.terminate(Duration::from_secs(5));
+    let status = status.expect("still running 5 s after SIGTERM");
+    assert!(status.success(), "exit status {status}");
+    let log = daemon.log();
+    let written: Vec<&str> = log
+        .lines()
+        .filter(|l| l.contains("trailer profile written"))
+        .collect();
+    assert!(!written.is_empty(), "no profile written:\n{log}");
+    let profile_path = state.join("trailers/default.toml");
+    let profile: toml::Value =
+        toml::from_str(&std::fs::read_to_string(&profile_path).unwrap()).unwrap();
+    let length = profile["trailer_length_m"].as_float().unwrap();
+    let offset = profile["sensor_offset_deg"].as_float().unwrap();
+    assert_eq!(
+        std::fs::read_to_string(state.join("active")).unwrap(),
+        "default\n"
+    );
+    let first = trailer_advisor::profile::ProfileStore::open(&state)
+        .unwrap()
+        .load(&trailer_advisor::profile::TrailerName::new("default").unwrap())
+        .unwrap()
+        .expect("the profile loads");
+    assert_eq!(first.trailer_length_m, length);
+
+    // The restart.
+    let mut again = vcan_harness::Daemon::start_with_args(&iface, &config_path, &state_arg);
+    let reader = AdvisoryReader::start(&iface, &layout);
+    let sender = InputSender::start(&iface, &config, BusInputs::default());
+    let started = Instant::now();
+    let advisory = reader
+        .wait_for(started, Duration::from_secs(10), |a| {
+            a.heading_change_deg.is_some() && a.hitch_deg.is_some()
+        })
+        .expect("no prediction after the restart");
+    drop(sender);
+    let predicted = advisory.advisory.heading_change_deg.unwrap();
+    let expected = straight_reverse_heading_change_deg(length, 10.0 - offset, 1.0);
+    let from_config = straight_reverse_heading_change_deg(config.trailer.length_m, 10.0, 1.0);
+    let restart_log = again.log();
+    println!(
+        "MEASURED learned on vcan: L_T {length:.4} m (truth {true_length}), offset {offset:.3} \
+         deg (truth {true_offset}); {} writes; SIGTERM exit after {:.0} ms; after the restart \
+         the first prediction {predicted:.2} deg (learned trailer {expected:.2}, the config's \
+         {from_config:.2}), hitch {:.2} deg (10 less the offset)",
+        written.len(),
+        ms(took),
+        advisory.advisory.hitch_deg.unwrap()
+    );
+    assert!(
+        (length - true_length).abs() <= 0.03 * true_length,
+        "L_T {length}"
+    );
+    assert!((offset - true_offset).abs() <= 0.2, "offset {offset}");
+    assert!(
+        restart_log.contains("trailer profile loaded as the prior"),
+        "{restart_log}"
+    );
+    assert!(
+        (advisory.advisory.hitch_deg.unwrap() - (10.0 - offset)).abs() <= QUANTUM_DEG,
+        "{}",
+        advisory.advisory
+    );
+    assert!(
+        (predicted - expected).abs() <= 0.03,
+        "predicted {predicted}, the learned trailer gives {expected}"
+    );
+    assert!(
+        (from_config - expected).abs() > 0.5,
+        "the test cannot tell them apart"
+    );
+    again.assert_running("after the restart");
+}
+
+/// The kill test's writer, in the guest: the vcan test binary re-run on
+/// this test (see tests/profile_support); a no-op as a test.
+#[test]
+fn profile_kill_writer() {
+    profile_support::writer_if_asked();
+}
+
+/// The state file survives a kill mid-write in the QEMU guest: a writer
+/// saves a profile in a loop, alternating two values, and is SIGKILLed at
+/// random moments (up to 200 kills or 20 s); after every kill the file
+/// parses and is exactly the old or the new value, never partial, and
+/// the temporary file a kill left is never listed as a profile.
+#[test]
+fn the_state_file_survives_sigkill_mid_write() {
+    let dir = scratch();
+    let options = profile_support::KillOptions {
+        time_budget: Duration::from_secs(20),
+        start_timeout: Duration::from_secs(20),
+        ..profile_support::KillOptions::default()
+    };
+    let report = profile_support::kill_loop(
+        dir.path(),
+        || profile_support::writer_command("profile_kill_writer"),
+        &options,
+    );
+    println!(
+        "MEASURED profile kill test in the guest: {} kills in {:.1} s, {} mid-write, {} held \
+         the old value, {} the new",
+        report.kills,
+        report.elapsed.as_secs_f64(),
+        report.mid_write,
+        report.held_a,
+        report.held_b
+    );
+    report.assert_meaningful();
 }
 
 /// The default config, copied to `dir` with an absolute DBC path and

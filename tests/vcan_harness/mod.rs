@@ -1395,3 +1395,37 @@ impl Drop for InputSender {
 pub fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
 }
+
+impl Daemon {
+    /// [`Daemon::start`] (no display) with `args` after `run --config C
+    /// --iface I` (e.g. `--state-dir DIR`), and without the environment's
+    /// `STATE_DIRECTORY`.
+    pub fn start_with_args(iface: &str, config: &Path, args: &[&std::ffi::OsStr]) -> Self {
+        let dir = scratch();
+        let stderr_path = dir.path().join("daemon.stderr");
+        let stderr = std::fs::File::create(&stderr_path).unwrap();
+        let child = Command::new(bin())
+            .arg("run")
+            .arg("--config")
+            .arg(config)
+            .arg("--iface")
+            .arg(iface)
+            .arg("--no-display")
+            .args(args)
+            .env("RUST_LOG", "info")
+            .env("NO_COLOR", "1")
+            .env_remove("STATE_DIRECTORY")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(stderr)
+            .spawn()
+            .expect("cannot start trailer-advisor run");
+        Self {
+            child,
+            iface: iface.to_owned(),
+            stderr_path,
+            _dir: dir,
+            exited: None,
+        }
+    }
+}
