@@ -184,6 +184,8 @@ fn replay_over_a_previous_review_replaces_only_what_its_manifest_lists() {
         "report.html",
         "summary.json",
         "trailer.png",
+        "trailers/",
+        "trailers/default.toml",
         "trajectory.png",
     ];
     expected.sort_unstable();

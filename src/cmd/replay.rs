@@ -803,6 +803,16 @@ fn replay_one(
         &super::outputs::config_inputs(config),
     )?;
     check_state_fits(start, config)?;
+    if let Some((path, _)) = &start.state
+        && !config.learning.enabled
+    {
+        warnings.push(format!(
+            "{}: --state {}: not used: {} has learning.enabled = false (the config's trailer as given)",
+            log.display(),
+            path.display(),
+            config.source.display()
+        ));
+    }
     let mut pipeline = config.pipeline(args.dbc.as_deref())?;
     pipeline.advisor.set_paths(false);
     let profiles = ReviewProfiles::start(start, config, &mut pipeline);
@@ -1709,7 +1719,11 @@ impl ReviewProfiles {
             Vec::new()
         };
         serde_json::json!({
-            "started_from": self.state.as_ref().map(|(path, _)| path.display().to_string()),
+            "started_from": self
+                .state
+                .as_ref()
+                .filter(|_| self.learning)
+                .map(|(path, _)| path.display().to_string()),
             "trailers": used,
             "written": written,
         })
