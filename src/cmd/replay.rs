@@ -803,16 +803,7 @@ fn replay_one(
         &super::outputs::config_inputs(config),
     )?;
     check_state_fits(start, config)?;
-    if let Some((path, _)) = &start.state
-        && !config.learning.enabled
-    {
-        warnings.push(format!(
-            "{}: --state {}: not used: {} has learning.enabled = false (the config's trailer as given)",
-            log.display(),
-            path.display(),
-            config.source.display()
-        ));
-    }
+    warn_state_unused(log, start, config, warnings);
     let mut pipeline = config.pipeline(args.dbc.as_deref())?;
     pipeline.advisor.set_paths(false);
     let profiles = ReviewProfiles::start(start, config, &mut pipeline);
@@ -1515,6 +1506,25 @@ fn check_state_fits(start: &ProfileStart, config: &Config) -> Result<()> {
             })?;
     }
     Ok(())
+}
+
+/// A `--state` file the config does not use (learning off), said.
+fn warn_state_unused(
+    log: &Path,
+    start: &ProfileStart,
+    config: &Config,
+    warnings: &mut Vec<String>,
+) {
+    if let Some((path, _)) = &start.state
+        && !config.learning.enabled
+    {
+        warnings.push(format!(
+            "{}: --state {}: not used: {} has learning.enabled = false (the config's trailer as given)",
+            log.display(),
+            path.display(),
+            config.source.display()
+        ));
+    }
 }
 
 /// One trailer of a replay: its name, why, the profile it started from

@@ -9,7 +9,10 @@
 //! back-off, the reload and the watchdog are tested on a paused clock with
 //! an in-memory [`Bus`](crate::bus::Bus). The bus is allowed to vanish: an
 //! interface that goes down or is deleted is reopened with back-off while
-//! the cycle goes on reporting the inputs as timed out.
+//! the cycle goes on reporting the inputs as timed out. With a state
+//! directory ([`run_with_profiles`], what `run` uses) the trailer's
+//! profile is read at the start and the learned one written back
+//! ([`trailers`]); the store is the loop's, reached through actions.
 
 pub mod health;
 pub mod notify;

@@ -258,38 +258,46 @@ impl<B: Bus, C: Clock, S: SignalSource, N: Notifier> Shell<B, C, S, N> {
                 report.log(io.clock.now_ns());
                 None
             }
-            Action::ReadActive => self
-                .store
-                .as_ref()
-                .map(|store| Event::ActiveRead(store.active().map_err(|e| e.to_string()))),
-            Action::LoadProfile(name) => self.store.as_ref().map(|store| Event::ProfileLoaded {
-                path: store.path_of(&name),
-                result: store.load(&name).map_err(|e| e.to_string()),
-                name,
-            }),
-            Action::SaveProfile {
-                mut profile,
-                reason,
-            } => self.store.as_mut().map(|store| {
-                profile.updated_unix_s = unix_now_s();
-                Event::ProfileWritten(WriteOutcome {
-                    result: store.save(&profile).map_err(|e| e.to_string()),
-                    profile: Some(profile),
-                    reason: Some(reason),
-                })
-            }),
-            Action::SetActive(name) => self.store.as_mut().map(|store| {
-                Event::ProfileWritten(WriteOutcome {
-                    result: store
-                        .set_active(&name)
-                        .map(|()| store.active_path())
-                        .map_err(|e| e.to_string()),
-                    profile: None,
-                    reason: None,
-                })
-            }),
+            action @ (Action::ReadActive
+            | Action::LoadProfile(_)
+            | Action::SaveProfile { .. }
+            | Action::SetActive(_)) => store_answer(self.store.as_mut(), action),
         };
         ControlFlow::Continue(answer)
+    }
+}
+
+/// Carries out a profile action on the store (none open: no answer, and
+/// the state asks for none without one).
+fn store_answer(store: Option<&mut ProfileStore>, action: Action) -> Option<Event> {
+    let store = store?;
+    match action {
+        Action::ReadActive => Some(Event::ActiveRead(store.active().map_err(|e| e.to_string()))),
+        Action::LoadProfile(name) => Some(Event::ProfileLoaded {
+            path: store.path_of(&name),
+            result: store.load(&name).map_err(|e| e.to_string()),
+            name,
+        }),
+        Action::SaveProfile {
+            mut profile,
+            reason,
+        } => {
+            profile.updated_unix_s = unix_now_s();
+            Some(Event::ProfileWritten(WriteOutcome {
+                result: store.save(&profile).map_err(|e| e.to_string()),
+                profile: Some(profile),
+                reason: Some(reason),
+            }))
+        }
+        Action::SetActive(name) => Some(Event::ProfileWritten(WriteOutcome {
+            result: store
+                .set_active(&name)
+                .map(|()| store.active_path())
+                .map_err(|e| e.to_string()),
+            profile: None,
+            reason: None,
+        })),
+        _ => None,
     }
 }
 

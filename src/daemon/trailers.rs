@@ -21,8 +21,7 @@ use crate::config::Config;
 use crate::core::pipeline::{CycleOutput, Pipeline};
 use crate::core::trailer::TrailerParams;
 use crate::profile::{
-    Profile, TrailerName, TrailerSelection, TrailerSelector, TrailerSource, WritePolicy,
-    WriteReason, Writes,
+    Profile, TrailerName, TrailerSelection, TrailerSelector, WritePolicy, WriteReason, Writes,
 };
 use std::path::PathBuf;
 use tracing::{info, warn};
@@ -207,7 +206,7 @@ impl Trailers {
     }
 
     /// The start: what to log, then the reading of `active` (answered by
-    /// [`Event::ActiveRead`]) or, without a store, the choice at once.
+    /// [`super::Event::ActiveRead`]) or, without a store, the choice at once.
     pub fn start(&mut self) -> Vec<Action> {
         let mut actions = vec![match &self.dir {
             StateDir::None => log(ProfileReport::NoStateDir),
@@ -457,11 +456,6 @@ impl Trailers {
             Err(error) => ProfileReport::WriteFailed { error },
         };
         vec![log(report)]
-    }
-
-    /// The source of the trailer in use.
-    pub fn source(&self) -> TrailerSource {
-        self.selector.current().source
     }
 }
 

@@ -38,10 +38,17 @@
 //! ([`ProfileError`]), and the caller uses the config's geometry.
 //!
 //! Which trailer a run uses is [`select_trailer`]: the `--trailer` option,
-//! else a mapped CAN signal, else the config's name, else the last active.
+//! else a mapped CAN signal, else the config's `trailer.profile`, else the
+//! last active; [`TrailerSelector`] follows it through a run (the CAN
+//! signal must hold a change for [`SELECT_SETTLE_NS`]), [`DEFAULT_TRAILER`]
+//! when nothing names one. When the daemon writes a learned profile is the
+//! write policy, [`Writes`]. The daemon (`run --state-dir`) and `replay`
+//! (`--state FILE`, the review's `trailers/NAME.toml`) use all of it.
 //!
 //! The TOML here is the state file's own format, not configuration: the
-//! vehicle config is still read by [`crate::config`] alone.
+//! vehicle config is still read by [`crate::config`] alone. The name rule
+//! ([`TrailerName`]) lives in [`crate::core::trailer_name`], so that the
+//! config can refuse a bad name at its line.
 
 mod policy;
 mod select;

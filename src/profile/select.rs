@@ -249,3 +249,128 @@ fn default_name() -> TrailerName {
     TrailerName::new(DEFAULT_TRAILER)
         .unwrap_or_else(|_| unreachable!("{DEFAULT_TRAILER:?} is a trailer name"))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: i64 = 1_000_000;
+
+    fn name(s: &str) -> TrailerName {
+        TrailerName::new(s).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    fn lights() -> TrailerSelector {
+        TrailerSelector::new(None, vec![(1, name("boat"))], Some(name("box")), None)
+    }
+
+    /// The signal must select boat for 1 s of valid readings (every 100
+    /// ms here) before the change, and the change comes then, not later.
+    #[test]
+    fn a_change_needs_a_second_of_readings() {
+        let mut s = lights();
+        assert_eq!(s.current().name, name("box"));
+        assert_eq!(s.current().source, TrailerSource::Config);
+        for k in 0..10 {
+            assert_eq!(s.observe(k * 100 * MS, Some(1.0)), None, "at {k}");
+        }
+        let changed = s.observe(1_000 * MS, Some(1.0));
+        assert_eq!(
+            changed,
+            Some(TrailerSelection {
+                name: name("boat"),
+                source: TrailerSource::CanSignal
+            })
+        );
+        assert_eq!(s.observe(1_100 * MS, Some(1.0)), None, "once");
+    }
+
+    /// A reading that is not valid breaks the second (it keeps the
+    /// trailer in use, and the count starts again).
+    #[test]
+    fn an_invalid_reading_keeps_the_trailer_and_restarts_the_count() {
+        let mut s = lights();
+        s.observe(0, Some(1.0));
+        s.observe(500 * MS, None);
+        assert_eq!(s.observe(1_000 * MS, Some(1.0)), None);
+        assert_eq!(s.observe(1_900 * MS, Some(1.0)), None);
+        assert!(s.observe(2_000 * MS, Some(1.0)).is_some());
+        // Lost for a long time: still boat.
+        for k in 0..100 {
+            assert_eq!(s.observe(3_000 * MS + k * 100 * MS, None), None);
+        }
+        assert_eq!(s.current().name, name("boat"));
+    }
+
+    /// A value the table does not list (lights off) names none: back to
+    /// the config's trailer, after the same second.
+    #[test]
+    fn an_unlisted_value_falls_back_to_the_config() {
+        let mut s = lights();
+        s.observe(0, Some(1.0));
+        s.observe(1_000 * MS, Some(1.0));
+        assert_eq!(s.current().name, name("boat"));
+        assert_eq!(s.observe(2_000 * MS, Some(0.0)), None);
+        let back = s.observe(3_000 * MS, Some(0.0));
+        assert_eq!(
+            back.map(|b| (b.name, b.source)),
+            Some((name("box"), TrailerSource::Config))
+        );
+        // A value between two whole numbers is no value.
+        assert_eq!(s.observe(4_000 * MS, Some(0.5)), None);
+        assert_eq!(s.observe(5_500 * MS, Some(0.5)), None);
+        assert_eq!(s.current().name, name("box"));
+    }
+
+    /// `--trailer` overrides the signal for the whole run; nothing at all
+    /// gives the default.
+    #[test]
+    fn the_cli_wins_and_nothing_gives_the_default() {
+        let mut s = TrailerSelector::new(
+            Some(name("van")),
+            vec![(1, name("boat"))],
+            Some(name("box")),
+            None,
+        );
+        assert!(!s.follows_signal());
+        for k in 0..30 {
+            assert_eq!(s.observe(k * 100 * MS, Some(1.0)), None);
+        }
+        assert_eq!(s.current().name, name("van"));
+        let s = TrailerSelector::new(None, Vec::new(), None, None);
+        assert_eq!(s.current().name.as_str(), DEFAULT_TRAILER);
+        assert_eq!(s.current().source, TrailerSource::Default);
+        let s = TrailerSelector::new(None, Vec::new(), None, Some(name("old")));
+        assert_eq!(
+            (s.current().name.as_str(), s.current().source),
+            ("old", TrailerSource::LastActive)
+        );
+    }
+
+    /// A reload that changes the config's trailer changes the run's,
+    /// unless the signal chose it and still may.
+    #[test]
+    fn a_reload_follows_the_configs_name() {
+        let mut s = lights();
+        assert_eq!(
+            s.reconfigure(vec![(1, name("boat"))], Some(name("crate"))),
+            Some(TrailerSelection {
+                name: name("crate"),
+                source: TrailerSource::Config
+            })
+        );
+        s.observe(0, Some(1.0));
+        s.observe(1_000 * MS, Some(1.0));
+        assert_eq!(s.current().name, name("boat"));
+        assert_eq!(
+            s.reconfigure(vec![(1, name("boat"))], Some(name("box"))),
+            None
+        );
+        assert_eq!(s.current().name, name("boat"));
+        // The table no longer maps anything: the config's again.
+        assert_eq!(
+            s.reconfigure(Vec::new(), Some(name("box"))).map(|c| c.name),
+            Some(name("box"))
+        );
+    }
+}
