@@ -9,7 +9,10 @@
 //! back-off, the reload and the watchdog are tested on a paused clock with
 //! an in-memory [`Bus`](crate::bus::Bus). The bus is allowed to vanish: an
 //! interface that goes down or is deleted is reopened with back-off while
-//! the cycle goes on reporting the inputs as timed out.
+//! the cycle goes on reporting the inputs as timed out. With a state
+//! directory ([`run_with_profiles`], what `run` uses) the trailer's
+//! profile is read at the start and the learned one written back
+//! ([`trailers`]); the store is the loop's, reached through actions.
 
 pub mod health;
 pub mod notify;
@@ -18,6 +21,7 @@ pub mod report;
 mod run;
 pub mod signals;
 pub mod state;
+pub mod trailers;
 
 pub use health::{
     Health, HealthEncoder, HealthMessageError, LATENCY_EDGES_US, LatencyStats, MemoryUsage,
@@ -26,9 +30,10 @@ pub use health::{
 pub use notify::{Notice, Notifier, Systemd};
 pub use pacer::FramePacer;
 pub use report::{Report, Summary};
-pub use run::{Io, MAX_FRAMES_PER_READ, run};
+pub use run::{Io, MAX_FRAMES_PER_READ, run, run_with_profiles};
 pub use signals::{Signal, SignalSource, UnixSignals};
 pub use state::{Action, DaemonState, Deadlines, Event, Outgoing, Setup};
+pub use trailers::{ProfileOptions, ProfileReport, StateDir, Trailers, WriteOutcome};
 
 use std::path::PathBuf;
 
