@@ -68,7 +68,9 @@ fn a_scenario_longer_in_all_than_an_hour_is_refused_and_nothing_is_written() {
     let path = scenario(dir.path(), "hour.toml", &[(1800.0, 0.0), (1800.0, 0.0)]);
     let run = bi::bin(&["sim", bi::s(&path)]);
     assert_eq!(run.code, Some(0), "{}", run.stderr);
-    assert!(run.stdout.starts_with("3600.00,"), "{}", run.stdout);
+    // The truth's header, then the row at the end of the hour.
+    let last = run.stdout.lines().nth(1).unwrap_or_default();
+    assert!(last.starts_with("3600.00,"), "{}", run.stdout);
 }
 
 /// The bound on the peak RSS of `sim` writing a 1800 s drive. A 5 s drive
