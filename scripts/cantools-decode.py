@@ -5,12 +5,14 @@ Rust code.
   cantools-decode.py --check DBC...      load each DBC strictly, print a summary
   cantools-decode.py < request.json      decode frames, print JSON
 
-Request: {"dbc": PATH, "strip_bare_cm": bool,
+Request: {"dbc": PATH, "strip_bare_cm": bool, "choices": bool?,
           "frames": [{"id": INT, "extended": BOOL, "data": HEX,
                       "e2e": {"kind": "crc8_sae_j1850"|"crc8h2f", "data_id": INT,
                               "crc_byte": INT}?}]}
-Reply: [{"message": NAME, "signals": {NAME: VALUE}, "crc": INT?}, ...]
-(signals as raw-scaled numbers, no choice names). `strip_bare_cm` removes
+Reply: [{"message": NAME, "signals": {NAME: VALUE}, "choices": {NAME: TEXT}?,
+         "crc": INT?}, ...]
+(signals as raw-scaled numbers; with "choices", also the VAL_ name of every
+signal whose value has one). `strip_bare_cm` removes
 `CM_ <id> "..."` lines, which cantools rejects (opendbc's Hyundai file).
 The CRC is computed bit by bit here, not with a library, so it checks the
 Rust crate-based implementation independently.
@@ -87,6 +89,10 @@ def main():
         signals = message.decode(data, decode_choices=False, scaling=True)
         reply = {"message": message.name,
                  "signals": {k: float(v) for k, v in signals.items()}}
+        if request.get("choices", False):
+            named = message.decode(data, decode_choices=True, scaling=True)
+            reply["choices"] = {k: str(v) for k, v in named.items()
+                                if not isinstance(v, (int, float))}
         if "e2e" in frame:
             reply["crc"] = e2e_crc(frame["e2e"], data)
         out.append(reply)

@@ -24,6 +24,9 @@ use trailer_advisor::can::{
     CanFrame, DbcFile, DecodePlan, Decoder, E2eKind, MessageEncoder, Role, TimedFrame,
 };
 use trailer_advisor::core::advisor::CycleInputs;
+use trailer_advisor::core::learn::LearnState;
+use trailer_advisor::core::monitor::SensorFault;
+use trailer_advisor::daemon::{TrailerEncoder, TrailerSummary};
 
 struct Lcg(u64);
 impl Lcg {
@@ -44,9 +47,16 @@ type Sample = Vec<(CanFrame, Option<Value>)>;
 
 /// Runs the script; one reply object per frame.
 fn cantools(dbc: &Path, strip_bare_cm: bool, frames: &Sample) -> Vec<Value> {
+    cantools_request(dbc, strip_bare_cm, false, frames)
+}
+
+/// [`cantools`], with the `VAL_` names of the values that have one when
+/// `choices`.
+fn cantools_request(dbc: &Path, strip_bare_cm: bool, choices: bool, frames: &Sample) -> Vec<Value> {
     let request = json!({
         "dbc": dbc,
         "strip_bare_cm": strip_bare_cm,
+        "choices": choices,
         "frames": frames.iter().map(|(f, e2e)| {
             let mut o = json!({"id": f.id, "extended": f.extended, "data": hex(f.payload())});
             if let Some(e2e) = e2e {
@@ -258,10 +268,12 @@ fn reference_dbc_matches_cantools() {
             "WHEEL_SPEEDS",
             "HITCH_ANGLE",
             "TRAILER_ADVISORY",
+            "ADVISOR_HEALTH",
+            "ADVISOR_TRAILER",
         ],
         1,
     );
-    assert_eq!(n, 40 * (4 + 7 + 5 + 10));
+    assert_eq!(n, 40 * (4 + 7 + 5 + 10 + 7 + 13));
     for config in ["default.toml", "semi-tractor.toml"] {
         let plan = plan(config);
         let n = compare_roles(&plan, std::slice::from_ref(&dbc), &[false], 2);
@@ -525,11 +537,16 @@ fn reference_dbc_loads_strictly_in_cantools() {
         String::from_utf8_lossy(&out.stderr)
     );
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("9 messages"), "{text}");
+    assert!(text.contains("10 messages"), "{text}");
+    // Sent at every summary: the DBC says the default interval.
     assert!(
         text.contains(
-            "ADVISOR_HEALTH       0x3C1 standard classical 8 bytes, cycle 10000 ms, 7 signals"
+            "ADVISOR_HEALTH       0x3C1 standard classical 8 bytes, cycle 60000 ms, 7 signals"
         ),
+        "{text}"
+    );
+    assert!(
+        text.contains("ADVISOR_TRAILER      0x3C2 standard FD 16 bytes, cycle 1000 ms, 13 signals"),
         "{text}"
     );
     assert!(
@@ -540,4 +557,237 @@ fn reference_dbc_loads_strictly_in_cantools() {
         text.contains("TRAILER_ADVISORY     0x3C0 standard FD 16 bytes, cycle 20 ms"),
         "{text}"
     );
+}
+
+/// A trailer summary as the daemon reports it (the fields the tests vary
+/// first; learning and the monitor on, nothing scored).
+fn summary(state: LearnState, length_m: f64, sigma_m: f64) -> TrailerSummary {
+    TrailerSummary {
+        learn_state: state,
+        learning: true,
+        monitoring: true,
+        length_m,
+        length_sigma_m: sigma_m,
+        hitch_offset_m: 1.05,
+        sensor_offset_deg: 0.0,
+        learned_in_use: false,
+        sensor_fault: None,
+        scored: 0,
+        error_p50_deg: 0.0,
+        error_p95_deg: 0.0,
+    }
+}
+
+/// `daemon.trailer_message`: known statuses encoded by the daemon's
+/// encoder and decoded by cantools: the state and the fault by their
+/// `VAL_` names, the numbers to the DBC's steps (1 mm, 0.001°; written out
+/// by hand here), SNA for the error percentiles until a prediction was
+/// scored, the largest value short of SNA for an error beyond the range,
+/// the flags, the counter stepping 0..14 and the CRC the script computes.
+#[test]
+fn advisor_trailer_frames_decode_in_cantools() {
+    let dbc = manifest("dbc/reference.dbc");
+    let mut config = config("default.toml");
+    config.daemon.trailer_message = Some("ADVISOR_TRAILER".into());
+    let mut encoder = TrailerEncoder::new(&config, None).unwrap().unwrap();
+    assert_eq!(encoder.period_ns(), 1_000_000_000, "GenMsgCycleTime 1000");
+
+    let prior = summary(LearnState::Prior, 2.5, 0.75);
+    let mut learning = summary(LearnState::Learning, 2.5, 0.0801);
+    learning.scored = 120;
+    learning.error_p50_deg = 1.5751;
+    learning.error_p95_deg = 2.6617;
+    let mut learned = summary(LearnState::Learned, 2.5123, 0.0262);
+    learned.learned_in_use = true;
+    learned.hitch_offset_m = 1.0587;
+    learned.sensor_offset_deg = 0.0413;
+    learned.scored = 1601;
+    learned.error_p50_deg = 0.1126;
+    learned.error_p95_deg = 0.3335;
+    let mut differs = summary(LearnState::DiffersFromProfile, 3.4968, 0.0226);
+    differs.learned_in_use = true;
+    differs.hitch_offset_m = 1.0511;
+    differs.sensor_offset_deg = 1.5052;
+    // Learning off: the estimate is learned, the config stays in use.
+    let mut off = summary(LearnState::Learned, 2.5, 0.021);
+    off.learning = false;
+    // A fifth wheel ahead of the axle, a sensor reading low, no monitor,
+    // and an error beyond the range.
+    let mut semi = summary(LearnState::Learning, 12.5, 3.75);
+    semi.hitch_offset_m = -0.3;
+    semi.sensor_offset_deg = -2.3456;
+    semi.monitoring = false;
+    semi.scored = 3;
+    semi.error_p50_deg = 12.0;
+    semi.error_p95_deg = 70.0;
+    // Beyond what the bits hold: saturated.
+    let mut huge = summary(LearnState::Learning, 70.0, 80.0);
+    huge.hitch_offset_m = -40.0;
+    huge.sensor_offset_deg = 40.0;
+    let faults = [
+        (SensorFault::Stuck { expected_rad: 0.1 }, "Stuck"),
+        (SensorFault::BiasStep { step_rad: 0.05 }, "BiasStep"),
+        (SensorFault::WrongSign, "WrongSign"),
+        (SensorFault::WrongScale { scale: 1.5 }, "WrongScale"),
+        (
+            SensorFault::OffEquilibrium {
+                expected_rad: 0.1,
+                measured_rad: 0.3,
+            },
+            "OffEquilibrium",
+        ),
+    ];
+    // (summary, state name, fault name, TrailerLength, HitchOffset,
+    // SensorOffset, TrailerLengthSigma, p50, p95 (None: SNA),
+    // LearnedInUse, LearningEnabled, MonitorEnabled).
+    type Expected = (
+        TrailerSummary,
+        &'static str,
+        &'static str,
+        [f64; 4],
+        Option<[f64; 2]>,
+        [f64; 3],
+    );
+    let mut cases: Vec<Expected> = vec![
+        (
+            prior,
+            "Prior",
+            "None",
+            [2.5, 1.05, 0.0, 0.75],
+            None,
+            [0.0, 1.0, 1.0],
+        ),
+        (
+            learning,
+            "Learning",
+            "None",
+            [2.5, 1.05, 0.0, 0.08],
+            Some([1.575, 2.662]),
+            [0.0, 1.0, 1.0],
+        ),
+        (
+            learned,
+            "Learned",
+            "None",
+            [2.512, 1.059, 0.041, 0.026],
+            Some([0.113, 0.334]),
+            [1.0, 1.0, 1.0],
+        ),
+        (
+            differs,
+            "DiffersFromProfile",
+            "None",
+            [3.497, 1.051, 1.505, 0.023],
+            None,
+            [1.0, 1.0, 1.0],
+        ),
+        (
+            off,
+            "Learned",
+            "None",
+            [2.5, 1.05, 0.0, 0.021],
+            None,
+            [0.0, 0.0, 1.0],
+        ),
+        (
+            semi,
+            "Learning",
+            "None",
+            [12.5, -0.3, -2.346, 3.75],
+            Some([12.0, 65.534]),
+            [0.0, 1.0, 0.0],
+        ),
+        (
+            huge,
+            "Learning",
+            "None",
+            [65.535, -32.768, 32.767, 65.535],
+            None,
+            [0.0, 1.0, 1.0],
+        ),
+    ];
+    for (fault, name) in faults {
+        // A fault returns the tracker to the config's trailer.
+        let mut s = prior;
+        s.sensor_fault = Some(fault);
+        cases.push((
+            s,
+            "Prior",
+            name,
+            [2.5, 1.05, 0.0, 0.75],
+            None,
+            [0.0, 1.0, 1.0],
+        ));
+    }
+    // Twice over, so the counter wraps from 14 to 0.
+    let all: Vec<&Expected> = cases.iter().chain(&cases).collect();
+    let sample: Sample = all
+        .iter()
+        .map(|(s, ..)| {
+            (
+                encoder.encode(s),
+                Some(json!({"kind": "crc8_sae_j1850", "data_id": 0x0203, "crc_byte": 0})),
+            )
+        })
+        .collect();
+    let replies = cantools_request(&dbc, false, true, &sample);
+    for (n, (((frame, _), reply), (_, state, fault, numbers, errors, flags))) in
+        sample.iter().zip(&replies).zip(&all).enumerate()
+    {
+        let what = format!("frame {n} ({state}, {fault}): {reply}");
+        assert_eq!(reply["message"], "ADVISOR_TRAILER", "{what}");
+        assert!(
+            frame.is_fd() && frame.len == 16 && frame.id == 0x3C2,
+            "{what}"
+        );
+        assert_eq!(
+            u64::from(frame.data[0]),
+            reply["crc"].as_u64().unwrap(),
+            "{what}"
+        );
+        assert_eq!(
+            signal_value(reply, "TrailerCounter"),
+            (n % 15) as f64,
+            "{what}"
+        );
+        assert_eq!(reply["choices"]["LearnState"], *state, "{what}");
+        assert_eq!(reply["choices"]["SensorFault"], *fault, "{what}");
+        for (signal, expected) in [
+            "TrailerLength",
+            "HitchOffset",
+            "SensorOffset",
+            "TrailerLengthSigma",
+        ]
+        .iter()
+        .zip(numbers)
+        {
+            let got = signal_value(reply, signal);
+            assert!(
+                (got - expected).abs() < 1e-9,
+                "{signal} {got}, expected {expected}: {what}"
+            );
+        }
+        match errors {
+            None => {
+                assert_eq!(reply["choices"]["PredErrorP50"], "SNA", "{what}");
+                assert_eq!(reply["choices"]["PredErrorP95"], "SNA", "{what}");
+            }
+            Some(expected) => {
+                for (signal, expected) in ["PredErrorP50", "PredErrorP95"].iter().zip(expected) {
+                    let got = signal_value(reply, signal);
+                    assert!(
+                        (got - expected).abs() < 1e-9,
+                        "{signal} {got}, expected {expected}: {what}"
+                    );
+                    assert!(reply["choices"].get(*signal).is_none(), "{what}");
+                }
+            }
+        }
+        for (signal, expected) in ["LearnedInUse", "LearningEnabled", "MonitorEnabled"]
+            .iter()
+            .zip(flags)
+        {
+            assert_eq!(signal_value(reply, signal), *expected, "{signal}: {what}");
+        }
+    }
 }

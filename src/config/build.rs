@@ -37,26 +37,142 @@ pub enum PipelineError {
         name: String,
         mapped: String,
     },
-    /// As the daemon's own `HealthMessageError` words it, so a refusal at
-    /// start and one at a reload read the same.
-    #[error("{}{line}: daemon.health_message: {reason}", config.display())]
-    HealthMessage {
+    /// `daemon.health_message` or `daemon.trailer_message` (`key`), from
+    /// [`OwnMessage::error`], which the daemon's encoders use too: a refusal
+    /// by `check`, at start and at a reload reads the same.
+    #[error("{}{line}: {key}: {reason}", config.display())]
+    OwnMessage {
         config: PathBuf,
         /// `:N`, the key's line in the file, or empty.
         line: String,
+        key: &'static str,
         reason: String,
     },
 }
 
-/// The signals `daemon.health_message` carries (its counter and CRC are
-/// [`HEALTH_MESSAGE_E2E`]'s).
-pub const HEALTH_SIGNALS: [&str; 5] = [
-    "CpuLoad",
-    "PeakRss",
-    "LatencyP99",
-    "InputFrameRate",
-    "BusOnline",
-];
+/// One of the daemon's own messages: the `[daemon]` key naming it, the
+/// signals it must have (besides its counter and CRC) and its fixed
+/// end-to-end protection.
+#[derive(Debug, Clone, Copy)]
+pub struct OwnMessage {
+    pub key: &'static str,
+    pub signals: &'static [&'static str],
+    /// It is sent every `GenMsgCycleTime` of its DBC, which it must have
+    /// (else at every summary).
+    pub cyclic: bool,
+    protection: Protection<'static>,
+    /// The key's value.
+    named: fn(&super::DaemonConfig) -> Option<&str>,
+}
+
+/// `daemon.health_message`, sent at every summary.
+pub const HEALTH_MESSAGE: OwnMessage = OwnMessage {
+    key: "daemon.health_message",
+    signals: &[
+        "CpuLoad",
+        "PeakRss",
+        "LatencyP99",
+        "InputFrameRate",
+        "BusOnline",
+    ],
+    cyclic: false,
+    named: |d| d.health_message.as_deref(),
+    protection: Protection {
+        e2e: E2eKind::Crc8SaeJ1850,
+        counter: Some("HealthCounter"),
+        crc: Some("HealthCrc"),
+        data_id: 0x0202,
+    },
+};
+
+/// `daemon.trailer_message`, sent every `GenMsgCycleTime`.
+pub const TRAILER_MESSAGE: OwnMessage = OwnMessage {
+    key: "daemon.trailer_message",
+    signals: &[
+        "LearnState",
+        "LearnedInUse",
+        "LearningEnabled",
+        "SensorFault",
+        "MonitorEnabled",
+        "TrailerLength",
+        "HitchOffset",
+        "SensorOffset",
+        "TrailerLengthSigma",
+        "PredErrorP50",
+        "PredErrorP95",
+    ],
+    cyclic: true,
+    named: |d| d.trailer_message.as_deref(),
+    protection: Protection {
+        e2e: E2eKind::Crc8SaeJ1850,
+        counter: Some("TrailerCounter"),
+        crc: Some("TrailerCrc"),
+        data_id: 0x0203,
+    },
+};
+
+impl OwnMessage {
+    /// The message the config names for it, if any.
+    pub fn name_in<'c>(&self, config: &'c Config) -> Option<&'c str> {
+        (self.named)(&config.daemon)
+    }
+
+    /// The refusal naming the key (at its line in `config`'s file).
+    pub fn error(&self, config: &Config, reason: String) -> PipelineError {
+        PipelineError::OwnMessage {
+            config: config.source.clone(),
+            line: config.key_line_suffix(self.key),
+            key: self.key,
+            reason,
+        }
+    }
+
+    /// Its encoder from the output DBC, checked: the signals there, its
+    /// cycle time when it is cyclic, and not a message the daemon already
+    /// sends for something else. `None` when the config names none.
+    pub fn encoder(
+        &self,
+        config: &Config,
+        dbc_override: Option<&Path>,
+    ) -> Result<Option<MessageEncoder>, PipelineError> {
+        let Some(name) = self.name_in(config) else {
+            return Ok(None);
+        };
+        let fail = |reason: String| self.error(config, reason);
+        let output = config
+            .can
+            .as_ref()
+            .and_then(|c| c.output.as_ref())
+            .map(|o| o.message.get_ref().as_str());
+        if output == Some(name) {
+            return Err(fail(format!(
+                "{name} is the [can.output] message: name a message of its own"
+            )));
+        }
+        // One frame cannot carry both (the later key is the one refused).
+        if self.key == TRAILER_MESSAGE.key && HEALTH_MESSAGE.name_in(config) == Some(name) {
+            return Err(fail(format!(
+                "{name} is {} too: name a message of its own",
+                HEALTH_MESSAGE.key
+            )));
+        }
+        let encoder = config
+            .message_encoder(name, dbc_override)
+            .map_err(|e| fail(e.to_string()))?;
+        if let Some(signal) = self.signals.iter().find(|s| encoder.signal(s).is_none()) {
+            return Err(fail(format!(
+                "{name} lacks signal {signal} (expected {})",
+                self.signals.join(", ")
+            )));
+        }
+        if self.cyclic && encoder.cycle_ms.is_none() {
+            return Err(fail(format!(
+                "{name} has no GenMsgCycleTime in its DBC: the daemon sends it at that period"
+            )));
+        }
+        Ok(Some(encoder))
+    }
+}
 
 impl Config {
     /// `:N` when the file sets `key` at line N (read again: a refusal is
@@ -117,8 +233,9 @@ impl Config {
 
     /// What the pipeline is built from: the decoding plan, the advisor, the
     /// `TRAILER_ADVISORY` encoder and the cycle schedule. The daemon's
-    /// messages (`daemon.sync_message`, `daemon.health_message`) are checked
-    /// here too, so `check`, `replay` and `run` refuse the same configs.
+    /// messages (`daemon.sync_message`, `daemon.health_message`,
+    /// `daemon.trailer_message`) are checked here too, so `check`, `replay`
+    /// and `run` refuse the same configs.
     pub fn pipeline_params(
         &self,
         dbc_override: Option<&Path>,
@@ -153,7 +270,8 @@ impl Config {
                     })?,
             ),
         };
-        self.check_health_message(dbc_override)?;
+        HEALTH_MESSAGE.encoder(self, dbc_override)?;
+        TRAILER_MESSAGE.encoder(self, dbc_override)?;
         Ok(PipelineParams {
             plan,
             advisor: self.advisor_params()?,
@@ -187,29 +305,6 @@ impl Config {
             learning: l.enabled,
             monitoring: l.monitor,
             reconnect_ns: (l.reconnect_s * 1e9).round() as i64,
-        }
-    }
-
-    /// `daemon.health_message`: a message of the output DBC with the
-    /// health signals, its counter and its CRC.
-    fn check_health_message(&self, dbc_override: Option<&Path>) -> Result<(), PipelineError> {
-        let Some(name) = &self.daemon.health_message else {
-            return Ok(());
-        };
-        let fail = |reason: String| PipelineError::HealthMessage {
-            config: self.source.clone(),
-            line: self.key_line_suffix("daemon.health_message"),
-            reason,
-        };
-        let encoder = self
-            .message_encoder(name, dbc_override)
-            .map_err(|e| fail(e.to_string()))?;
-        match HEALTH_SIGNALS.iter().find(|s| encoder.signal(s).is_none()) {
-            None => Ok(()),
-            Some(signal) => Err(fail(format!(
-                "{name} lacks signal {signal} (expected {})",
-                HEALTH_SIGNALS.join(", ")
-            ))),
         }
     }
 
@@ -255,9 +350,10 @@ impl Config {
 
     /// The encoder of message `name`, from the DBC and with the end-to-end
     /// protection the configuration gives it:
-    /// - the `[can.output]` message and `daemon.health_message` (the
-    ///   daemon's own) come from [`Self::output_dbc_path`]'s DBC, with
-    ///   `[can.output]`'s protection and the health message's fixed one;
+    /// - the `[can.output]` message, `daemon.health_message` and
+    ///   `daemon.trailer_message` (the daemon's own) come from
+    ///   [`Self::output_dbc_path`]'s DBC, with `[can.output]`'s protection
+    ///   and the fixed ones of [`HEALTH_MESSAGE`] and [`TRAILER_MESSAGE`];
     /// - any other (an input message, as the simulator sends it) from the
     ///   decoding plan's DBCs (`dbc_override` or `can.dbc`, then
     ///   `can.extra_dbc`), the first that has it, with its
@@ -276,7 +372,9 @@ impl Config {
         };
         let locator = ConfigLocator::new(&self.source);
         let output = can.output.as_ref().filter(|o| o.message.get_ref() == name);
-        let health = self.daemon.health_message.as_deref() == Some(name);
+        let own = [HEALTH_MESSAGE, TRAILER_MESSAGE]
+            .into_iter()
+            .find(|m| m.name_in(self) == Some(name));
         // The protection, where the config sets it (for errors), and the
         // DBCs to look in.
         let (protection, setting, dbc_paths) = if let Some(o) = output {
@@ -288,11 +386,10 @@ impl Config {
             };
             let at = Some((locator.at(&o.message), "can.output"));
             (protection, at, self.own_dbc_paths(dbc_override)?)
-        } else if health {
+        } else if let Some(own) = own {
             // No setting: whoever reports the error names the key
-            // (`HealthMessageError`, [`PipelineError::HealthMessage`]),
-            // the DBC's path stays on the reason.
-            (HEALTH_MESSAGE_E2E, None, self.own_dbc_paths(dbc_override)?)
+            // ([`OwnMessage::error`]), the DBC's path stays on the reason.
+            (own.protection, None, self.own_dbc_paths(dbc_override)?)
         } else {
             let settings = can.messages.iter().find(|(k, _)| k.get_ref() == name);
             let protection = settings.map_or(Protection::NONE, |(_, m)| Protection {
@@ -376,15 +473,6 @@ impl Protection<'_> {
         data_id: 0,
     };
 }
-
-/// The protection of `daemon.health_message`: the daemon's own message, its
-/// counter and CRC signals fixed by name.
-const HEALTH_MESSAGE_E2E: Protection<'static> = Protection {
-    e2e: E2eKind::Crc8SaeJ1850,
-    counter: Some("HealthCounter"),
-    crc: Some("HealthCrc"),
-    data_id: 0x0202,
-};
 
 impl Config {
     /// The rig's outlines for drawing.

@@ -12,7 +12,7 @@ pub mod can;
 pub mod display;
 pub mod plan;
 
-pub use build::PipelineError;
+pub use build::{HEALTH_MESSAGE, OwnMessage, PipelineError, TRAILER_MESSAGE};
 
 use crate::core::model::Geometry;
 pub use crate::core::model::HitchType;
@@ -386,6 +386,10 @@ pub struct DaemonConfig {
     /// Send this DBC message (e.g. "ADVISOR_HEALTH") with the health figures
     /// at every summary.
     pub health_message: Option<String>,
+    /// Send this DBC message (e.g. "ADVISOR_TRAILER") with the trailer
+    /// tracker's state every `GenMsgCycleTime` of it: the learning state,
+    /// the sensor fault, the geometry in use and the prediction errors.
+    pub trailer_message: Option<String>,
 }
 
 impl Default for DaemonConfig {
@@ -395,6 +399,7 @@ impl Default for DaemonConfig {
             summary_interval_s: 60.0,
             sync_message: None,
             health_message: None,
+            trailer_message: None,
         }
     }
 }

@@ -1,11 +1,16 @@
 //! The daemon's health figures: CPU time and memory from /proc (the one
 //! reader of `/proc/self/status`, the soak uses it too), the latency from a
-//! frame's arrival to the advisory answering it, and the
-//! `daemon.health_message` CAN frame that carries them.
+//! frame's arrival to the advisory answering it, and the daemon's own CAN
+//! frames: `daemon.health_message`, which carries them, and
+//! `daemon.trailer_message`, which carries the trailer tracker's view.
 
+use super::report::{Report, TrailerSummary};
+use crate::bus::SendError;
 use crate::can::{CanFrame, MessageEncoder, SignalId};
-use crate::config::Config;
-use std::path::{Path, PathBuf};
+use crate::config::{Config, HEALTH_MESSAGE, OwnMessage, PipelineError, TRAILER_MESSAGE};
+use crate::core::learn::LearnState;
+use crate::core::monitor::SensorFault;
+use std::path::Path;
 use std::time::Duration;
 
 /// The process's CPU time (ns) and memory (KiB), from /proc.
@@ -170,14 +175,6 @@ pub struct Health {
     pub bus_online: bool,
 }
 
-/// Why `daemon.health_message` cannot be sent.
-#[derive(Debug, thiserror::Error)]
-#[error("{}: daemon.health_message: {reason}", config.display())]
-pub struct HealthMessageError {
-    pub config: PathBuf,
-    pub reason: String,
-}
-
 /// The `daemon.health_message` encoder.
 #[derive(Debug)]
 pub struct HealthEncoder {
@@ -189,39 +186,29 @@ pub struct HealthEncoder {
     online: SignalId,
 }
 
-impl HealthEncoder {
-    const SIGNALS: [&'static str; 5] = [
-        "CpuLoad",
-        "PeakRss",
-        "LatencyP99",
-        "InputFrameRate",
-        "BusOnline",
-    ];
+/// The signal `name` of an encoder [`OwnMessage::encoder`] checked.
+fn checked_signal(
+    own: &OwnMessage,
+    config: &Config,
+    encoder: &MessageEncoder,
+    name: &str,
+) -> Result<SignalId, PipelineError> {
+    encoder
+        .signal(name)
+        .ok_or_else(|| own.error(config, format!("{} lacks signal {name}", encoder.name)))
+}
 
+impl HealthEncoder {
     /// The encoder for `daemon.health_message` from the output DBC, `None`
     /// when the config names none.
     pub fn new(
         config: &Config,
         dbc_override: Option<&Path>,
-    ) -> Result<Option<Self>, HealthMessageError> {
-        let Some(name) = &config.daemon.health_message else {
+    ) -> Result<Option<Self>, PipelineError> {
+        let Some(encoder) = HEALTH_MESSAGE.encoder(config, dbc_override)? else {
             return Ok(None);
         };
-        let fail = |reason: String| HealthMessageError {
-            config: config.source.clone(),
-            reason,
-        };
-        let encoder = config
-            .message_encoder(name, dbc_override)
-            .map_err(|e| fail(e.to_string()))?;
-        let find = |signal: &str| {
-            encoder.signal(signal).ok_or_else(|| {
-                fail(format!(
-                    "{name} lacks signal {signal} (expected {})",
-                    Self::SIGNALS.join(", ")
-                ))
-            })
-        };
+        let find = |name: &str| checked_signal(&HEALTH_MESSAGE, config, &encoder, name);
         Ok(Some(Self {
             cpu: find("CpuLoad")?,
             rss: find("PeakRss")?,
@@ -247,6 +234,167 @@ impl HealthEncoder {
         put(self.online, if h.bus_online { 1.0 } else { 0.0 });
         self.encoder.finish()
     }
+}
+
+/// `LearnState` as `ADVISOR_TRAILER` codes it (the DBC's `VAL_` table).
+pub fn learn_state_code(state: LearnState) -> u8 {
+    match state {
+        LearnState::Prior => 0,
+        LearnState::Learning => 1,
+        LearnState::Learned => 2,
+        LearnState::DiffersFromProfile => 3,
+    }
+}
+
+/// A sensor fault as `ADVISOR_TRAILER` codes it (0: none).
+pub fn sensor_fault_code(fault: Option<&SensorFault>) -> u8 {
+    match fault {
+        None => 0,
+        Some(SensorFault::Stuck { .. }) => 1,
+        Some(SensorFault::BiasStep { .. }) => 2,
+        Some(SensorFault::WrongSign) => 3,
+        Some(SensorFault::WrongScale { .. }) => 4,
+        Some(SensorFault::OffEquilibrium { .. }) => 5,
+    }
+}
+
+/// The `daemon.trailer_message` encoder and its schedule: a frame every
+/// `GenMsgCycleTime` of the message, on the grid of the first one.
+#[derive(Debug)]
+pub struct TrailerEncoder {
+    encoder: MessageEncoder,
+    state: SignalId,
+    in_use: SignalId,
+    learning: SignalId,
+    fault: SignalId,
+    monitoring: SignalId,
+    length: SignalId,
+    hitch_offset: SignalId,
+    sensor_offset: SignalId,
+    length_sigma: SignalId,
+    p50: SignalId,
+    p95: SignalId,
+    period_ns: i64,
+    next_ns: Option<i64>,
+    /// Failed sends since the last that went out.
+    failures: u64,
+}
+
+impl TrailerEncoder {
+    /// The encoder for `daemon.trailer_message` from the output DBC, `None`
+    /// when the config names none.
+    pub fn new(
+        config: &Config,
+        dbc_override: Option<&Path>,
+    ) -> Result<Option<Self>, PipelineError> {
+        let Some(encoder) = TRAILER_MESSAGE.encoder(config, dbc_override)? else {
+            return Ok(None);
+        };
+        let find = |name: &str| checked_signal(&TRAILER_MESSAGE, config, &encoder, name);
+        // `encoder` checked the cycle time is there.
+        let period_ms = encoder.cycle_ms.unwrap_or(1000.0);
+        Ok(Some(Self {
+            state: find("LearnState")?,
+            in_use: find("LearnedInUse")?,
+            learning: find("LearningEnabled")?,
+            fault: find("SensorFault")?,
+            monitoring: find("MonitorEnabled")?,
+            length: find("TrailerLength")?,
+            hitch_offset: find("HitchOffset")?,
+            sensor_offset: find("SensorOffset")?,
+            length_sigma: find("TrailerLengthSigma")?,
+            p50: find("PredErrorP50")?,
+            p95: find("PredErrorP95")?,
+            period_ns: ((period_ms * 1e6).round() as i64).max(1),
+            next_ns: None,
+            failures: 0,
+            encoder,
+        }))
+    }
+
+    /// The period, from the DBC's `GenMsgCycleTime`.
+    pub fn period_ns(&self) -> i64 {
+        self.period_ns
+    }
+
+    /// Whether a frame is due at `now_ns` (the first call's is), moving
+    /// the schedule on past `now_ns` when it is.
+    pub fn due(&mut self, now_ns: i64) -> bool {
+        let next = *self.next_ns.get_or_insert(now_ns);
+        if now_ns < next {
+            return false;
+        }
+        let missed = now_ns.saturating_sub(next) / self.period_ns;
+        self.next_ns =
+            Some(next.saturating_add(missed.saturating_add(1).saturating_mul(self.period_ns)));
+        true
+    }
+
+    /// What became of a send: the report of a failure worth a log line
+    /// (the first and every 2^n-th in a row; one a second must not fill
+    /// the journal while the controller is bus-off).
+    pub fn sent(&mut self, result: Result<(), SendError>) -> Option<Report> {
+        match result {
+            Ok(()) | Err(SendError::Unsendable(_)) => {
+                self.failures = 0;
+                None
+            }
+            Err(e @ (SendError::Gone(_) | SendError::Failed(_))) => {
+                self.failures += 1;
+                self.failures
+                    .is_power_of_two()
+                    .then(|| Report::TrailerSendFailed {
+                        error: e.to_string(),
+                        count: self.failures,
+                    })
+            }
+        }
+    }
+
+    /// The frame; values beyond a signal's range saturate at its limit,
+    /// and the error percentiles are SNA until a prediction was scored.
+    pub fn encode(&mut self, t: &TrailerSummary) -> CanFrame {
+        let e = &mut self.encoder;
+        let flag = |b: bool| if b { 1 } else { 0 };
+        e.set_raw(self.state, i64::from(learn_state_code(t.learn_state)));
+        e.set_raw(self.in_use, flag(t.learned_in_use));
+        e.set_raw(self.learning, flag(t.learning));
+        e.set_raw(
+            self.fault,
+            i64::from(sensor_fault_code(t.sensor_fault.as_ref())),
+        );
+        e.set_raw(self.monitoring, flag(t.monitoring));
+        // `set` saturates at what the bits hold.
+        let mut put = |id, v: f64| {
+            let _ = e.set(id, v);
+        };
+        put(self.length, t.length_m);
+        put(self.hitch_offset, t.hitch_offset_m);
+        put(self.sensor_offset, t.sensor_offset_deg);
+        put(self.length_sigma, t.length_sigma_m);
+        for (id, value) in [(self.p50, t.error_p50_deg), (self.p95, t.error_p95_deg)] {
+            if t.scored == 0 {
+                // The DBC's SNA; without one, 0 (as the summary line has it).
+                if e.set_sna(id).is_err() {
+                    let _ = e.set(id, 0.0);
+                }
+            } else {
+                set_short_of_sna(e, id, value);
+            }
+        }
+        self.encoder.finish()
+    }
+}
+
+/// Sets `value`, saturating one step short of the signal's SNA when that
+/// is the top of its range: an error beyond the range reads as the
+/// largest there is, not as none.
+fn set_short_of_sna(e: &mut MessageEncoder, id: SignalId, value: f64) {
+    let s = &e.signals[id.0];
+    let (_, hi) = s.layout.raw_range();
+    let top = if s.sna == Some(hi) { hi - 1 } else { hi };
+    let largest = top as f64 * s.layout.factor + s.layout.offset;
+    let _ = e.set(id, if value > largest { largest } else { value });
 }
 
 #[cfg(test)]

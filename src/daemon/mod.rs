@@ -20,12 +20,13 @@ pub mod signals;
 pub mod state;
 
 pub use health::{
-    Health, HealthEncoder, HealthMessageError, LATENCY_EDGES_US, LatencyStats, MemoryUsage,
-    ProcessUsage, cpu_ns_from_stat, cpu_percent, process_cpu_ns,
+    Health, HealthEncoder, LATENCY_EDGES_US, LatencyStats, MemoryUsage, ProcessUsage,
+    TrailerEncoder, cpu_ns_from_stat, cpu_percent, learn_state_code, process_cpu_ns,
+    sensor_fault_code,
 };
 pub use notify::{Notice, Notifier, Systemd};
 pub use pacer::FramePacer;
-pub use report::{Report, Summary};
+pub use report::{Report, Summary, TrailerSummary};
 pub use run::{Io, MAX_FRAMES_PER_READ, run};
 pub use signals::{Signal, SignalSource, UnixSignals};
 pub use state::{Action, DaemonState, Deadlines, Event, Outgoing, Setup};
@@ -49,6 +50,4 @@ pub enum DaemonError {
     Config(#[from] crate::config::ConfigError),
     #[error(transparent)]
     Pipeline(#[from] crate::config::PipelineError),
-    #[error(transparent)]
-    Health(#[from] HealthMessageError),
 }

@@ -4,6 +4,9 @@
 //! so their wording lives here, once.
 
 use crate::can::decoder::{ERROR_CLASSES, MessageCounters};
+use crate::core::learn::LearnState;
+use crate::core::monitor::SensorFault;
+use crate::core::trailer::TrailerTracker;
 use std::path::PathBuf;
 use tracing::{info, warn};
 
@@ -42,6 +45,12 @@ pub enum Report {
     },
     HealthSendFailed {
         error: String,
+    },
+    /// The `count`-th failed `daemon.trailer_message` send in a row
+    /// (logged at powers of two).
+    TrailerSendFailed {
+        error: String,
+        count: u64,
     },
     /// A new configuration is in force; `began_ns` (the daemon's clock)
     /// is when the SIGHUP was taken up, so the line says how long it took.
@@ -98,19 +107,51 @@ pub struct Summary {
     pub trailer: Option<TrailerSummary>,
 }
 
-/// The summary's trailer fields: the learning state and the values in
-/// use, the sensor fault if any, and the prediction errors since start.
-#[derive(Debug, Clone, PartialEq)]
+/// The trailer tracker's view, as the summary line and
+/// `daemon.trailer_message` report it: the learning state and the values
+/// in use, the sensor fault if any, and the prediction errors since start.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrailerSummary {
-    pub learn_state: &'static str,
+    pub learn_state: LearnState,
+    /// `learning.enabled`, `learning.monitor`.
+    pub learning: bool,
+    pub monitoring: bool,
+    /// `L_T` in use and the estimate's σ of it.
     pub length_m: f64,
     pub length_sigma_m: f64,
+    /// `L_H` in use.
+    pub hitch_offset_m: f64,
     pub sensor_offset_deg: f64,
     pub learned_in_use: bool,
-    pub sensor_fault: Option<&'static str>,
+    pub sensor_fault: Option<SensorFault>,
+    /// Predictions scored since start, and their absolute errors' p50/p95
+    /// (0 while none is).
     pub scored: u64,
     pub error_p50_deg: f64,
     pub error_p95_deg: f64,
+}
+
+impl TrailerSummary {
+    pub fn of(t: &TrailerTracker) -> Self {
+        let e = t.estimate();
+        let used = t.in_use();
+        let scores = t.scores().all;
+        let params = t.params();
+        Self {
+            learn_state: e.state,
+            learning: params.learning,
+            monitoring: params.monitoring,
+            length_m: used.trailer_length_m,
+            length_sigma_m: e.length_sigma_m(),
+            hitch_offset_m: used.hitch_offset_m,
+            sensor_offset_deg: used.sensor_offset_rad.to_degrees(),
+            learned_in_use: used.learned,
+            sensor_fault: t.fault(),
+            scored: scores.scored,
+            error_p50_deg: scores.p50_rad.to_degrees(),
+            error_p95_deg: scores.p95_rad.to_degrees(),
+        }
+    }
 }
 
 impl Report {
@@ -147,6 +188,9 @@ impl Report {
             }
             Self::HealthSendFailed { error } => {
                 warn!(error = %error, "cannot send the health message");
+            }
+            Self::TrailerSendFailed { error, count } => {
+                warn!(error = %error, count, "cannot send the trailer message");
             }
             Self::Reloaded { config, began_ns } => {
                 let took_us = u64::try_from(now_ns.saturating_sub(*began_ns) / 1000).unwrap_or(0);
@@ -190,12 +234,13 @@ impl Summary {
             rss_kib = self.rss_kib,
             peak_rss_kib = self.peak_rss_kib,
             bus_online = self.bus_online,
-            learn_state = self.trailer.as_ref().map_or("-", |t| t.learn_state),
+            learn_state = self.trailer.as_ref().map_or("-", |t| t.learn_state.name()),
             trailer_length_m = self.trailer.as_ref().map_or_else(|| "-".to_owned(), |t| format!("{:.3}", t.length_m)),
             trailer_length_sigma_m = self.trailer.as_ref().map_or_else(|| "-".to_owned(), |t| format!("{:.3}", t.length_sigma_m)),
-            sensor_offset_deg = self.trailer.as_ref().map_or_else(|| "-".to_owned(), |t| format!("{:.2}", t.sensor_offset_deg)),
+            trailer_hitch_offset_m = self.trailer.as_ref().map_or_else(|| "-".to_owned(), |t| format!("{:.3}", t.hitch_offset_m)),
+            sensor_offset_deg = self.trailer.as_ref().map_or_else(|| "-".to_owned(), |t| format!("{:.3}", t.sensor_offset_deg)),
             learned_in_use = self.trailer.as_ref().is_some_and(|t| t.learned_in_use),
-            sensor_fault = self.trailer.as_ref().and_then(|t| t.sensor_fault).unwrap_or("none"),
+            sensor_fault = self.trailer.as_ref().and_then(|t| t.sensor_fault).map_or("none", |f| f.name()),
             predictions_scored = self.trailer.as_ref().map_or(0, |t| t.scored),
             pred_err_p50_deg = self.trailer.as_ref().map_or_else(|| "-".to_owned(), |t| format!("{:.3}", t.error_p50_deg)),
             pred_err_p95_deg = self.trailer.as_ref().map_or_else(|| "-".to_owned(), |t| format!("{:.3}", t.error_p95_deg)),

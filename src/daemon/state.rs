@@ -7,10 +7,12 @@
 //! it runs the same on a paused test clock as on the live bus.
 
 use super::DaemonError;
-use super::health::{Health, HealthEncoder, LatencyStats, ProcessUsage, cpu_percent, percentile};
+use super::health::{
+    Health, HealthEncoder, LatencyStats, ProcessUsage, TrailerEncoder, cpu_percent, percentile,
+};
 use super::notify::Notice;
 use super::pacer::FramePacer;
-use super::report::{Report, Summary};
+use super::report::{Report, Summary, TrailerSummary};
 use super::signals::Signal;
 use crate::bus::{BusFilter, SendError};
 use crate::can::{CanFrame, IngestOutcome, TimedFrame};
@@ -87,6 +89,8 @@ pub enum Outgoing {
     Advisory,
     /// `daemon.health_message`.
     Health,
+    /// `daemon.trailer_message`.
+    Trailer,
 }
 
 /// What the loop must do, in order.
@@ -178,6 +182,7 @@ pub struct DaemonState {
     setup: Setup,
     pipeline: Pipeline,
     health: Option<HealthEncoder>,
+    trailer_message: Option<TrailerEncoder>,
     stats: Stats,
     latency: LatencyStats,
     link: Link,
@@ -207,6 +212,7 @@ impl DaemonState {
         let mut pipeline = config.pipeline(dbc)?;
         pipeline.place_upright();
         let health = HealthEncoder::new(&config, dbc)?;
+        let trailer_message = TrailerEncoder::new(&config, dbc)?;
         Ok(Self {
             pacer: FramePacer::new(setup.display_fps.unwrap_or(1.0)),
             summary: SummaryClock {
@@ -219,6 +225,7 @@ impl DaemonState {
             setup,
             pipeline,
             health,
+            trailer_message,
             stats: Stats::default(),
             latency: LatencyStats::default(),
             link: Link {
@@ -399,6 +406,18 @@ impl DaemonState {
                 what: Outgoing::Advisory,
             });
         }
+        // The trailer message, when due, after the advisory.
+        if let (Some(encoder), Some(tracker), true) = (
+            self.trailer_message.as_mut(),
+            self.pipeline.trailer.as_ref(),
+            self.link.open,
+        ) && encoder.due(now_ns)
+        {
+            actions.push(Action::Send {
+                frame: encoder.encode(&TrailerSummary::of(tracker)),
+                what: Outgoing::Trailer,
+            });
+        }
         let status = status_messages(&out);
         self.drawable = Some((out.advisory, status));
         if let Some(period) = self.setup.watchdog
@@ -440,6 +459,9 @@ impl DaemonState {
             (Outgoing::Health, Err(e)) => Some(Report::HealthSendFailed {
                 error: e.to_string(),
             }),
+            (Outgoing::Trailer, result) => {
+                self.trailer_message.as_mut().and_then(|t| t.sent(result))
+            }
         };
         report.map(Action::Log).into_iter().collect()
     }
@@ -518,7 +540,7 @@ impl DaemonState {
                 .collect(),
             bus_error_frames: bus.error_frames,
             bus_error_classes: bus.error_classes,
-            trailer: self.pipeline.trailer.as_ref().map(trailer_summary),
+            trailer: self.pipeline.trailer.as_ref().map(TrailerSummary::of),
         }
     }
 
@@ -557,14 +579,16 @@ impl DaemonState {
         // leaves the old configuration running whole.
         let candidate = loaded.map_err(DaemonError::from).and_then(|config| {
             let health = HealthEncoder::new(&config, dbc)?;
+            let trailer_message = TrailerEncoder::new(&config, dbc)?;
             let params = config.pipeline_params(dbc)?;
-            Ok((config, health, params))
+            Ok((config, health, trailer_message, params))
         });
         let mut actions = Vec::new();
         match candidate {
-            Ok((config, health, params)) => {
+            Ok((config, health, trailer_message, params)) => {
                 self.pipeline.reconfigure(params);
                 self.health = health;
+                self.trailer_message = trailer_message;
                 self.summary.every_s = config.daemon.summary_interval_s;
                 if self.setup.display_fps.is_some() {
                     actions.push(Action::ReconfigureDisplay(config.clone()));
@@ -620,23 +644,5 @@ impl DaemonState {
             actions.push(Action::CloseBus);
         }
         actions
-    }
-}
-
-/// The summary's trailer fields from the tracker.
-fn trailer_summary(t: &crate::core::trailer::TrailerTracker) -> super::report::TrailerSummary {
-    let e = t.estimate();
-    let used = t.in_use();
-    let scores = t.scores().all;
-    super::report::TrailerSummary {
-        learn_state: e.state.name(),
-        length_m: used.trailer_length_m,
-        length_sigma_m: e.length_sigma_m(),
-        sensor_offset_deg: used.sensor_offset_rad.to_degrees(),
-        learned_in_use: used.learned,
-        sensor_fault: t.fault().map(|f| f.name()),
-        scored: scores.scored,
-        error_p50_deg: scores.p50_rad.to_degrees(),
-        error_p95_deg: scores.p95_rad.to_degrees(),
     }
 }
