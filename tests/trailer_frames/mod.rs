@@ -1,0 +1,183 @@
+//! `ADVISOR_TRAILER` frames as a receiver reads them: decoded with the
+//! reference DBC's layout (`can::MessageEncoder::decode`), the CRC checked
+//! with the tests' own bitwise CRC-8, the codes named as the DBC's `VAL_`
+//! tables name them (tests/can_cantools.rs checks those names in cantools).
+// Helpers outside #[test] functions unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used)]
+#![allow(dead_code)]
+
+use std::path::Path;
+use trailer_advisor::can::{CanFrame, DbcFile, E2eKind, MessageEncoder};
+
+/// `ADVISOR_TRAILER`'s id and data id (dbc/reference.dbc).
+pub const TRAILER_ID: u32 = 0x3C2;
+pub const TRAILER_DATA_ID: u16 = 0x0203;
+/// One step of its lengths (m) and angles (deg).
+pub const STEP: f64 = 0.001;
+
+/// `LearnState`'s codes 0..=3 by the DBC's names.
+pub const LEARN_STATES: [&str; 4] = ["prior", "learning", "learned", "differs_from_profile"];
+/// `SensorFault`'s codes 0..=5.
+pub const FAULTS: [&str; 6] = [
+    "none",
+    "stuck",
+    "bias_step",
+    "wrong_sign",
+    "wrong_scale",
+    "off_equilibrium",
+];
+
+/// One decoded frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrailerFrame {
+    pub counter: u8,
+    pub crc_ok: bool,
+    pub learn_state: &'static str,
+    pub learned_in_use: bool,
+    pub learning: bool,
+    pub sensor_fault: &'static str,
+    pub monitoring: bool,
+    pub length_m: f64,
+    pub hitch_offset_m: f64,
+    pub sensor_offset_deg: f64,
+    pub length_sigma_m: f64,
+    /// `None`: SNA (no prediction scored yet).
+    pub error_p50_deg: Option<f64>,
+    pub error_p95_deg: Option<f64>,
+}
+
+/// The reference DBC's `ADVISOR_TRAILER` layout.
+pub struct TrailerDecoder(MessageEncoder);
+
+impl TrailerDecoder {
+    pub fn new(dbc: &Path) -> Self {
+        let dbc = DbcFile::load(dbc).unwrap();
+        Self(
+            MessageEncoder::new(
+                &dbc,
+                "ADVISOR_TRAILER",
+                E2eKind::Crc8SaeJ1850,
+                Some("TrailerCounter"),
+                Some("TrailerCrc"),
+                TRAILER_DATA_ID,
+            )
+            .unwrap(),
+        )
+    }
+
+    /// The frame, when it is one of `ADVISOR_TRAILER`'s.
+    pub fn decode(&self, frame: &CanFrame) -> Option<TrailerFrame> {
+        if frame.id != TRAILER_ID || frame.extended {
+            return None;
+        }
+        assert!(frame.is_fd() && frame.len == 16, "{frame:?}");
+        let get = |name: &str| self.0.decode(self.0.signal(name).unwrap(), &frame.data);
+        let code = |name: &str| get(name).round() as usize;
+        let sna = |name: &str| {
+            let v = get(name);
+            // Raw 65535 x 0.001.
+            ((v - 65.535).abs() > 1e-9).then_some(v)
+        };
+        let crc = crate::can_support::e2e_byte0(
+            crate::can_support::J1850,
+            TRAILER_DATA_ID,
+            &frame.data[..16],
+        );
+        Some(TrailerFrame {
+            counter: code("TrailerCounter") as u8,
+            crc_ok: frame.data[0] == crc,
+            learn_state: LEARN_STATES[code("LearnState")],
+            learned_in_use: code("LearnedInUse") == 1,
+            learning: code("LearningEnabled") == 1,
+            sensor_fault: FAULTS[code("SensorFault")],
+            monitoring: code("MonitorEnabled") == 1,
+            length_m: get("TrailerLength"),
+            hitch_offset_m: get("HitchOffset"),
+            sensor_offset_deg: get("SensorOffset"),
+            length_sigma_m: get("TrailerLengthSigma"),
+            error_p50_deg: sna("PredErrorP50"),
+            error_p95_deg: sna("PredErrorP95"),
+        })
+    }
+}
+
+/// What `replay` wrote into `summary.json`'s `"trailer"` (rounded there
+/// to 0.1 mm and 0.0001°).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayedTrailer {
+    pub state: String,
+    pub length_m: f64,
+    pub hitch_offset_m: f64,
+    pub sensor_offset_deg: f64,
+    pub learned_in_use: bool,
+    pub length_sigma_m: f64,
+    pub faults: usize,
+    pub error_p50_deg: f64,
+    pub error_p95_deg: f64,
+}
+
+impl ReplayedTrailer {
+    pub fn read(summary_json: &Path) -> Self {
+        let text = std::fs::read_to_string(summary_json).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let t = &v["trailer"];
+        let num = |x: &serde_json::Value| {
+            x.as_f64()
+                .unwrap_or_else(|| panic!("{x} in {}", summary_json.display()))
+        };
+        Self {
+            state: t["state"].as_str().unwrap().to_owned(),
+            length_m: num(&t["in_use"]["length_m"]),
+            hitch_offset_m: num(&t["in_use"]["hitch_offset_m"]),
+            sensor_offset_deg: num(&t["in_use"]["sensor_offset_deg"]),
+            learned_in_use: t["in_use"]["learned"].as_bool().unwrap(),
+            length_sigma_m: num(&t["learned"]["length_sigma_m"]),
+            faults: t["sensor_faults"].as_array().unwrap().len(),
+            error_p50_deg: num(&t["prediction_error"]["p50_deg"]),
+            error_p95_deg: num(&t["prediction_error"]["p95_deg"]),
+        }
+    }
+
+    /// The frame says what replay says: the state, and every number equal
+    /// within the frame's quantisation (half a step) and the JSON's
+    /// rounding (half of its last digit). Returns the largest difference,
+    /// in steps.
+    pub fn assert_matches(&self, frame: &TrailerFrame) -> f64 {
+        assert_eq!(frame.learn_state, self.state, "{frame:?} against {self:?}");
+        assert_eq!(frame.learned_in_use, self.learned_in_use, "{frame:?}");
+        assert_eq!(frame.sensor_fault == "none", self.faults == 0, "{frame:?}");
+        let mut worst: f64 = 0.0;
+        for (what, live, replayed, json_half_digit) in [
+            ("L_T", frame.length_m, self.length_m, 0.00005),
+            ("L_H", frame.hitch_offset_m, self.hitch_offset_m, 0.00005),
+            (
+                "offset",
+                frame.sensor_offset_deg,
+                self.sensor_offset_deg,
+                0.00005,
+            ),
+            ("σ(L_T)", frame.length_sigma_m, self.length_sigma_m, 0.00005),
+            (
+                "p50",
+                frame.error_p50_deg.unwrap(),
+                self.error_p50_deg,
+                0.00005,
+            ),
+            (
+                "p95",
+                frame.error_p95_deg.unwrap(),
+                self.error_p95_deg,
+                0.00005,
+            ),
+        ] {
+            let differ = (live - replayed).abs();
+            assert!(
+                differ <= STEP / 2.0 + json_half_digit + 1e-9,
+                "{what}: the frame says {live}, replay {replayed} ({differ:.5} apart, more than \
+                 half a {STEP} step and the JSON's rounding)"
+            );
+            worst = worst.max(differ / STEP);
+        }
+        worst
+    }
+}
