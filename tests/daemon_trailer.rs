@@ -16,7 +16,7 @@ use trailer_advisor::can::CanFrame;
 use trailer_advisor::config::Config;
 use trailer_advisor::daemon::{Action, DaemonState, Event, Outgoing, ProcessUsage, Setup};
 use trailer_advisor::logs::candump;
-use trailer_frames::{ReplayedTrailer, TrailerDecoder, TrailerFrame};
+use trailer_frames::{ReplayedTrailer, TrailerDecoder, TrailerFrame, assert_near_truth, truth};
 
 const MS: i64 = 1_000_000;
 
@@ -148,41 +148,6 @@ fn no_frame_without_the_key() {
         let actions = daemon.handle(t_ms * MS, Event::CycleDue);
         assert!(trailer_sends(actions).is_empty(), "at {t_ms} ms");
     }
-}
-
-/// The scenario's truth: the plant's trailer length and sensor offset,
-/// and the config's hitch offset where the plant keeps it.
-fn truth(scenario: &Path) -> (f64, f64, f64) {
-    let text = std::fs::read_to_string(scenario).unwrap();
-    let v: toml::Value = toml::from_str(&text).unwrap();
-    let plant = &v["plant"];
-    let length = plant["trailer_length_m"].as_float().unwrap();
-    let offset = plant["hitch_offset_deg"].as_float().unwrap();
-    assert!(plant.get("hitch_offset_m").is_none(), "the plant moves L_H");
-    (length, 1.05, offset)
-}
-
-/// Whether the frame is within the learning tolerances of the truth: L_T
-/// within 3 % (the learning target) and 2σ, the sensor offset within 0.2°,
-/// L_H within 0.05 m (the σ the scale check needs it pinned to).
-pub fn assert_near_truth(f: &TrailerFrame, (length, hitch, offset): (f64, f64, f64)) {
-    let l_err = (f.length_m - length).abs();
-    assert!(
-        l_err <= 0.03 * length && l_err <= 2.0 * f.length_sigma_m,
-        "L_T {} ± {} m, truth {length} m",
-        f.length_m,
-        f.length_sigma_m
-    );
-    assert!(
-        (f.sensor_offset_deg - offset).abs() <= 0.2,
-        "offset {}°, truth {offset}°",
-        f.sensor_offset_deg
-    );
-    assert!(
-        (f.hitch_offset_m - hitch).abs() <= 0.05,
-        "L_H {} m, truth {hitch} m",
-        f.hitch_offset_m
-    );
 }
 
 /// drives/learn-from-scratch (the true trailer 3.5 m where the config says

@@ -5,13 +5,16 @@
 
 use super::check_arg;
 use anyhow::{Context, Result, bail};
+use clap::ValueEnum as _;
 use embedded_graphics::Drawable;
 use std::path::{Path, PathBuf};
 use trailer_advisor::config::Config;
 use trailer_advisor::config::display::DisplayConfig;
 use trailer_advisor::config::display::{MAX_PANEL_SIDE_PX, MIN_SHORT_SIDE_PX};
+use trailer_advisor::core::learn::LearnState;
+use trailer_advisor::core::monitor::SensorFault;
 use trailer_advisor::files::outputs::{self, FileKind, OutputError};
-use trailer_advisor::overlay::StillState;
+use trailer_advisor::overlay::{StillState, StillTrailer};
 use trailer_advisor::sink::fbdev::FbSink;
 use trailer_advisor::{
     overlay::Framebuffer, overlay::Overlay, overlay::PixelFormat, overlay::Rotation, sink::png,
@@ -40,12 +43,41 @@ pub struct Args {
     /// Signed rear-axle speed, m/s (negative = reversing).
     #[arg(long, default_value_t = -1.0, allow_hyphen_values = true)]
     speed: f64,
-    /// Draw the trailer tracker's state as the daemon shows it before it
-    /// has learned anything: `prior` (the config's trailer, the learning
-    /// mark and the prior's uncertainty band; `[learning] enabled = false`
-    /// draws LEARNING OFF). Without it: the advisor alone, no mark.
+    /// Draw the trailer tracker's state as the daemon shows it, with the
+    /// learning mark and the uncertainty band: `prior` (nothing learned
+    /// yet: the config's trailer and its `[learning]` σ), `learning` (the
+    /// estimate so far: --learned-length, --length-sigma,
+    /// --offset-sigma-deg), `learned` or `differs` (pinned and in use:
+    /// --learned-length, --length-sigma; `differs` from the config's
+    /// trailer). `[learning] enabled = false` draws LEARNING OFF and keeps
+    /// the config's trailer in use. Without it or --sensor-fault: the
+    /// advisor alone, no mark.
     #[arg(long, value_enum)]
     learn_state: Option<LearnStateArg>,
+    /// The estimate's trailer length L_T, m.
+    #[arg(long, value_name = "M")]
+    learned_length: Option<f64>,
+    /// The estimate's standard deviation of L_T, m.
+    #[arg(long, value_name = "M")]
+    length_sigma: Option<f64>,
+    /// The estimate's standard deviation of the sensor offset, deg (with
+    /// `learned` and `differs` at most the 0.1° that learned needs, which
+    /// it defaults to).
+    #[arg(long, value_name = "DEG")]
+    offset_sigma_deg: Option<f64>,
+    /// A hitch-sensor fault the monitor found: the advice withdrawn and the
+    /// status line saying why. The tracker is back at the config's trailer
+    /// then: `--learn-state prior` unless another is given.
+    #[arg(long, value_enum)]
+    sensor_fault: Option<SensorFaultArg>,
+    /// The fault's angle, deg: how far a `stuck` sensor should have moved,
+    /// a `bias-step`'s size, the equilibrium an `off-equilibrium` reading
+    /// (--hitch-deg) should sit at.
+    #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
+    fault_deg: Option<f64>,
+    /// The scale a `wrong-scale` fault reports.
+    #[arg(long, value_name = "K")]
+    fault_scale: Option<f64>,
     /// A status-line message (repeatable), e.g. "CRC ERRORS: STEERING".
     #[arg(long = "status", value_name = "TEXT")]
     status: Vec<String>,
@@ -78,24 +110,222 @@ pub struct Args {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum LearnStateArg {
     Prior,
+    Learning,
+    Learned,
+    Differs,
 }
 
-/// The still state, with the tracker's status when `--learn-state` asks.
-fn still(config: &Config, args: &Args, hitch: Option<f64>, steer: f64, speed: f64) -> StillState {
-    let state = StillState::new(hitch, steer, speed);
-    match args.learn_state {
-        None => state,
-        Some(LearnStateArg::Prior) => {
-            let learn = config.trailer_params().learn;
-            state.with_trailer(trailer_advisor::overlay::scene_builder::StillTrailer {
-                state: trailer_advisor::core::learn::LearnState::Prior,
-                trailer_length_m: None,
-                length_sigma_m: learn.length_sigma_share * learn.trailer_length_m,
-                sensor_offset_sigma_rad: learn.sensor_offset_sigma_rad,
-                learning: config.learning.enabled,
-                fault: None,
-            })
+impl LearnStateArg {
+    fn state(self) -> LearnState {
+        match self {
+            Self::Prior => LearnState::Prior,
+            Self::Learning => LearnState::Learning,
+            Self::Learned => LearnState::Learned,
+            Self::Differs => LearnState::DiffersFromProfile,
         }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Self::Prior => "prior",
+            Self::Learning => "learning",
+            Self::Learned => "learned",
+            Self::Differs => "differs",
+        }
+    }
+}
+
+/// `render --sensor-fault`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SensorFaultArg {
+    Stuck,
+    #[value(alias = "bias")]
+    BiasStep,
+    WrongSign,
+    WrongScale,
+    OffEquilibrium,
+}
+
+/// The tracker's status `--learn-state` and `--sensor-fault` ask for
+/// (`None`: neither), refusing values that do not fit together: a state
+/// the tracker would not report with them, or one missing what it draws.
+fn tracker_status(
+    config: &Config,
+    args: &Args,
+    hitch: Option<f64>,
+) -> Result<Option<StillTrailer>> {
+    let flag_set = [
+        ("--learned-length", args.learned_length),
+        ("--length-sigma", args.length_sigma),
+        ("--offset-sigma-deg", args.offset_sigma_deg),
+    ];
+    let fault = sensor_fault(args, hitch)?;
+    let arg = match (args.learn_state, fault) {
+        (Some(arg), _) => arg,
+        // A fault resets the estimate: the config's trailer again.
+        (None, Some(_)) => LearnStateArg::Prior,
+        (None, None) => {
+            if let Some((flag, _)) = flag_set.iter().find(|(_, v)| v.is_some()) {
+                bail!("{flag} needs --learn-state learning, learned or differs");
+            }
+            return Ok(None);
+        }
+    };
+    let learn = config.trailer_params().learn;
+    let state = arg.name();
+    if arg == LearnStateArg::Prior {
+        if let Some((flag, _)) = flag_set.iter().find(|(_, v)| v.is_some()) {
+            bail!(
+                "{flag} with --learn-state prior: the prior is the config's trailer and its                  [learning] σ; give --learn-state learning, learned or differs"
+            );
+        }
+        return Ok(Some(StillTrailer {
+            state: LearnState::Prior,
+            trailer_length_m: None,
+            length_sigma_m: learn.length_sigma_share * learn.trailer_length_m,
+            sensor_offset_sigma_rad: learn.sensor_offset_sigma_rad,
+            learning: config.learning.enabled,
+            fault,
+        }));
+    }
+    let needed = |flag: &str, value: Option<f64>| {
+        value.ok_or_else(|| anyhow::anyhow!("--learn-state {state} needs {flag}"))
+    };
+    let length = check_arg(
+        "--learned-length",
+        needed("--learned-length", args.learned_length)?,
+        0.5,
+        20.0,
+        "m",
+    )?;
+    let sigma = check_arg(
+        "--length-sigma",
+        needed("--length-sigma", args.length_sigma)?,
+        0.001,
+        length,
+        "m (at most --learned-length)",
+    )?;
+    let learned_offset_deg = learn.offset_learned_rad.to_degrees();
+    let offset_sigma_deg = match (arg, args.offset_sigma_deg) {
+        (LearnStateArg::Learning, v) => check_arg(
+            "--offset-sigma-deg",
+            needed("--offset-sigma-deg", v)?,
+            0.001,
+            20.0,
+            "deg",
+        )?,
+        (_, None) => learned_offset_deg,
+        (_, Some(v)) => check_arg(
+            "--offset-sigma-deg",
+            v,
+            0.001,
+            learned_offset_deg,
+            &format!(
+                "deg (--learn-state {state}: pinned, at most the {learned_offset_deg}° learned needs)"
+            ),
+        )?,
+    };
+    if arg != LearnStateArg::Learning {
+        // Pinned: the tracker says learned once σ is at most this share.
+        let most = learn.length_learned_share * length;
+        if sigma > most {
+            bail!(
+                "--length-sigma {sigma} with --learn-state {state}: a length counts as learned \
+                 once its σ is at most {} % of it ({most:.3} m); give --learn-state learning",
+                learn.length_learned_share * 100.0
+            );
+        }
+    }
+    let off_share = (length - learn.trailer_length_m).abs() / learn.trailer_length_m;
+    if arg == LearnStateArg::Learned && off_share > learn.length_differs_share {
+        bail!(
+            "--learned-length {length} with --learn-state learned: {:.0} % off the config's \
+             trailer.length_m = {}, which the tracker reports as differs (more than {} %)",
+            off_share * 100.0,
+            learn.trailer_length_m,
+            learn.length_differs_share * 100.0
+        );
+    }
+    Ok(Some(StillTrailer {
+        state: arg.state(),
+        trailer_length_m: Some(length),
+        length_sigma_m: sigma,
+        sensor_offset_sigma_rad: offset_sigma_deg.to_radians(),
+        learning: config.learning.enabled,
+        fault,
+    }))
+}
+
+/// The fault `--sensor-fault` names, with the values its reason quotes.
+fn sensor_fault(args: &Args, hitch: Option<f64>) -> Result<Option<SensorFault>> {
+    let Some(kind) = args.sensor_fault else {
+        for (flag, value) in [
+            ("--fault-deg", args.fault_deg),
+            ("--fault-scale", args.fault_scale),
+        ] {
+            if value.is_some() {
+                bail!("{flag} needs --sensor-fault");
+            }
+        }
+        return Ok(None);
+    };
+    if hitch.is_none() {
+        bail!("--sensor-fault with --hitch-lost: a fault is found on a reading; give --hitch-deg");
+    }
+    let name = kind
+        .to_possible_value()
+        .map_or_else(String::new, |v| v.get_name().to_owned());
+    let degrees = |what: &str| -> Result<f64> {
+        if args.fault_scale.is_some() {
+            bail!("--fault-scale with --sensor-fault {name}: only wrong-scale has a scale");
+        }
+        let deg = args
+            .fault_deg
+            .ok_or_else(|| anyhow::anyhow!("--sensor-fault {name} needs --fault-deg ({what})"))?;
+        Ok(check_arg("--fault-deg", deg, -90.0, 90.0, "deg")?.to_radians())
+    };
+    let no_degrees = || {
+        if args.fault_deg.is_some() {
+            bail!("--fault-deg with --sensor-fault {name}: it quotes no angle");
+        }
+        Ok(())
+    };
+    Ok(Some(match kind {
+        SensorFaultArg::Stuck => SensorFault::Stuck {
+            expected_rad: degrees("how far it should have moved")?,
+        },
+        SensorFaultArg::BiasStep => SensorFault::BiasStep {
+            step_rad: degrees("the step")?,
+        },
+        SensorFaultArg::OffEquilibrium => SensorFault::OffEquilibrium {
+            expected_rad: degrees("the equilibrium the reading should sit at")?,
+            measured_rad: hitch.unwrap_or(0.0).to_radians(),
+        },
+        SensorFaultArg::WrongSign => {
+            no_degrees()?;
+            if args.fault_scale.is_some() {
+                bail!("--fault-scale with --sensor-fault {name}: only wrong-scale has a scale");
+            }
+            SensorFault::WrongSign
+        }
+        SensorFaultArg::WrongScale => {
+            no_degrees()?;
+            let scale = args.fault_scale.ok_or_else(|| {
+                anyhow::anyhow!("--sensor-fault {name} needs --fault-scale (the scale it reports)")
+            })?;
+            SensorFault::WrongScale {
+                scale: check_arg("--fault-scale", scale, 0.1, 10.0, "")?,
+            }
+        }
+    }))
+}
+
+/// The still state, with the tracker's status when the flags ask.
+fn still(trailer: Option<StillTrailer>, hitch: Option<f64>, steer: f64, speed: f64) -> StillState {
+    let state = StillState::new(hitch, steer, speed);
+    match trailer {
+        None => state,
+        Some(t) => state.with_trailer(t),
     }
 }
 
@@ -108,17 +338,12 @@ pub fn run(args: &Args) -> Result<()> {
     let state = super::StateArgs::of(&config);
     let steer = state.steer_deg(args.steer_deg)?;
     let speed = state.speed(args.speed)?;
-    let mut scene = match args.hitch_deg {
-        Some(hitch) => {
-            let hitch = Some(state.hitch_deg(hitch)?);
-            config.still_scene(still(&config, args, hitch, steer, speed))?
-        }
-        None => {
-            let mut scene = config.still_scene(still(&config, args, None, steer, speed))?;
-            scene.status.push("HITCH SENSOR LOST".into());
-            scene
-        }
-    };
+    let hitch = args.hitch_deg.map(|h| state.hitch_deg(h)).transpose()?;
+    let trailer = tracker_status(&config, args, hitch)?;
+    let mut scene = config.still_scene(still(trailer, hitch, steer, speed))?;
+    if hitch.is_none() {
+        scene.status.push("HITCH SENSOR LOST".into());
+    }
     scene.status.extend(status_texts(&args.status)?);
 
     let sink = args

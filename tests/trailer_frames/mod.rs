@@ -46,6 +46,17 @@ pub struct TrailerFrame {
     pub error_p95_deg: Option<f64>,
 }
 
+impl TrailerFrame {
+    /// The same values, whatever the counter (and so the CRC).
+    pub fn same_values(&self, other: &Self) -> bool {
+        Self {
+            counter: other.counter,
+            crc_ok: other.crc_ok,
+            ..*self
+        } == *other
+    }
+}
+
 /// The reference DBC's `ADVISOR_TRAILER` layout.
 pub struct TrailerDecoder(MessageEncoder);
 
@@ -180,4 +191,53 @@ impl ReplayedTrailer {
         }
         worst
     }
+}
+
+/// The scenario's truth: the plant's trailer length and sensor offset,
+/// and the config's hitch offset (1.05 m, default.toml's) where the plant
+/// keeps it.
+pub fn truth(scenario: &Path) -> (f64, f64, f64) {
+    let text = std::fs::read_to_string(scenario).unwrap();
+    let v: toml::Value = toml::from_str(&text).unwrap();
+    let plant = &v["plant"];
+    assert!(
+        v["config"]
+            .as_str()
+            .unwrap()
+            .ends_with("firmware-config/default.toml"),
+        "{}: not default.toml's vehicle",
+        scenario.display()
+    );
+    let length = plant["trailer_length_m"].as_float().unwrap();
+    let offset = plant["hitch_offset_deg"].as_float().unwrap();
+    assert!(plant.get("hitch_offset_m").is_none(), "the plant moves L_H");
+    (length, 1.05, offset)
+}
+
+/// The learning tolerances: L_T within 3 % of the truth (the learning
+/// target), the sensor offset within 0.2°, L_H within 0.05 m (the σ the
+/// scale check needs it pinned to).
+pub const LENGTH_TOLERANCE_SHARE: f64 = 0.03;
+pub const OFFSET_TOLERANCE_DEG: f64 = 0.2;
+pub const HITCH_OFFSET_TOLERANCE_M: f64 = 0.05;
+
+/// The frame's values within the learning tolerances of `(L_T, L_H,
+/// offset)`.
+pub fn assert_near_truth(f: &TrailerFrame, (length, hitch, offset): (f64, f64, f64)) {
+    assert!(
+        (f.length_m - length).abs() <= LENGTH_TOLERANCE_SHARE * length,
+        "L_T {} ± {} m, truth {length} m",
+        f.length_m,
+        f.length_sigma_m
+    );
+    assert!(
+        (f.sensor_offset_deg - offset).abs() <= OFFSET_TOLERANCE_DEG,
+        "offset {}°, truth {offset}°",
+        f.sensor_offset_deg
+    );
+    assert!(
+        (f.hitch_offset_m - hitch).abs() <= HITCH_OFFSET_TOLERANCE_M,
+        "L_H {} m, truth {hitch} m",
+        f.hitch_offset_m
+    );
 }
