@@ -1751,3 +1751,287 @@ fn scopeguard(dir: std::path::PathBuf) -> impl Drop {
     }
     Remove(dir)
 }
+
+// ------------------------------------------------- learning, live and replayed
+
+mod trailer_frames;
+
+/// How much of drives/learn-from-scratch the live test plays: the forward
+/// weave (length learned), the straight, the reversing weave and the stop
+/// after it (the drive's first 34 s; the 100 m straight after it would
+/// double the VM time for the offset's last hundredth of a degree).
+const LEARNING_DRIVE_S: f64 = 33.9;
+
+/// The review `replay --no-render` writes of `log` with `config`.
+fn replayed_trailer(log: &Path, config: &Path) -> trailer_frames::ReplayedTrailer {
+    let dir = scratch();
+    let review = dir.path().join("review");
+    let out = Command::new(bin())
+        .arg("replay")
+        .arg(log)
+        .args(["--no-render", "--config"])
+        .arg(config)
+        .arg("--out")
+        .arg(&review)
+        .stdin(Stdio::null())
+        .output()
+        .expect("cannot run trailer-advisor replay");
+    assert!(
+        out.status.success(),
+        "replay {}: {}\n{}",
+        log.display(),
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    trailer_frames::ReplayedTrailer::read(&review.join("summary.json"))
+}
+
+/// `name="value"` (or `name=value`) of a summary line.
+fn summary_field<'a>(line: &'a str, name: &str) -> &'a str {
+    line.split_whitespace()
+        .find_map(|w| w.strip_prefix(&format!("{name}=")))
+        .unwrap_or_else(|| panic!("no {name} in {line}"))
+        .trim_matches('"')
+}
+
+/// A learning drive live: the first [`LEARNING_DRIVE_S`] of
+/// drives/learn-from-scratch (the true trailer 3.5 m where the config says
+/// 2.5 m, the sensor 1.5° high) played with `canplayer` to `run` (the
+/// default config, with `daemon.trailer_message` on), which sends
+/// ADVISOR_TRAILER every second. Decoded from candump's recording:
+/// - every frame's CRC is right, the counter steps by one, one goes out
+///   each second of the drive;
+/// - the learned values are in use during the forward weave (as in
+///   replay, at 8 s); the frames after the drive all hold the same values,
+///   and they are the daemon's own summary line's (to its 1 mm / 0.001°);
+/// - the last one is within the learning tolerances (L_T 3 %, offset 0.2°,
+///   L_H 0.05 m) of `replay` of the recorded bus (the frames the daemon
+///   got, at their kernel times), of `replay` of the drive's own log, and
+///   of the plant's truth; how far apart they are is printed, in steps and
+///   in σ(L_T).
+///
+/// Not equal to the step, as tests/daemon_trailer.rs finds the daemon's
+/// state fed the log's frames on the log's clock: the estimator is
+/// sensitive to the readings' timing far below what the bus keeps. Its
+/// rows close at half metres of travel counted from the row before, and a
+/// stretch at 20 m, so a reading some microseconds earlier can move every
+/// later row of its stretch to other readings (other noise): on the host,
+/// `replay` of the drive's first 34 s with the frames of each 10 ms group
+/// 1 µs apart moved L_T by 59 mm, ±20 µs of jitter by up to 48 mm, against
+/// σ 22 mm; and the live cycle takes the newest hitch reading on its own
+/// phase, where a replay cycles on the log's. Live, the daemon's receive
+/// times (the kernel's, moved to its monotonic clock) differ from
+/// candump's by microseconds and a stalled daemon skips a reading: L_T
+/// came out 10 mm (0.45σ) from the replay of the recorded bus in the first
+/// run here.
+#[test]
+fn learning_drive_live_matches_replay() {
+    let iface = vcan("vcan20");
+    let dir = scratch();
+    let config_path = config_copy(dir.path(), |t| {
+        format!("{t}\n[daemon]\ntrailer_message = \"ADVISOR_TRAILER\"\nsummary_interval_s = 1.0\n")
+    });
+    // The drive's first seconds, as its own log.
+    let drive_log = manifest("drives/learn-from-scratch.log");
+    let drive = parse_log(
+        &std::fs::read_to_string(&drive_log).unwrap(),
+        &drive_log.display().to_string(),
+    );
+    let start = drive[0].timestamp_ns;
+    let played: Vec<&LoggedFrame> = drive
+        .iter()
+        .filter(|f| (f.timestamp_ns - start) as f64 / 1e9 <= LEARNING_DRIVE_S)
+        .collect();
+    let learn_log = dir.path().join("learn-from-scratch-34s.log");
+    write_log(&played, &learn_log);
+
+    let mut daemon = Daemon::start(&iface, &config_path);
+    let mut dump = Candump::start(&iface);
+    let began = Instant::now();
+    run_ok(
+        player()
+            .arg("canplayer")
+            .arg("-I")
+            .arg(&learn_log)
+            .arg(format!("{iface}=can0")),
+        "canplayer",
+    );
+    let played_s = began.elapsed().as_secs_f64();
+    // Past the next frame of the 1 s schedule and the next summary.
+    std::thread::sleep(Duration::from_millis(2_200));
+    let frames = dump.stop();
+    daemon.assert_running("after the learning drive");
+    let log = daemon.log();
+
+    let decoder = trailer_frames::TrailerDecoder::new(&manifest("dbc/reference.dbc"));
+    let sent: Vec<(i64, trailer_frames::TrailerFrame)> = frames
+        .iter()
+        .filter_map(|f| decoder.decode(&f.frame).map(|d| (f.timestamp_ns, d)))
+        .collect();
+    // What the daemon got: everything but its own frames.
+    let own = [0x3C0, 0x3C1, trailer_frames::TRAILER_ID];
+    let inputs: Vec<&LoggedFrame> = frames
+        .iter()
+        .filter(|f| f.frame.extended || !own.contains(&f.frame.id))
+        .collect();
+    assert!(
+        inputs.len() + 5 >= played.len(),
+        "{} of the {} frames played reached the bus",
+        inputs.len(),
+        played.len()
+    );
+    let (first_in, last_in) = (
+        inputs[0].timestamp_ns,
+        inputs[inputs.len() - 1].timestamp_ns,
+    );
+    assert!(sent.iter().all(|(_, f)| f.crc_ok), "an ADVISOR_TRAILER CRC");
+    let gaps = sent
+        .windows(2)
+        .filter(|w| (w[0].1.counter + 1) % 15 != w[1].1.counter)
+        .count();
+    assert_eq!(gaps, 0, "TrailerCounter did not step by one {gaps} times");
+    let during = sent
+        .iter()
+        .filter(|(t, _)| (first_in..=last_in).contains(t))
+        .count();
+    let drive_s = (last_in - first_in) as f64 / 1e9;
+    assert!(
+        during as f64 >= drive_s.floor() - 1.0,
+        "{during} ADVISOR_TRAILER frames over the {drive_s:.1} s drive"
+    );
+    let after: Vec<&trailer_frames::TrailerFrame> = sent
+        .iter()
+        .filter(|(t, _)| *t > last_in)
+        .map(|(_, f)| f)
+        .collect();
+    let Some(last) = after.last().copied() else {
+        panic!("no ADVISOR_TRAILER frame after the drive: {sent:?}");
+    };
+    assert!(
+        after.iter().all(|f| f.same_values(last)),
+        "the frames after the drive differ: {after:?}"
+    );
+    let learned_at_s = sent
+        .iter()
+        .find(|(_, f)| f.learned_in_use)
+        .map(|(t, _)| (t - first_in) as f64 / 1e9);
+
+    // The daemon's own line, a second after the drive, says the same.
+    let line = log
+        .lines()
+        .rfind(|l| l.contains(" summary "))
+        .unwrap_or_else(|| panic!("no summary line:\n{log}"));
+    assert_eq!(
+        summary_field(line, "learn_state"),
+        last.learn_state,
+        "{line}"
+    );
+    assert_eq!(
+        summary_field(line, "sensor_fault"),
+        last.sensor_fault,
+        "{line}"
+    );
+    assert_eq!(
+        summary_field(line, "learned_in_use") == "true",
+        last.learned_in_use,
+        "{line}"
+    );
+    for (name, value) in [
+        ("trailer_length_m", last.length_m),
+        ("trailer_length_sigma_m", last.length_sigma_m),
+        ("trailer_hitch_offset_m", last.hitch_offset_m),
+        ("sensor_offset_deg", last.sensor_offset_deg),
+        ("pred_err_p50_deg", last.error_p50_deg.unwrap()),
+        ("pred_err_p95_deg", last.error_p95_deg.unwrap()),
+    ] {
+        let logged: f64 = summary_field(line, name).parse().unwrap();
+        assert!(
+            (logged - value).abs() <= trailer_frames::STEP + 1e-9,
+            "{name}: the frame says {value}, the summary line {logged}: {line}"
+        );
+    }
+
+    // (bus) The frames the daemon got, at their kernel times.
+    let bus_log = dir.path().join("bus.log");
+    write_log(&inputs, &bus_log);
+    let bus = replayed_trailer(&bus_log, &config_path);
+    // (log) The drive as logged.
+    let logged = replayed_trailer(&learn_log, &config_path);
+    let truth = trailer_frames::truth(&manifest("drives/learn-from-scratch.toml"));
+    let apart = |replayed: &trailer_frames::ReplayedTrailer| {
+        format!(
+            "L_T {:.4} ({:+.0} steps, {:+.2}σ), L_H {:.4} ({:+.0}), offset {:.4}° ({:+.0})",
+            replayed.length_m,
+            (replayed.length_m - last.length_m) / trailer_frames::STEP,
+            (replayed.length_m - last.length_m) / last.length_sigma_m,
+            replayed.hitch_offset_m,
+            (replayed.hitch_offset_m - last.hitch_offset_m) / trailer_frames::STEP,
+            replayed.sensor_offset_deg,
+            (replayed.sensor_offset_deg - last.sensor_offset_deg) / trailer_frames::STEP,
+        )
+    };
+    println!(
+        "MEASURED learning live ({drive_s:.1} s of drive played in {played_s:.1} s; learned in \
+         use {learned_at_s:?} s in; {} frames): {} L_T {:.3} ± {:.3} m, L_H {:.3} m, offset \
+         {:.3}°, {} predictions scored, errors p50 {:?}° p95 {:?}°; replay of the recorded bus {} \
+         ({} scored, p50 {}° p95 {}°); replay of the log {} ({} scored, p50 {}° p95 {}°); truth \
+         L_T {} m, L_H {} m, offset {}°",
+        sent.len(),
+        last.learn_state,
+        last.length_m,
+        last.length_sigma_m,
+        last.hitch_offset_m,
+        last.sensor_offset_deg,
+        summary_field(line, "predictions_scored"),
+        last.error_p50_deg,
+        last.error_p95_deg,
+        apart(&bus),
+        bus.scored,
+        bus.error_p50_deg,
+        bus.error_p95_deg,
+        apart(&logged),
+        logged.scored,
+        logged.error_p50_deg,
+        logged.error_p95_deg,
+        truth.0,
+        truth.1,
+        truth.2,
+    );
+    assert!(
+        learned_at_s.is_some_and(|s| s < 16.0),
+        "not learned within the forward weave: {learned_at_s:?}"
+    );
+    for (what, replayed) in [("the recorded bus", &bus), ("the log", &logged)] {
+        assert_eq!(replayed.state, last.learn_state, "replay of {what}");
+        assert_eq!(
+            replayed.learned_in_use, last.learned_in_use,
+            "replay of {what}"
+        );
+        for (name, live, other, tolerance) in [
+            (
+                "L_T",
+                last.length_m,
+                replayed.length_m,
+                trailer_frames::LENGTH_TOLERANCE_SHARE * truth.0,
+            ),
+            (
+                "L_H",
+                last.hitch_offset_m,
+                replayed.hitch_offset_m,
+                trailer_frames::HITCH_OFFSET_TOLERANCE_M,
+            ),
+            (
+                "offset",
+                last.sensor_offset_deg,
+                replayed.sensor_offset_deg,
+                trailer_frames::OFFSET_TOLERANCE_DEG,
+            ),
+        ] {
+            assert!(
+                (live - other).abs() <= tolerance,
+                "{name}: live {live}, replay of {what} {other}: more than {tolerance} apart"
+            );
+        }
+    }
+    trailer_frames::assert_near_truth(last, truth);
+}

@@ -123,6 +123,8 @@ pub struct ReplayedTrailer {
     pub learned_in_use: bool,
     pub length_sigma_m: f64,
     pub faults: usize,
+    /// Predictions scored.
+    pub scored: u64,
     pub error_p50_deg: f64,
     pub error_p95_deg: f64,
 }
@@ -144,6 +146,7 @@ impl ReplayedTrailer {
             learned_in_use: t["in_use"]["learned"].as_bool().unwrap(),
             length_sigma_m: num(&t["learned"]["length_sigma_m"]),
             faults: t["sensor_faults"].as_array().unwrap().len(),
+            scored: t["prediction_error"]["scored"].as_u64().unwrap(),
             error_p50_deg: num(&t["prediction_error"]["p50_deg"]),
             error_p95_deg: num(&t["prediction_error"]["p95_deg"]),
         }
