@@ -1936,13 +1936,20 @@ fn learning_drive_live_matches_replay() {
         last.learned_in_use,
         "{line}"
     );
+    // No prediction scored (the line's 0): SNA in the frame.
+    let scored: u64 = summary_field(line, "predictions_scored").parse().unwrap();
+    assert_eq!(
+        (last.error_p50_deg.is_some(), last.error_p95_deg.is_some()),
+        (scored > 0, scored > 0),
+        "{line}"
+    );
     for (name, value) in [
         ("trailer_length_m", last.length_m),
         ("trailer_length_sigma_m", last.length_sigma_m),
         ("trailer_hitch_offset_m", last.hitch_offset_m),
         ("sensor_offset_deg", last.sensor_offset_deg),
-        ("pred_err_p50_deg", last.error_p50_deg.unwrap()),
-        ("pred_err_p95_deg", last.error_p95_deg.unwrap()),
+        ("pred_err_p50_deg", last.error_p50_deg.unwrap_or(0.0)),
+        ("pred_err_p95_deg", last.error_p95_deg.unwrap_or(0.0)),
     ] {
         let logged: f64 = summary_field(line, name).parse().unwrap();
         assert!(
@@ -1958,6 +1965,18 @@ fn learning_drive_live_matches_replay() {
     // (log) The drive as logged.
     let logged = replayed_trailer(&learn_log, &config_path);
     let truth = trailer_frames::truth(&manifest("drives/learn-from-scratch.toml"));
+    // The player's bunches: hitch frames less than 2 ms after the one
+    // before (the decoder's rate check can refuse those readings, and a
+    // refused reading leaves the predictions around it unscored).
+    let hitch_times: Vec<i64> = inputs
+        .iter()
+        .filter(|f| f.frame.extended)
+        .map(|f| f.timestamp_ns)
+        .collect();
+    let bunched = hitch_times
+        .windows(2)
+        .filter(|w| w[1] - w[0] < 2_000_000)
+        .count();
     let apart = |replayed: &trailer_frames::ReplayedTrailer| {
         format!(
             "L_T {:.4} ({:+.0} steps, {:+.2}σ), L_H {:.4} ({:+.0}), offset {:.4}° ({:+.0})",
@@ -1971,18 +1990,20 @@ fn learning_drive_live_matches_replay() {
         )
     };
     println!(
-        "MEASURED learning live ({drive_s:.1} s of drive played in {played_s:.1} s; learned in \
-         use {learned_at_s:?} s in; {} frames): {} L_T {:.3} ± {:.3} m, L_H {:.3} m, offset \
+        "MEASURED learning live ({drive_s:.1} s of drive played in {played_s:.1} s, {bunched} of \
+         {} hitch frames less than 2 ms after the one before; learned in use {learned_at_s:?} s \
+         in; {} frames): {} L_T {:.3} ± {:.3} m, L_H {:.3} m, offset \
          {:.3}°, {} predictions scored, errors p50 {:?}° p95 {:?}°; replay of the recorded bus {} \
          ({} scored, p50 {}° p95 {}°); replay of the log {} ({} scored, p50 {}° p95 {}°); truth \
          L_T {} m, L_H {} m, offset {}°",
+        hitch_times.len(),
         sent.len(),
         last.learn_state,
         last.length_m,
         last.length_sigma_m,
         last.hitch_offset_m,
         last.sensor_offset_deg,
-        summary_field(line, "predictions_scored"),
+        scored,
         last.error_p50_deg,
         last.error_p95_deg,
         apart(&bus),
