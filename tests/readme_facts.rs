@@ -381,7 +381,7 @@ fn render_needs_no_config() {
     let readme = readme();
     let cells = row(
         &readme,
-        "`trailer-advisor render [--config FILE] --hitch-deg",
+        "`trailer-advisor render [--config FILE] (--hitch-deg A",
     );
     assert!(
         cells[1].contains("(config default `firmware-config/default.toml`)"),

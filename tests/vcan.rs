@@ -1994,7 +1994,7 @@ fn learning_drive_live_matches_replay() {
          {} hitch frames less than 2 ms after the one before; learned in use {learned_at_s:?} s \
          in; {} frames): {} L_T {:.3} ± {:.3} m, L_H {:.3} m, offset \
          {:.3}°, {} predictions scored, errors p50 {:?}° p95 {:?}°; replay of the recorded bus {} \
-         ({} scored, p50 {}° p95 {}°); replay of the log {} ({} scored, p50 {}° p95 {}°); truth \
+         ({} scored, p50 {:?}° p95 {:?}°); replay of the log {} ({} scored, p50 {:?}° p95 {:?}°); truth \
          L_T {} m, L_H {} m, offset {}°",
         hitch_times.len(),
         sent.len(),

@@ -123,10 +123,11 @@ pub struct ReplayedTrailer {
     pub learned_in_use: bool,
     pub length_sigma_m: f64,
     pub faults: usize,
-    /// Predictions scored.
+    /// Predictions scored, and their errors' percentiles (`None`, null
+    /// in the JSON, while none is).
     pub scored: u64,
-    pub error_p50_deg: f64,
-    pub error_p95_deg: f64,
+    pub error_p50_deg: Option<f64>,
+    pub error_p95_deg: Option<f64>,
 }
 
 impl ReplayedTrailer {
@@ -147,8 +148,8 @@ impl ReplayedTrailer {
             length_sigma_m: num(&t["learned"]["length_sigma_m"]),
             faults: t["sensor_faults"].as_array().unwrap().len(),
             scored: t["prediction_error"]["scored"].as_u64().unwrap(),
-            error_p50_deg: num(&t["prediction_error"]["p50_deg"]),
-            error_p95_deg: num(&t["prediction_error"]["p95_deg"]),
+            error_p50_deg: t["prediction_error"]["p50_deg"].as_f64(),
+            error_p95_deg: t["prediction_error"]["p95_deg"].as_f64(),
         }
     }
 
@@ -160,6 +161,12 @@ impl ReplayedTrailer {
         assert_eq!(frame.learn_state, self.state, "{frame:?} against {self:?}");
         assert_eq!(frame.learned_in_use, self.learned_in_use, "{frame:?}");
         assert_eq!(frame.sensor_fault == "none", self.faults == 0, "{frame:?}");
+        // SNA in the frame where the JSON has null.
+        assert_eq!(
+            (frame.error_p50_deg.is_some(), frame.error_p95_deg.is_some()),
+            (self.error_p50_deg.is_some(), self.error_p95_deg.is_some()),
+            "{frame:?} against {self:?}"
+        );
         let mut worst: f64 = 0.0;
         for (what, live, replayed, json_half_digit) in [
             ("L_T", frame.length_m, self.length_m, 0.00005),
@@ -173,14 +180,14 @@ impl ReplayedTrailer {
             ("σ(L_T)", frame.length_sigma_m, self.length_sigma_m, 0.00005),
             (
                 "p50",
-                frame.error_p50_deg.unwrap(),
-                self.error_p50_deg,
+                frame.error_p50_deg.unwrap_or(0.0),
+                self.error_p50_deg.unwrap_or(0.0),
                 0.00005,
             ),
             (
                 "p95",
-                frame.error_p95_deg.unwrap(),
-                self.error_p95_deg,
+                frame.error_p95_deg.unwrap_or(0.0),
+                self.error_p95_deg.unwrap_or(0.0),
                 0.00005,
             ),
         ] {
