@@ -1821,9 +1821,9 @@ fn summary_field<'a>(line: &'a str, name: &str) -> &'a str {
 /// σ 22 mm; and the live cycle takes the newest hitch reading on its own
 /// phase, where a replay cycles on the log's. Live, the daemon's receive
 /// times (the kernel's, moved to its monotonic clock) differ from
-/// candump's by microseconds and a stalled daemon skips a reading: L_T
-/// came out 10 mm (0.45σ) from the replay of the recorded bus in the first
-/// run here.
+/// candump's by microseconds and a stalled daemon skips a reading: over
+/// three runs here L_T came out 1 to 36 mm (up to 1.6σ) from the replay of
+/// the recorded bus, 7 to 16 mm from the log's (README, measured figures).
 #[test]
 fn learning_drive_live_matches_replay() {
     let iface = vcan("vcan20");
