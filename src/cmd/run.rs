@@ -74,6 +74,9 @@ pub fn run(args: &Args) -> Result<()> {
         trailer,
     };
     let config = Config::load(&args.config)?;
+    // The DBC and the decoding plan before the display: a bad one is the
+    // first (and only) line, not after a display's error.
+    config.pipeline(args.dbc.as_deref())?;
     let display: Option<Box<dyn Display + Send>> = if args.no_display {
         None
     } else {
