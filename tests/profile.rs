@@ -20,7 +20,7 @@ fn name(s: &str) -> TrailerName {
 
 /// Value A of the kill test as its file must read, written out by hand.
 const A_TEXT: &str = "\
-# trailer-advisor trailer profile: written by the daemon, read back as the prior.
+# trailer-advisor trailer profile: written by the daemon or a replay, read back as the prior.
 format_version = 1
 name = \"kill-test\"
 trailer_length_m = 4.25

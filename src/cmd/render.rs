@@ -176,7 +176,7 @@ fn tracker_status(
     if arg == LearnStateArg::Prior {
         if let Some((flag, _)) = flag_set.iter().find(|(_, v)| v.is_some()) {
             bail!(
-                "{flag} with --learn-state prior: the prior is the config's trailer and its                  [learning] σ; give --learn-state learning, learned or differs"
+                "{flag} with --learn-state prior: the prior is the config's trailer and its [learning] σ; give --learn-state learning, learned or differs"
             );
         }
         return Ok(Some(StillTrailer {

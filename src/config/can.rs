@@ -175,7 +175,7 @@ impl TrailerSelectSignal {
                 invalid(
                     path,
                     &format!("{KEY}.{key}"),
-                    format!("{name:?}"),
+                    format!("{:?}", name.as_str()),
                     &format!("a whole number as the key (the signal's value), not {key:?}"),
                 )
             })?;

@@ -14,7 +14,7 @@
 //! trailer used last:
 //!
 //! ```toml
-//! # trailer-advisor trailer profile: written by the daemon, read back as the prior.
+//! # trailer-advisor trailer profile: written by the daemon or a replay, read back as the prior.
 //! format_version = 1
 //! name = "boat"
 //! trailer_length_m = 4.25
@@ -169,7 +169,7 @@ struct VersionOnly {
 }
 
 const HEADER: &str =
-    "# trailer-advisor trailer profile: written by the daemon, read back as the prior.\n";
+    "# trailer-advisor trailer profile: written by the daemon or a replay, read back as the prior.\n";
 
 impl Profile {
     /// The estimator's values as a profile of `name`, at wall-clock time
