@@ -70,6 +70,9 @@ fn report(error: &anyhow::Error) -> ExitCode {
     if error.chain().any(|e| e.is::<cmd::StdoutClosed>()) {
         return ExitCode::SUCCESS;
     }
+    if error.chain().any(|e| e.is::<cmd::Reported>()) {
+        return ExitCode::from(2);
+    }
     let text = format!("{error:#}");
     let mut lines = text
         .lines()

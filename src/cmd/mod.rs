@@ -64,6 +64,13 @@ pub fn missing_default_hint(message: &str) -> Option<String> {
     })
 }
 
+/// The command's error is already on stderr, in full (a replay of one
+/// log prints its own `error:` line before the results): exit 2 with
+/// nothing more printed.
+#[derive(Debug, thiserror::Error)]
+#[error("already reported")]
+pub struct Reported;
+
 /// Stdout was closed by its reader (`| head -1`): the command stops
 /// quietly, with exit status 0, as a filter is expected to.
 #[derive(Debug, thiserror::Error)]

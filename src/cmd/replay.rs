@@ -331,7 +331,7 @@ fn report(results: &[(usize, Finished)], targets: usize) -> Result<()> {
     }
     if failed > 0 {
         // One log: its error, printed above, is the only `error:` line.
-        std::process::exit(2);
+        return Err(super::Reported.into());
     }
     Ok(())
 }
@@ -740,11 +740,10 @@ impl LogInputs {
     }
 }
 
+/// The same file (by device and inode), or, where either is missing, the
+/// same path once tidied.
 fn same_file(a: &Path, b: &Path) -> bool {
-    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
-        (Ok(a), Ok(b)) => a == b,
-        _ => tidy(a) == tidy(b),
-    }
+    trailer_advisor::files::outputs::same_file(a, b) || tidy(a) == tidy(b)
 }
 
 /// [`replay_one`] with its error naming the log once, the review by its

@@ -168,8 +168,7 @@ struct VersionOnly {
     format_version: Option<toml::Value>,
 }
 
-const HEADER: &str =
-    "# trailer-advisor trailer profile: written by the daemon or a replay, read back as the prior.\n";
+const HEADER: &str = "# trailer-advisor trailer profile: written by the daemon or a replay, read back as the prior.\n";
 
 impl Profile {
     /// The estimator's values as a profile of `name`, at wall-clock time
