@@ -205,7 +205,7 @@ impl Harness {
 }
 
 /// Within 3 % of the true length and 0.2° of the true offset: what the
-/// estimator promises once learned (README, issue 13's targets).
+/// estimator promises once learned (the README's learning targets).
 fn near_truth(p: &Profile, (length_m, offset_deg): (f64, f64)) -> bool {
     (p.trailer_length_m - length_m).abs() <= 0.03 * length_m
         && (p.sensor_offset_deg - offset_deg).abs() <= 0.2

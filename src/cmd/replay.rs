@@ -765,22 +765,9 @@ fn replay_named(
         } else {
             format!("{name}: {text}")
         };
-        // The whole reason on the first line; details (a TOML excerpt)
-        // after it.
-        let (first, details) = text.split_once('\n').unwrap_or((&text, ""));
-        // "left as it was" only of a folder that is there (the staging
-        // folder is gone by now): of a new one, that it was not written.
-        let what = if std::fs::symlink_metadata(out).is_ok() {
-            "left as it was"
-        } else {
-            "not written"
-        };
-        let mut text = format!("{first}; {} {what}", out.display());
-        if !details.is_empty() {
-            text.push('\n');
-            text.push_str(details);
-        }
-        anyhow::anyhow!("{text}")
+        // What became of the review after the first line (the staging
+        // folder is gone by now); details (a TOML excerpt) after it.
+        super::outputs::with_outcome(&anyhow::anyhow!("{text}"), out)
     });
     (result, warnings)
 }
