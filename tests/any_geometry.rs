@@ -193,7 +193,11 @@ proptest! {
             Some(steer) => {
                 prop_assert!(steer.is_finite() && steer.abs() < 90.0 * DEG);
                 let rate = reference_rate(&rig(&g), phi, steer, -1.0);
-                prop_assert!(rate.abs() < 1e-6, "{g:?} phi {phi}: hold {steer}, rate {rate}");
+                // The rate's terms scale with tan(steer)/L, and so does the
+                // rounding of the fine central difference: a hold near 90°
+                // (tan ~ 4000, a CI case) stands still only to ~1e-6 of that.
+                let tol = 1e-6 * (1.0 + steer.tan().abs());
+                prop_assert!(rate.abs() < tol, "{g:?} phi {phi}: hold {steer}, rate {rate}, tol {tol}");
             }
             None => prop_assert!(den.abs() < 1e-9, "{g:?} phi {phi}: no hold, den {den}"),
         }
