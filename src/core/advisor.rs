@@ -332,13 +332,12 @@ impl Advisor {
         self.pose
     }
 
-    /// One cycle at `time_ns` with the inputs valid at that time. Never
-    /// panics: a non-finite input, and a speed above
-    /// `prediction.max_speed_mps`, count as missing (the decoder already
-    /// range-checks its values; this keeps NaN and runaway integration out
-    /// of the prediction and the dead-reckoned pose whatever the source),
-    /// and the result is `WarningLevel::Unavailable` or finite.
-    pub fn cycle(&mut self, time_ns: i64, inputs: CycleInputs) -> Advisory {
+    /// The inputs as the model takes them: non-finite values and a speed
+    /// above `prediction.max_speed_mps` dropped, then the road-wheel angle
+    /// (from the steering table, clamped to the lock) and the signed
+    /// speed. What [`Self::cycle`] predicts with, and what the trailer
+    /// tracker learns from between cycles.
+    pub fn model_inputs(&self, inputs: CycleInputs) -> (CycleInputs, Option<f64>, Option<f64>) {
         let mut inputs = inputs.finite();
         inputs.speed_abs_mps = inputs
             .speed_abs_mps
@@ -350,6 +349,17 @@ impl Advisor {
                 .clamp(-lock, lock)
         });
         let speed = inputs.signed_speed_mps();
+        (inputs, road_wheel, speed)
+    }
+
+    /// One cycle at `time_ns` with the inputs valid at that time. Never
+    /// panics: a non-finite input, and a speed above
+    /// `prediction.max_speed_mps`, count as missing (the decoder already
+    /// range-checks its values; this keeps NaN and runaway integration out
+    /// of the prediction and the dead-reckoned pose whatever the source),
+    /// and the result is `WarningLevel::Unavailable` or finite.
+    pub fn cycle(&mut self, time_ns: i64, inputs: CycleInputs) -> Advisory {
+        let (inputs, road_wheel, speed) = self.model_inputs(inputs);
         self.dead_reckon(time_ns, road_wheel, speed, inputs.hitch_angle_rad);
 
         let prediction = prediction_input(inputs.hitch_angle_rad, road_wheel, speed)

@@ -17,7 +17,10 @@
 //! Δφ_m − ∫κ ds = a·∫−sin φ_m ds + (a·c)·∫cos φ_m ds + b·∫cos φ_m·κ ds
 //! ```
 //!
-//! The rows come every half metre of travel (by default). Within a
+//! The rows come every half metre of travel (by default), each at its
+//! exact distance from the stretch's start, the integrals and the reading
+//! interpolated between the two samples around it, so where a row falls
+//! does not hang on a sample's timing. Within a
 //! stretch of uninterrupted travel (at most 20 m) the readings themselves
 //! are regressed, `φ_m = α + ∫κ ds + X·θ + n` with `X` the integrals from
 //! the stretch's start and `α` its unknown starting angle, so each row's
@@ -177,7 +180,9 @@ pub struct LearnSample {
 #[derive(Debug, Clone, Copy)]
 struct Stretch {
     travel_m: f64,
-    since_row_m: f64,
+    /// The travel at which the next row is due (a multiple of the
+    /// segment from the stretch's start).
+    next_row_m: f64,
     curvature: f64,
     x: Vector3<f64>,
     /// Information of (θ, α) and its vector.
@@ -186,17 +191,39 @@ struct Stretch {
     rows: u64,
 }
 
+/// One step of travel between two samples: what the trapezoid adds to the
+/// stretch's integrals, and the readings at its ends.
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    travel_m: f64,
+    curvature: f64,
+    x: Vector3<f64>,
+    hitch_from_rad: f64,
+    hitch_to_rad: f64,
+}
+
 impl Stretch {
-    fn new() -> Self {
-        Self {
+    /// A stretch starting at a reading of `hitch_measured_rad`: its first
+    /// row (the one that anchors `α`).
+    fn starting_at(hitch_measured_rad: f64, variance: f64, segment_m: f64) -> Self {
+        let mut stretch = Self {
             travel_m: 0.0,
-            since_row_m: 0.0,
+            next_row_m: segment_m,
             curvature: 0.0,
             x: Vector3::zeros(),
             information: Matrix4::zeros(),
             vector: Vector4::zeros(),
             rows: 0,
-        }
+        };
+        stretch.add_row(hitch_measured_rad, variance);
+        stretch
+    }
+
+    /// Moves on by `share` of `step`.
+    fn advance(&mut self, step: &Step, share: f64) {
+        self.travel_m += share * step.travel_m;
+        self.curvature += share * step.curvature;
+        self.x += share * step.x;
     }
 
     fn add_row(&mut self, hitch_measured_rad: f64, variance: f64) {
@@ -204,7 +231,6 @@ impl Stretch {
         let y = hitch_measured_rad - self.curvature;
         self.information += z * z.transpose() / variance;
         self.vector += z * (y / variance);
-        self.since_row_m = 0.0;
         self.rows += 1;
     }
 
@@ -321,7 +347,8 @@ impl TrailerEstimator {
             && sample.road_wheel_angle_rad.is_finite()
     }
 
-    /// Takes one cycle's inputs. A sample outside the gates ends the
+    /// Takes one hitch reading with the steering and speed at its time. A
+    /// sample outside the gates ends the
     /// stretch; one that does not follow the last closely in time starts a
     /// new one.
     pub fn observe(&mut self, sample: LearnSample) {
@@ -335,9 +362,11 @@ impl TrailerEstimator {
         let variance = self.variance();
         let Some(last) = follows else {
             self.interrupt();
-            let mut stretch = Stretch::new();
-            stretch.add_row(sample.hitch_measured_rad, variance);
-            self.stretch = Some(stretch);
+            self.stretch = Some(Stretch::starting_at(
+                sample.hitch_measured_rad,
+                variance,
+                self.params.segment_m,
+            ));
             self.last = Some(sample);
             return;
         };
@@ -346,23 +375,51 @@ impl TrailerEstimator {
         let ds = 0.5 * (sample.speed_mps + last.speed_mps) * dt;
         let (k0, x0) = integrands(wheelbase_m, &last);
         let (k1, x1) = integrands(wheelbase_m, &sample);
-        let segment_m = self.params.segment_m;
-        let stretch = self.stretch.get_or_insert_with(Stretch::new);
-        stretch.travel_m += ds.abs();
-        stretch.since_row_m += ds.abs();
-        stretch.curvature += 0.5 * (k0 + k1) * ds;
-        stretch.x += 0.5 * (x0 + x1) * ds;
-        if stretch.since_row_m >= segment_m {
-            stretch.add_row(sample.hitch_measured_rad, variance);
-        }
-        let full = stretch.travel_m >= MAX_STRETCH_M;
+        let step = Step {
+            travel_m: ds.abs(),
+            curvature: 0.5 * (k0 + k1) * ds,
+            x: 0.5 * (x0 + x1) * ds,
+            hitch_from_rad: last.hitch_measured_rad,
+            hitch_to_rad: sample.hitch_measured_rad,
+        };
         self.last = Some(sample);
-        if full {
-            // A new stretch from this sample on.
-            self.close_stretch();
-            let mut next = Stretch::new();
-            next.add_row(sample.hitch_measured_rad, variance);
-            self.stretch = Some(next);
+        self.travel(&step, variance);
+    }
+
+    /// Takes a step's rows where they fall due, each at its exact travel
+    /// (the integrals and the reading interpolated along the step), and
+    /// ends the stretch at the first row past [`MAX_STRETCH_M`]. Where the
+    /// rows fall does not depend on which samples the step is cut into,
+    /// so readings a few microseconds earlier or later move the rows by as
+    /// little: the same drive learns the same trailer live and replayed.
+    fn travel(&mut self, step: &Step, variance: f64) {
+        let segment_m = self.params.segment_m;
+        // The share of the step taken so far.
+        let mut done = 0.0;
+        loop {
+            let stretch = self.stretch.get_or_insert_with(|| {
+                Stretch::starting_at(step.hitch_from_rad, variance, segment_m)
+            });
+            let left_m = (1.0 - done) * step.travel_m;
+            let to_row_m = stretch.next_row_m - stretch.travel_m;
+            if step.travel_m <= 0.0 || to_row_m > left_m {
+                stretch.advance(step, 1.0 - done);
+                return;
+            }
+            let share = (to_row_m / step.travel_m).max(0.0);
+            stretch.advance(step, share);
+            done += share;
+            // Exactly at the row (no rounding drift along the stretch).
+            let at_m = stretch.next_row_m;
+            stretch.travel_m = at_m;
+            let hitch = step.hitch_from_rad + done * (step.hitch_to_rad - step.hitch_from_rad);
+            stretch.add_row(hitch, variance);
+            stretch.next_row_m += segment_m;
+            if at_m >= MAX_STRETCH_M - 1e-9 {
+                // A new stretch from this row on.
+                self.close_stretch();
+                self.stretch = Some(Stretch::starting_at(hitch, variance, segment_m));
+            }
         }
     }
 
@@ -493,6 +550,71 @@ mod tests {
         assert!((e.hitch_offset_m - 1.0).abs() < 0.004, "{e:?}");
         assert!(e.sensor_offset_rad.abs() < 0.01f64.to_radians(), "{e:?}");
         assert_eq!(e.state, LearnState::DiffersFromProfile);
+    }
+
+    /// A weave's readings, each with its noise, every 10 ms; `jitter_ns`
+    /// moves each reading's time by up to that much either way (a
+    /// deterministic sequence), the readings themselves unchanged: the
+    /// same frames at a live receive time or a log's.
+    fn weave_estimate(jitter_ns: i64) -> TrailerEstimate {
+        let truth = geometry(3.0, 1.0, 4.0);
+        let mut estimator = TrailerEstimator::new(LearnParams::for_rig(3.0, 0.6, 5.6));
+        let mut state = RigState::at_origin(0.0);
+        let dt = 0.01;
+        let mut seed: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut uniform = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for k in 0..8000 {
+            let t = k as f64 * dt;
+            let steer = |t: f64| 10f64.to_radians() * (t * 0.4).sin();
+            let noise = 0.3f64.to_radians() * uniform();
+            let jitter = (jitter_ns as f64 * uniform()) as i64;
+            estimator.observe(LearnSample {
+                time_ns: (t * 1e9) as i64 + jitter,
+                speed_mps: 1.0,
+                road_wheel_angle_rad: steer(t),
+                hitch_measured_rad: state.hitch_angle_rad() + noise,
+            });
+            let controls = Controls {
+                speed_mps: 1.0,
+                road_wheel_angle_rad: steer(t + dt / 2.0),
+            };
+            state = truth.rk4_step(&state, controls, dt);
+        }
+        estimator.estimate()
+    }
+
+    /// Where the rows fall follows the travel, not the samples: the same
+    /// readings at times some microseconds off (a live receive time
+    /// against a log's) learn the same trailer to a tenth of the 1 mm the
+    /// trailer frame carries (rows counted from the sample that closed the
+    /// last one moved L_T by tens of millimetres on such jitter). A
+    /// millisecond off (a player's timing) places each reading up to 1 mm
+    /// from where it was taken, information lost whatever the estimator:
+    /// a few millimetres against σ(L_T) 28 mm here.
+    #[test]
+    fn the_readings_timing_jitter_does_not_move_the_estimate() {
+        let exact = weave_estimate(0);
+        assert!((exact.trailer_length_m - 4.0).abs() < 0.1, "{exact:?}");
+        for (jitter_ns, within_m) in [(20_000, 1e-4), (1_000_000, 2.5e-3)] {
+            let jittered = weave_estimate(jitter_ns);
+            let moved = (jittered.trailer_length_m - exact.trailer_length_m).abs();
+            println!(
+                "±{jitter_ns} ns: L_T moved {moved:.2e} m, L_H {:.2e} m, offset {:.2e} rad",
+                jittered.hitch_offset_m - exact.hitch_offset_m,
+                jittered.sensor_offset_rad - exact.sensor_offset_rad
+            );
+            assert!(moved < within_m, "±{jitter_ns} ns moved L_T {moved} m");
+            assert!((jittered.hitch_offset_m - exact.hitch_offset_m).abs() < within_m);
+            assert!(
+                (jittered.sensor_offset_rad - exact.sensor_offset_rad).abs() < within_m / 4.0,
+                "{jittered:?}"
+            );
+        }
     }
 
     #[test]

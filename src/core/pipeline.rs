@@ -206,9 +206,44 @@ impl Pipeline {
         self.cycle_ns
     }
 
-    /// Hands one frame to the decoder.
+    /// Hands one frame to the decoder; a new hitch reading goes to the
+    /// trailer tracker at once, with the steering and speed valid at its
+    /// time (see [`TrailerTracker::take_reading`]).
     pub fn ingest(&mut self, frame: &TimedFrame) -> IngestOutcome {
-        self.decoder.ingest(frame)
+        let outcome = self.decoder.ingest(frame);
+        if let IngestOutcome::Decoded { message, .. } = outcome {
+            self.take_hitch_reading(message, frame.timestamp_ns);
+        }
+        outcome
+    }
+
+    fn take_hitch_reading(&mut self, message: usize, now_ns: i64) {
+        let Some(tracker) = self.trailer.as_mut() else {
+            return;
+        };
+        let carries_hitch = self
+            .decoder
+            .plan()
+            .messages
+            .get(message)
+            .is_some_and(|m| m.roles.contains(&Role::HitchAngle));
+        if !carries_hitch {
+            return;
+        }
+        let snapshot = self.decoder.snapshot(now_ns);
+        let inputs = CycleInputs::from_snapshot(&snapshot, self.standstill_mps);
+        let (inputs, road_wheel, speed) = self.advisor.model_inputs(inputs);
+        let received_ns = snapshot.get(Role::HitchAngle).and_then(|r| r.timestamp_ns);
+        if let (Some(measured_rad), Some(received_ns)) = (inputs.hitch_angle_rad, received_ns) {
+            tracker.take_reading(
+                road_wheel,
+                speed,
+                HitchReading {
+                    measured_rad,
+                    received_ns,
+                },
+            );
+        }
     }
 
     /// One advisory cycle at `now_ns`, whatever the schedule (callers that
@@ -230,15 +265,7 @@ impl Pipeline {
                 now_ns,
                 advisory.road_wheel_rad,
                 advisory.speed_mps,
-                measured_hitch
-                    .filter(|_| advisory.inputs.hitch_angle_rad.is_some())
-                    .map(|measured_rad| HitchReading {
-                        measured_rad,
-                        received_ns: snapshot
-                            .get(Role::HitchAngle)
-                            .and_then(|r| r.timestamp_ns)
-                            .unwrap_or(now_ns),
-                    }),
+                measured_hitch.filter(|_| advisory.inputs.hitch_angle_rad.is_some()),
                 advisory
                     .prediction
                     .as_ref()

@@ -199,62 +199,83 @@ impl TrailerTracker {
         }
     }
 
+    /// One hitch reading as its frame arrives, with the road-wheel angle
+    /// and signed speed valid at that time (as the advisor reads them):
+    /// the estimator and the monitor take every reading, once, at its
+    /// receive time, so what they learn is the frames', not the cycles'
+    /// phase (the same drive gives the same estimate live and replayed).
+    /// A reading the decoder still holds (its `received_ns` seen before)
+    /// is not taken again: a reading held while its frames are late is
+    /// not a sensor that stopped moving.
+    pub fn take_reading(
+        &mut self,
+        road_wheel_rad: Option<f64>,
+        speed_mps: Option<f64>,
+        hitch: HitchReading,
+    ) {
+        if !hitch.measured_rad.is_finite() || Some(hitch.received_ns) == self.last_received_ns {
+            return;
+        }
+        self.last_received_ns = Some(hitch.received_ns);
+        // Back after an absence: a new connection before the reading counts.
+        self.watch_connection(hitch.received_ns, Some(hitch.measured_rad));
+        let (Some(d), Some(v)) = (road_wheel_rad, speed_mps) else {
+            return;
+        };
+        if !(d.is_finite() && v.is_finite()) {
+            return;
+        }
+        let s = LearnSample {
+            time_ns: hitch.received_ns,
+            speed_mps: v,
+            road_wheel_angle_rad: d,
+            hitch_measured_rad: hitch.measured_rad,
+        };
+        // No new reading, or an input missing: nothing to take. Both bridge
+        // a gap of up to 0.2 s by its end points and start afresh after a
+        // longer one, so a reading the decoder refused (a jump its rate
+        // check caught) still shows in the change across the gap.
+        let had_fault = self.monitor.fault().is_some() || self.scale_fault.is_some();
+        let fault = self.monitor.observe(s);
+        if fault.is_none() && !had_fault {
+            self.estimator.observe(s);
+        } else if !had_fault {
+            // What was learned includes the fault's onset: back to the
+            // profile, and no learning until a new connection.
+            self.estimator.reset();
+            self.in_use = Self::prior_in_use(&self.params.learn);
+            self.learned_since_ns = None;
+        }
+    }
+
     /// One cycle: the road-wheel angle and signed speed the advisor used,
-    /// the sensor's raw reading with its receive time, and the heading
-    /// change the advisor predicted (over the horizon, at the geometry in
-    /// use). Returns the status; [`Self::apply`] gives the advisor's
-    /// geometry for the next cycle.
-    ///
-    /// The estimator and the monitor take a reading once, when it is new,
-    /// at its receive time: a reading the decoder still holds as valid
-    /// while its frames are late is not a sensor that stopped moving.
+    /// the sensor's raw reading (the readings themselves went to
+    /// [`Self::take_reading`] as they came), and the heading change the
+    /// advisor predicted (over the horizon, at the geometry in use).
+    /// Returns the status; [`Self::apply`] gives the advisor's geometry
+    /// for the next cycle.
     pub fn observe(
         &mut self,
         time_ns: i64,
         road_wheel_rad: Option<f64>,
         speed_mps: Option<f64>,
-        hitch: Option<HitchReading>,
+        hitch_measured_rad: Option<f64>,
         predicted_heading_change_rad: Option<f64>,
     ) -> TrailerStatus {
-        let hitch = hitch.filter(|h| h.measured_rad.is_finite());
-        let hitch_measured_rad = hitch.map(|h| h.measured_rad);
-        let fresh = hitch.filter(|h| Some(h.received_ns) != self.last_received_ns);
-        if let Some(h) = hitch {
-            self.last_received_ns = Some(h.received_ns);
-        }
+        let hitch_measured_rad = hitch_measured_rad.filter(|h| h.is_finite());
         // What this cycle's advisory was made with (adopting the estimate
         // below changes the next cycle's).
         let used = self.in_use;
         self.watch_connection(time_ns, hitch_measured_rad);
-        let sample = |hitch_rad: f64, at_ns: i64| match (road_wheel_rad, speed_mps) {
-            (Some(d), Some(v)) if d.is_finite() && v.is_finite() => Some(LearnSample {
-                time_ns: at_ns,
+        let now = match (hitch_measured_rad, road_wheel_rad, speed_mps) {
+            (Some(h), Some(d), Some(v)) if d.is_finite() && v.is_finite() => Some(LearnSample {
+                time_ns,
                 speed_mps: v,
                 road_wheel_angle_rad: d,
-                hitch_measured_rad: hitch_rad,
+                hitch_measured_rad: h,
             }),
             _ => None,
         };
-        let now = hitch_measured_rad.and_then(|h| sample(h, time_ns));
-        let fresh_sample = fresh.and_then(|h| sample(h.measured_rad, h.received_ns));
-        // No new reading, or an input missing: nothing to take this cycle.
-        // Both bridge a gap of up to 0.2 s by its end points and start
-        // afresh after a longer one, so a reading the decoder refused for a
-        // cycle (a jump its rate check caught) still shows in the change
-        // across the gap.
-        if let Some(s) = fresh_sample {
-            let had_fault = self.monitor.fault().is_some() || self.scale_fault.is_some();
-            let fault = self.monitor.observe(s);
-            if fault.is_none() && !had_fault {
-                self.estimator.observe(s);
-            } else if !had_fault {
-                // What was learned includes the fault's onset: back to
-                // the profile, and no learning until a new connection.
-                self.estimator.reset();
-                self.in_use = Self::prior_in_use(&self.params.learn);
-                self.learned_since_ns = None;
-            }
-        }
         let fault = self
             .monitor
             .fault()
