@@ -119,13 +119,15 @@ fn shipped_with(name: &str, plant: PlantKeys) -> String {
         "config".into(),
         toml::Value::String(config.display().to_string()),
     );
-    let table = scenario
-        .entry("plant")
-        .or_insert_with(|| toml::Value::Table(toml::Table::new()))
-        .as_table_mut()
-        .unwrap();
+    // `noise.KEY` goes to `[noise]`, every other key to `[plant]`.
     for (key, value) in plant {
-        table.insert((*key).into(), toml::Value::Float(*value));
+        let (section, key) = key.split_once('.').unwrap_or(("plant", key));
+        scenario
+            .entry(section)
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .unwrap()
+            .insert(key.into(), toml::Value::Float(*value));
     }
     toml::to_string(&scenario).unwrap()
 }
@@ -376,12 +378,23 @@ fn a_tyre_radius_error_scales_the_learned_length_by_it() {
     // hitch angle is then predicted right per reported metre, the
     // vehicle's yaw `k` times too large: the heading prediction moves by
     // `(k − 1)` times the vehicle's true yaw change over the horizon.
+    //
+    // Without the sensors' noise: rows fall every half reported metre, so
+    // k moves them to other readings, and with the drive's noise the
+    // lengths at 50 m would differ by about √2·σ(L_T) (0.9 %) whatever k
+    // does, more than the 0.5 % this checks.
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
-    let base = learn_from_scratch_with(dir, "none", &[]);
+    let quiet: &[(&str, f64)] = &[
+        ("noise.hitch_deg", 0.0),
+        ("noise.steering_wheel_deg", 0.0),
+        ("noise.wheel_speed_mps", 0.0),
+    ];
+    let base = learn_from_scratch_with(dir, "none", quiet);
     let base_windows = base_windows(&base);
     for k in [0.97, 1.03] {
-        let f = learn_from_scratch_with(dir, &format!("scale-{k}"), &[("wheel_speed_scale", k)]);
+        let keys = [quiet, &[("wheel_speed_scale", k)]].concat();
+        let f = learn_from_scratch_with(dir, &format!("scale-{k}"), &keys);
         let expected_length = k * LEARN_TRUE_LENGTH_M;
         assert!(
             (f.at_50.0 - expected_length).abs() <= 0.005 * LEARN_TRUE_LENGTH_M,

@@ -2014,26 +2014,25 @@ fn summary_field<'a>(line: &'a str, name: &str) -> &'a str {
 /// - the learned values are in use during the forward weave (as in
 ///   replay, at 8 s); the frames after the drive all hold the same values,
 ///   and they are the daemon's own summary line's (to its 1 mm / 0.001°);
-/// - the last one is within the learning tolerances (L_T 3 %, offset 0.2°,
-///   L_H 0.05 m) of `replay` of the recorded bus (the frames the daemon
-///   got, at their kernel times), of `replay` of the drive's own log, and
-///   of the plant's truth; how far apart they are is printed, in steps and
-///   in σ(L_T).
+/// - the last one is what `replay` of the recorded bus (the frames the
+///   daemon got, at their kernel times) learned, to the frame's step (L_T,
+///   L_H, the offset and σ(L_T); the state, the values in use, no fault);
+///   and within the learning tolerances (L_T 3 %, offset 0.2°, L_H 0.05 m)
+///   of `replay` of the drive's own log and of the plant's truth; how far
+///   apart they are is printed, in steps and in σ(L_T).
 ///
-/// Not equal to the step, as tests/daemon_trailer.rs finds the daemon's
-/// state fed the log's frames on the log's clock: the estimator is
-/// sensitive to the readings' timing far below what the bus keeps. Its
-/// rows close at half metres of travel counted from the row before, and a
-/// stretch at 20 m, so a reading some microseconds earlier can move every
-/// later row of its stretch to other readings (other noise): on the host,
-/// `replay` of the drive's first 34 s with the frames of each 10 ms group
-/// 1 µs apart moved L_T by 59 mm, ±20 µs of jitter by up to 48 mm, against
-/// σ 22 mm; and the live cycle takes the newest hitch reading on its own
-/// phase, where a replay cycles on the log's. Live, the daemon's receive
-/// times (the kernel's, moved to its monotonic clock) differ from
-/// candump's by microseconds and a stalled daemon skips a reading: over
-/// three runs here L_T came out 1 to 36 mm (up to 1.6σ) from the replay of
-/// the recorded bus, 7 to 16 mm from the log's (README, measured figures).
+/// To the step because the tracker takes every hitch frame as it is
+/// ingested (not the newest one at each cycle, on the cycle's phase) and
+/// the estimator's rows fall at exact distances, the reading interpolated
+/// (not at the first sample past the row before, where a reading some
+/// microseconds earlier moved every later row of its stretch: ±20 µs of
+/// jitter moved L_T 22 mm, now 0.014 mm, `core::learn`'s
+/// `the_readings_timing_jitter_does_not_move_the_estimate`). The log as
+/// written is another matter: canplayer sends each frame up to a
+/// millisecond off its recorded time, a millimetre of travel, and that is
+/// information changed, not rounding. The prediction errors are not
+/// compared to the step: live cycles run on the daemon's own clock, a
+/// replay's on the log's, so the predictions scored are others.
 #[test]
 fn learning_drive_live_matches_replay() {
     let iface = vcan("vcan20");
@@ -2232,7 +2231,16 @@ fn learning_drive_live_matches_replay() {
         learned_at_s.is_some_and(|s| s < 16.0),
         "not learned within the forward weave: {learned_at_s:?}"
     );
-    for (what, replayed) in [("the recorded bus", &bus), ("the log", &logged)] {
+    // The frames the daemon got learn, replayed, what it learned live: to
+    // the frame's step.
+    let worst = bus.assert_learned_matches(last);
+    println!(
+        "MEASURED learning live against the replay of the recorded bus: {worst:.2} steps apart at most"
+    );
+    // The log as written: canplayer's timing moves each reading up to a
+    // millisecond, a millimetre of travel: within the learning tolerances.
+    {
+        let (what, replayed) = ("the log", &logged);
         assert_eq!(replayed.state, last.learn_state, "replay of {what}");
         assert_eq!(
             replayed.learned_in_use, last.learned_in_use,

@@ -153,44 +153,55 @@ impl ReplayedTrailer {
         }
     }
 
-    /// The frame says what replay says: the state, and every number equal
-    /// within the frame's quantisation (half a step) and the JSON's
-    /// rounding (half of its last digit). Returns the largest difference,
-    /// in steps.
-    pub fn assert_matches(&self, frame: &TrailerFrame) -> f64 {
+    /// The frame says what replay learned: the state, whether the learned
+    /// values are in use, whether a fault was found, and L_T, L_H, the
+    /// offset and σ(L_T) equal within the frame's quantisation (half a
+    /// step) and the JSON's rounding (half of its last digit). Returns the
+    /// largest difference, in steps.
+    pub fn assert_learned_matches(&self, frame: &TrailerFrame) -> f64 {
         assert_eq!(frame.learn_state, self.state, "{frame:?} against {self:?}");
         assert_eq!(frame.learned_in_use, self.learned_in_use, "{frame:?}");
         assert_eq!(frame.sensor_fault == "none", self.faults == 0, "{frame:?}");
-        // SNA in the frame where the JSON has null.
+        Self::worst_step(&[
+            ("L_T", frame.length_m, self.length_m),
+            ("L_H", frame.hitch_offset_m, self.hitch_offset_m),
+            ("offset", frame.sensor_offset_deg, self.sensor_offset_deg),
+            ("σ(L_T)", frame.length_sigma_m, self.length_sigma_m),
+        ])
+    }
+
+    /// [`Self::assert_learned_matches`], and the prediction errors' p50
+    /// and p95 as well (SNA in the frame where the JSON has null): what
+    /// holds where the cycles too are the same (the daemon's state fed
+    /// the log's frames on the log's clock).
+    pub fn assert_matches(&self, frame: &TrailerFrame) -> f64 {
+        let learned = self.assert_learned_matches(frame);
         assert_eq!(
             (frame.error_p50_deg.is_some(), frame.error_p95_deg.is_some()),
             (self.error_p50_deg.is_some(), self.error_p95_deg.is_some()),
             "{frame:?} against {self:?}"
         );
-        let mut worst: f64 = 0.0;
-        for (what, live, replayed, json_half_digit) in [
-            ("L_T", frame.length_m, self.length_m, 0.00005),
-            ("L_H", frame.hitch_offset_m, self.hitch_offset_m, 0.00005),
-            (
-                "offset",
-                frame.sensor_offset_deg,
-                self.sensor_offset_deg,
-                0.00005,
-            ),
-            ("σ(L_T)", frame.length_sigma_m, self.length_sigma_m, 0.00005),
+        let errors = Self::worst_step(&[
             (
                 "p50",
                 frame.error_p50_deg.unwrap_or(0.0),
                 self.error_p50_deg.unwrap_or(0.0),
-                0.00005,
             ),
             (
                 "p95",
                 frame.error_p95_deg.unwrap_or(0.0),
                 self.error_p95_deg.unwrap_or(0.0),
-                0.00005,
             ),
-        ] {
+        ]);
+        learned.max(errors)
+    }
+
+    /// Each `(what, frame's, replay's)` within half a step and the JSON's
+    /// rounding (0.00005); the largest difference in steps.
+    fn worst_step(values: &[(&str, f64, f64)]) -> f64 {
+        let json_half_digit = 0.00005;
+        let mut worst: f64 = 0.0;
+        for &(what, live, replayed) in values {
             let differ = (live - replayed).abs();
             assert!(
                 differ <= STEP / 2.0 + json_half_digit + 1e-9,
