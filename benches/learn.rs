@@ -2,9 +2,10 @@
 //! a 50 Hz weave at 1.5 m/s, with a row every half metre and a stretch
 //! closed every 20 m, as on the road; and the estimate (the 3x3 solve and
 //! its covariance), which the advisor reads once per cycle. Then the whole
-//! tracker the pipeline runs each cycle (`core::trailer`: the estimator,
-//! the hitch-sensor monitor and the prediction scorer) on the default
-//! config's parameters, a new hitch reading every cycle.
+//! tracker (`core::trailer`: the estimator and the hitch-sensor monitor
+//! take the reading as its frame arrives, the scorer and the estimate run
+//! each cycle) on the default config's parameters, a new hitch reading
+//! every cycle.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -86,14 +87,20 @@ fn bench(c: &mut Criterion) {
                 let mut length = 0.0;
                 let mut faults = 0;
                 for s in &inputs {
+                    // The reading as its frame arrives, then the cycle.
+                    tracker.take_reading(
+                        Some(s.road_wheel_angle_rad),
+                        Some(s.speed_mps),
+                        HitchReading {
+                            measured_rad: s.hitch_measured_rad,
+                            received_ns: s.time_ns,
+                        },
+                    );
                     let status = tracker.observe(
                         s.time_ns,
                         Some(s.road_wheel_angle_rad),
                         Some(s.speed_mps),
-                        Some(HitchReading {
-                            measured_rad: s.hitch_measured_rad,
-                            received_ns: s.time_ns,
-                        }),
+                        Some(s.hitch_measured_rad),
                         Some(black_box(0.01)),
                     );
                     length += status.in_use.trailer_length_m;
