@@ -335,7 +335,7 @@ fn a_sensor_fault_never_writes_a_wrong_profile() {
 }
 
 /// `learn-from-scratch` with a fault once it is learned and written (the
-/// first write comes at 12.1 s): the sensor stuck from 14 s, or its zero
+/// first write comes at 12.0 s): the sensor stuck from 14 s, or its zero
 /// stepping by +3° at 14 s, while the rig still weaves. The candidate
 /// waiting for its confirmation travel then holds the fault's onset: it
 /// is never written, and what is on disk stays the trailer before the
