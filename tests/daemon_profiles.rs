@@ -163,6 +163,9 @@ impl Harness {
                     self.record.exited = true;
                     None
                 }
+                Action::LoadConfig(path) => {
+                    Some(Event::ConfigLoaded(Config::load(&path).map(Box::new)))
+                }
                 _ => None,
             };
             if let Some(answer) = answer {
@@ -289,6 +292,105 @@ fn the_daemon_writes_the_learned_profile_and_starts_from_it() {
         (geometry.trailer_length_m - truth.0).abs() <= 0.03 * truth.0,
         "the first cycles predict with {} m",
         geometry.trailer_length_m
+    );
+}
+
+/// SIGHUP with a learned profile loaded: the profile stays the prior and
+/// the tracker keeps what it learned since the start, whether the new
+/// config changes nothing of the trailer (another summary interval) or is
+/// refused (broken TOML); the advisory goes on predicting with the learned
+/// trailer, and the drive ends on the truth.
+#[test]
+fn sighup_with_a_profile_loaded_keeps_the_profile_and_the_learning() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write_config(dir.path(), str::to_owned);
+    let state_dir = dir.path().join("state");
+    let frames = frames_of(&manifest("drives/learn-from-scratch.log"));
+    let t0 = frames[0].timestamp_ns;
+    let end = frames.last().unwrap().timestamp_ns;
+    let truth = truth("learn-from-scratch");
+    // A first run learns the trailer and writes its profile.
+    let mut first = Harness::start(&config, &state_dir, None, t0);
+    first.drive(&frames);
+    first.stop(end + CYCLE_NS);
+    let written = first.record.saves.last().unwrap().1.clone();
+    assert!(near_truth(&written, truth), "{written:?}");
+
+    let mut daemon = Harness::start(&config, &state_dir, None, t0);
+    let third = frames.len() / 3;
+    daemon.drive(&frames[..third]);
+    let tracker = |h: &Harness| h.state.pipeline().trailer.clone().unwrap();
+    let before = tracker(&daemon);
+    assert_eq!(
+        before.params().learn.trailer_length_m,
+        written.trailer_length_m
+    );
+    assert!(
+        before.estimate().distance_m > 10.0,
+        "{:?}",
+        before.estimate()
+    );
+    let at = frames[third].timestamp_ns;
+    for (what, text) in [
+        (
+            "another summary interval",
+            std::fs::read_to_string(&config).unwrap() + "\n[daemon]\nsummary_interval_s = 5.0\n",
+        ),
+        ("broken TOML", "[vehicle\n".to_owned()),
+    ] {
+        std::fs::write(&config, text).unwrap();
+        let logs = daemon.record.logs.len();
+        daemon.handle(at, Event::Signal(Signal::Hangup));
+        let reports: Vec<String> = daemon.record.logs[logs..]
+            .iter()
+            .map(|r| format!("{r:?}"))
+            .collect();
+        let expected = if what == "broken TOML" {
+            "ReloadRefused"
+        } else {
+            "Reloaded"
+        };
+        assert!(
+            reports.iter().any(|r| r.starts_with(expected)),
+            "{what}: {reports:?}"
+        );
+        let after = tracker(&daemon);
+        assert_eq!(after.params(), before.params(), "{what}: the prior changed");
+        assert_eq!(
+            after.estimate(),
+            before.estimate(),
+            "{what}: learning restarted"
+        );
+        assert_eq!(after.in_use(), before.in_use(), "{what}");
+        assert_eq!(
+            daemon
+                .state
+                .pipeline()
+                .advisor
+                .predictor
+                .geometry
+                .trailer_length_m,
+            before.in_use().trailer_length_m,
+            "{what}: the advisor's trailer"
+        );
+    }
+    daemon.drive(&frames[third..]);
+    let last = tracker(&daemon).estimate();
+    assert!(
+        last.distance_m > before.estimate().distance_m + 100.0,
+        "{last:?}"
+    );
+    assert!(
+        (last.trailer_length_m - truth.0).abs() <= 0.03 * truth.0
+            && (last.sensor_offset_rad.to_degrees() - truth.1).abs() <= 0.2,
+        "{last:?}"
+    );
+    println!(
+        "MEASURED SIGHUP with the profile loaded (L_T {:.4} m): the tracker kept, {:.1} m learned before it, at the end L_T {:.4} m, offset {:.3}°",
+        written.trailer_length_m,
+        before.estimate().distance_m,
+        last.trailer_length_m,
+        last.sensor_offset_rad.to_degrees()
     );
 }
 
