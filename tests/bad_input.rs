@@ -1285,6 +1285,15 @@ fn huge_config_dbc_and_log_are_refused_from_their_size_unread() {
                 out.display()
             ),
         ),
+        (
+            // `check --log` keeps the same limit (it read 5 GiB of one
+            // line into memory before).
+            vec!["check", "--config", &default, "--log", &log],
+            format!(
+                "error: {log}: 5368709120 bytes: expected at most 4294967296 bytes (4 GiB) for a \
+                 candump log (split it)"
+            ),
+        ),
     ];
     for (args, first) in &cases {
         let mut command = Command::new(bi::BIN);

@@ -435,6 +435,29 @@ fn check_log_counts_the_mapped_messages_and_names_the_roles_that_never_arrive() 
         "{}",
         run.stderr
     );
+
+    // Empty, and blank lines only: no frame to check either.
+    for (name, content, lines) in [("empty.log", "", 0), ("blank.log", "\n\n", 2)] {
+        let log = dir.path().join(name);
+        std::fs::write(&log, content).unwrap();
+        let run = bi::bin(&[
+            "check",
+            "--config",
+            "firmware-config/default.toml",
+            "--log",
+            s(&log),
+        ]);
+        assert_eq!(run.code, Some(2), "{name}: {}", run.stderr);
+        assert_eq!(
+            run.first_line(),
+            format!(
+                "error: {}: no CAN frame to check: 0 of {lines} lines are candump -L frames \
+                 `(seconds) iface id#data`",
+                s(&log)
+            ),
+            "{name}"
+        );
+    }
 }
 
 #[test]

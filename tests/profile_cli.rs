@@ -390,7 +390,7 @@ fn the_trailer_select_table_is_checked_naming_file_and_line() {
             "profile = \"my box\"",
             String::new(),
             "profile =",
-            vec!["trailer name \"my box\"", "A-Z"],
+            vec!["trailer.profile = \"my box\"", "expected 1 to 64 of A-Z"],
         ),
         (
             "",

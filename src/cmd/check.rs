@@ -8,7 +8,7 @@ use super::print_stdout;
 use anyhow::{Context, Result, anyhow, bail};
 use serde_json::{Value, json};
 use std::fmt::Write as _;
-use std::io::BufReader;
+use std::io::{BufReader, Read as _};
 use std::path::{Path, PathBuf};
 
 use trailer_advisor::can::decoder::IngestOutcome;
@@ -16,6 +16,7 @@ use trailer_advisor::can::plan::{MessagePlan, RoleKind, RolePlan};
 use trailer_advisor::can::signal::SignalLayout;
 use trailer_advisor::can::{DecodePlan, Decoder, MessageEncoder, Role};
 use trailer_advisor::config::Config;
+use trailer_advisor::files::MAX_LOG_BYTES;
 use trailer_advisor::logs::candump::{ReadError, Reader};
 
 #[derive(Debug, clap::Args)]
@@ -231,7 +232,22 @@ impl LogReport {
     fn read(path: &Path, plan: &DecodePlan) -> Result<Self> {
         let file = std::fs::File::open(path)
             .with_context(|| format!("{}: cannot read", path.display()))?;
-        let mut reader = Reader::new(BufReader::new(file));
+        // The same limit as `replay`'s: a larger file is refused from its
+        // size, before anything is read, and a stream that goes on past it
+        // is cut there and refused below.
+        let too_large = |size| trailer_advisor::files::ReadError::TooLarge {
+            path: path.to_owned(),
+            size,
+            max: MAX_LOG_BYTES,
+            what: "a candump log (split it)",
+        };
+        let metadata = file
+            .metadata()
+            .with_context(|| format!("{}: cannot read", path.display()))?;
+        if metadata.is_file() && metadata.len() > MAX_LOG_BYTES {
+            return Err(too_large(Some(metadata.len())).into());
+        }
+        let mut reader = Reader::new(BufReader::new(file.take(MAX_LOG_BYTES + 1)));
         let mut decoder = Decoder::new(plan.clone());
         let mut report = LogReport {
             path: path.to_owned(),
@@ -278,6 +294,9 @@ impl LogReport {
                 Err(ReadError::Io(e)) => bail!("{}: cannot read: {e}", path.display()),
             }
         }
+        if reader.bytes_read() > MAX_LOG_BYTES {
+            return Err(too_large(None).into());
+        }
         report.lines = reader.line();
         report.unmapped_ids = unmapped.len();
         if report.frames == 0 && report.bad_lines > 0 {
@@ -286,6 +305,14 @@ impl LogReport {
                 path.display(),
                 report.lines,
                 report.first_bad.unwrap_or_default()
+            );
+        }
+        if report.frames == 0 {
+            // Empty, or blank lines only: nothing to check the plan against.
+            bail!(
+                "{}: no CAN frame to check: 0 of {} lines are candump -L frames `(seconds) iface id#data`",
+                path.display(),
+                report.lines
             );
         }
         Ok(report)

@@ -260,8 +260,12 @@ pub struct TrailerConfig {
     /// directory (`trailers/<profile>.toml`); none: the last active
     /// trailer's, else `default`. A mapped CAN signal
     /// (`can.trailer_select`) or `--trailer` overrides it.
-    #[serde(default)]
+    #[serde(skip)]
     pub profile: Option<crate::core::trailer_name::TrailerName>,
+    /// `profile` as written, checked by [`Config::validate`] (so that a
+    /// bad name is refused naming the key, as every other value is).
+    #[serde(default, rename = "profile")]
+    profile_text: Option<String>,
     /// Informative: ball, fifth_wheel, gooseneck, pintle.
     pub hitch_type: HitchType,
     /// `L_T`, hitch to trailer axle (for tandem axles, to the axle group's
@@ -457,6 +461,11 @@ impl Config {
         })?;
         config.source = path.to_owned();
         config.validate().map_err(|e| e.located(text))?;
+        config.trailer.profile = config
+            .trailer
+            .profile_text
+            .as_deref()
+            .and_then(|name| crate::core::trailer_name::TrailerName::new(name).ok());
         Ok(config)
     }
 
@@ -539,6 +548,15 @@ impl Config {
                     "a last road-wheel angle of at least vehicle.max_road_wheel_angle_deg = {}",
                     v.max_road_wheel_angle_deg
                 ),
+            ));
+        }
+        if let Some(name) = &t.profile_text
+            && let Err(e) = crate::core::trailer_name::TrailerName::new(name)
+        {
+            return Err(self.invalid(
+                "trailer.profile",
+                format!("{:?}", e.name),
+                "1 to 64 of A-Z a-z 0-9 _ -",
             ));
         }
         self.check("trailer.length_m", t.length_m, 0.5..=20.0, "m")?;

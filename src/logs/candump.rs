@@ -447,6 +447,7 @@ pub struct Reader<R> {
     inner: R,
     buf: Vec<u8>,
     line: usize,
+    bytes: u64,
 }
 
 impl<R: BufRead> Reader<R> {
@@ -455,6 +456,7 @@ impl<R: BufRead> Reader<R> {
             inner,
             buf: Vec::with_capacity(256),
             line: 0,
+            bytes: 0,
         }
     }
 
@@ -462,9 +464,11 @@ impl<R: BufRead> Reader<R> {
     pub fn next_record(&mut self) -> Result<Option<LogRecord<'_>>, ReadError> {
         loop {
             self.buf.clear();
-            if self.inner.read_until(b'\n', &mut self.buf)? == 0 {
+            let n = self.inner.read_until(b'\n', &mut self.buf)?;
+            if n == 0 {
                 return Ok(None);
             }
+            self.bytes += n as u64;
             self.line += 1;
             let text = if self.line == 1 {
                 strip_bom(&self.buf)
@@ -502,6 +506,11 @@ impl<R: BufRead> Reader<R> {
     /// Number of the line last read (1-based).
     pub fn line(&self) -> usize {
         self.line
+    }
+
+    /// Bytes read so far.
+    pub fn bytes_read(&self) -> u64 {
+        self.bytes
     }
 }
 
