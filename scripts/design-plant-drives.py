@@ -73,7 +73,7 @@ def learn():
     segs = fw + rs + [(1.0, 0.0, 0.0), (7.0, 4.0, 0.5), (7.0, 4.0, -0.5),
                       (6.0, 4.0, 0.3), (5.0, 4.0, 0.0), (1.0, 0.0, 0.0)]
     write("learn-from-scratch",
-          "Learning from scratch: the true trailer is 3.5 m long where the config says 2.5 m (the config 29 % short) and the hitch sensor reads 1.5 deg high (0.1 deg steps, 0.15 deg noise). 40 m forward weaving +-10 deg at 2.5 m/s, 14 m reversing with +-9 deg steering, then 100 m near-straight forward at 4 m/s: the length is learnable from the first 54 m, the offset from the straight.",
+          "Learning from scratch: the true trailer is 3.5 m long where the config says 2.5 m (the config 29 % short) and the hitch sensor reads 1.5 deg high (0.1 deg steps, 0.15 deg noise). 37.5 m forward weaving +-10 deg at 2.5 m/s, 5 m straight, 14 m reversing with +-9 deg steering, then 100 m near-straight forward at 4 m/s: the length is learnable from the first 56 m, the offset from the straight.",
           segs, plant="trailer_length_m = 3.5\nhitch_offset_deg = 1.5\nhitch_quantization_deg = 0.1\n",
           noise=(0.3, 0.15, 0.01, 13))
 

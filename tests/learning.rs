@@ -239,3 +239,44 @@ fn learning_off_keeps_the_config_as_given() {
     assert_eq!(t["in_use"]["learned"], false);
     assert_eq!(t["state"], "differs_from_profile");
 }
+
+/// `learning.monitor = false`: on a drive whose sensor sticks (and one
+/// with a 3° bias step) no fault is reported, the advice stays, and
+/// learning goes on: the state never falls back to `prior` once the drive
+/// has begun teaching it (it used to, silently, at the fault's onset).
+#[test]
+fn monitoring_off_reports_nothing_and_keeps_learning() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("no-monitor.toml");
+    let text = std::fs::read_to_string(bi::manifest("firmware-config/default.toml")).unwrap();
+    let dbc = bi::manifest("dbc/reference.dbc");
+    let text = text.replace(
+        "\"../dbc/reference.dbc\"",
+        &format!("{:?}", dbc.display().to_string()),
+    );
+    std::fs::write(&config, format!("{text}\n[learning]\nmonitor = false\n")).unwrap();
+    for drive in ["hitch-stuck", "hitch-bias-step"] {
+        let out = replay(drive, tmp.path(), &["--config", config.to_str().unwrap()]);
+        let rows = csv(&out.join("advisory.csv"));
+        assert!(rows.iter().all(|r| r["sensor_fault"].is_empty()), "{drive}");
+        let first_learning = rows
+            .iter()
+            .position(|r| r["learn_state"] != "prior")
+            .unwrap_or_else(|| panic!("{drive}: never learning"));
+        let back = rows[first_learning..]
+            .iter()
+            .find(|r| r["learn_state"] == "prior");
+        assert!(
+            back.is_none(),
+            "{drive}: back to prior at {:?}",
+            back.map(|r| &r["time_s"])
+        );
+        let t = summary(&out)["trailer"].clone();
+        assert_eq!(
+            t["sensor_faults"].as_array().map(Vec::len),
+            Some(0),
+            "{drive}"
+        );
+        assert_ne!(t["state"], "prior", "{drive}");
+    }
+}

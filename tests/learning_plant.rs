@@ -323,7 +323,35 @@ struct LearnFigures {
 }
 
 fn learn_from_scratch_with(dir: &Path, tag: &str, plant: PlantKeys) -> LearnFigures {
-    let run = sim_and_replay(dir, tag, &shipped_with("learn-from-scratch", plant));
+    learn_from_scratch_scenario(dir, tag, shipped_with("learn-from-scratch", plant))
+}
+
+/// [`learn_from_scratch_with`], replayed with `learning.hitch_lag_ms =
+/// lag_ms` in a copy of the drive's config.
+fn learn_from_scratch_lagged(dir: &Path, tag: &str, plant: PlantKeys, lag_ms: f64) -> LearnFigures {
+    let text = std::fs::read_to_string(bi::manifest("firmware-config/default.toml")).unwrap();
+    let dbc = bi::manifest("dbc/reference.dbc");
+    let text = text.replace(
+        "dbc = \"../dbc/reference.dbc\"",
+        &format!("dbc = {:?}", dbc.display().to_string()),
+    );
+    let config = dir.join(format!("{tag}-config.toml"));
+    std::fs::write(
+        &config,
+        format!("{text}\n[learning]\nhitch_lag_ms = {lag_ms}\n"),
+    )
+    .unwrap();
+    let mut scenario: toml::Table =
+        toml::from_str(&shipped_with("learn-from-scratch", plant)).unwrap();
+    scenario.insert(
+        "config".into(),
+        toml::Value::String(config.display().to_string()),
+    );
+    learn_from_scratch_scenario(dir, tag, toml::to_string(&scenario).unwrap())
+}
+
+fn learn_from_scratch_scenario(dir: &Path, tag: &str, scenario: String) -> LearnFigures {
+    let run = sim_and_replay(dir, tag, &scenario);
     let ((p90_before, _), (p90_after, scored_after)) = run.heading_p90();
     let figures = LearnFigures {
         at_50: run.length_at(50.0),
@@ -536,6 +564,36 @@ fn a_steering_lag_or_a_late_hitch_reading_misses_the_length_target_on_learn_from
         let f = learn_from_scratch_with(dir, &format!("lag-{ms}"), &[("steering_lag_ms", ms)]);
         assert_eq!(f.faults, ["wrong_scale"], "{ms}");
         assert_eq!(f.run.trailer()["in_use"]["learned"], false);
+    }
+}
+
+/// A known delay taken out: the same drives with `learning.hitch_lag_ms`
+/// set to the plant's hitch latency (a pure delay) or steering lag (first
+/// order, so the pairing is exact only at low frequency) learn the length
+/// within the 3 % target again, where without the key they were 9-19 %
+/// long (above); the 200 ms lag's false `wrong_scale` is gone.
+#[test]
+fn a_known_lag_in_the_config_is_taken_out() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    for (key, ms) in [
+        ("hitch_latency_ms", 50.0),
+        ("hitch_latency_ms", 100.0),
+        ("steering_lag_ms", 100.0),
+        ("steering_lag_ms", 200.0),
+    ] {
+        let f = learn_from_scratch_lagged(dir, &format!("known-{key}-{ms}"), &[(key, ms)], ms);
+        let error = f.at_50.0 / LEARN_TRUE_LENGTH_M - 1.0;
+        eprintln!(
+            "MEASURED {key} = {ms} with learning.hitch_lag_ms = {ms}: L_T at 50 m {:+.2} %, offset {:.3}°, heading p90 after learning {:.3}°, faults {:?}",
+            100.0 * error,
+            f.sensor_offset_deg,
+            f.p90_after,
+            f.faults
+        );
+        assert!(error.abs() <= 0.03, "{key} {ms}: {error}");
+        assert!((f.sensor_offset_deg - LEARN_TRUE_OFFSET_DEG).abs() <= 0.2);
+        assert!(f.faults.is_empty(), "{key} {ms}: {:?}", f.faults);
     }
 }
 

@@ -305,6 +305,7 @@ impl Config {
             learning: l.enabled,
             monitoring: l.monitor,
             reconnect_ns: (l.reconnect_s * 1e9).round() as i64,
+            hitch_lag_ns: (l.hitch_lag_ms * 1e6).round() as i64,
         }
     }
 

@@ -360,6 +360,11 @@ pub struct LearningConfig {
     /// The hitch reading absent this long, then back: a new connection,
     /// and learning starts again from the prior.
     pub reconnect_s: f64,
+    /// How much older the hitch reading is than the steering and speed
+    /// that arrive with it (the sensor's latency, a gateway's delay, the
+    /// steering actuator's lag), ms: the estimator and the monitor pair
+    /// each reading with the steering and speed of that much earlier.
+    pub hitch_lag_ms: f64,
 }
 
 impl Default for LearningConfig {
@@ -373,6 +378,7 @@ impl Default for LearningConfig {
             sensor_offset_sigma_deg: 3.0,
             sensor_noise_deg: 0.3,
             reconnect_s: 1.0,
+            hitch_lag_ms: 0.0,
         }
     }
 }
@@ -737,7 +743,8 @@ impl Config {
             0.01..=10.0,
             "deg",
         )?;
-        self.check("learning.reconnect_s", l.reconnect_s, 0.1..=600.0, "s")
+        self.check("learning.reconnect_s", l.reconnect_s, 0.1..=600.0, "s")?;
+        self.check("learning.hitch_lag_ms", l.hitch_lag_ms, 0.0..=500.0, "ms")
     }
 
     pub fn geometry(&self) -> Geometry {

@@ -33,6 +33,54 @@ pub struct TrailerParams {
     pub monitoring: bool,
     /// The hitch reading absent this long: a new connection.
     pub reconnect_ns: i64,
+    /// How much older a hitch reading is than the steering and speed that
+    /// arrive with it: each reading is paired with those of that much
+    /// earlier (`learning.hitch_lag_ms`).
+    pub hitch_lag_ns: i64,
+}
+
+/// The steering and speed at the hitch readings taken, newest last: what a
+/// reading `hitch_lag_ns` old is paired with.
+#[derive(Debug, Clone, Default)]
+struct InputHistory {
+    samples: std::collections::VecDeque<(i64, f64, f64)>,
+}
+
+impl InputHistory {
+    /// Kept for at least this long beyond the lag.
+    const SPAN_NS: i64 = 250_000_000;
+
+    fn push(&mut self, time_ns: i64, road_wheel_rad: f64, speed_mps: f64, lag_ns: i64) {
+        if self.samples.back().is_some_and(|&(t, _, _)| time_ns <= t) {
+            self.samples.clear();
+        }
+        self.samples.push_back((time_ns, road_wheel_rad, speed_mps));
+        let keep_from = time_ns.saturating_sub(lag_ns.saturating_add(Self::SPAN_NS));
+        while self.samples.len() > 2 && self.samples[1].0 <= keep_from {
+            self.samples.pop_front();
+        }
+    }
+
+    /// The road-wheel angle and speed at `time_ns`, interpolated between
+    /// the samples around it; `None` before the first or across a gap of
+    /// more than 0.2 s (the estimator's own bridge).
+    fn at(&self, time_ns: i64) -> Option<(f64, f64)> {
+        let after = self.samples.iter().position(|&(t, _, _)| t >= time_ns)?;
+        let (t1, d1, v1) = self.samples[after];
+        if t1 == time_ns {
+            return Some((d1, v1));
+        }
+        let (t0, d0, v0) = *self.samples.get(after.checked_sub(1)?)?;
+        if t1 - t0 > 200_000_000 {
+            return None;
+        }
+        let f = (time_ns - t0) as f64 / (t1 - t0) as f64;
+        Some((d0 + f * (d1 - d0), v0 + f * (v1 - v0)))
+    }
+
+    fn clear(&mut self) {
+        self.samples.clear();
+    }
 }
 
 /// The hitch sensor's reading (`φ + c`) and when its frame arrived.
@@ -118,6 +166,8 @@ pub struct TrailerTracker {
     /// Since when the hitch reading has been absent.
     hitch_absent_since_ns: Option<i64>,
     reconnections: u64,
+    /// The steering and speed of the recent readings (with a lag).
+    history: InputHistory,
     before: ErrorHistogram,
     after: ErrorHistogram,
 }
@@ -135,6 +185,7 @@ impl TrailerTracker {
             last_received_ns: None,
             scale_fault: None,
             reconnections: 0,
+            history: InputHistory::default(),
             before: ErrorHistogram::new(),
             after: ErrorHistogram::new(),
             params,
@@ -220,13 +271,28 @@ impl TrailerTracker {
         // Back after an absence: a new connection before the reading counts.
         self.watch_connection(hitch.received_ns, Some(hitch.measured_rad));
         let (Some(d), Some(v)) = (road_wheel_rad, speed_mps) else {
+            self.history.clear();
             return;
         };
         if !(d.is_finite() && v.is_finite()) {
+            self.history.clear();
             return;
         }
+        let lag_ns = self.params.hitch_lag_ns;
+        // The reading describes the rig `lag_ns` ago: with the steering
+        // and speed of then (none yet: nothing to take).
+        let (time_ns, d, v) = if lag_ns > 0 {
+            self.history.push(hitch.received_ns, d, v, lag_ns);
+            let then = hitch.received_ns - lag_ns;
+            let Some((d, v)) = self.history.at(then) else {
+                return;
+            };
+            (then, d, v)
+        } else {
+            (hitch.received_ns, d, v)
+        };
         let s = LearnSample {
-            time_ns: hitch.received_ns,
+            time_ns,
             speed_mps: v,
             road_wheel_angle_rad: d,
             hitch_measured_rad: hitch.measured_rad,
@@ -235,8 +301,10 @@ impl TrailerTracker {
         // a gap of up to 0.2 s by its end points and start afresh after a
         // longer one, so a reading the decoder refused (a jump its rate
         // check caught) still shows in the change across the gap.
-        let had_fault = self.monitor.fault().is_some() || self.scale_fault.is_some();
-        let fault = self.monitor.observe(s);
+        let had_fault = self.fault().is_some();
+        // With monitoring off (`learning.monitor = false`) the monitor's
+        // verdict is not acted on: learning goes on whatever it finds.
+        let fault = self.monitor.observe(s).filter(|_| self.params.monitoring);
         if fault.is_none() && !had_fault {
             self.estimator.observe(s);
         } else if !had_fault {
@@ -344,7 +412,7 @@ impl TrailerTracker {
             estimate.state,
             LearnState::Learned | LearnState::DiffersFromProfile
         );
-        if !learned || self.monitor.fault().is_some() || self.scale_fault.is_some() {
+        if !learned || self.fault().is_some() {
             return;
         }
         // The hitch offset pinned far from the vehicle's: a scale error
