@@ -80,14 +80,14 @@ def learn():
 
 def stuck():
     write("hitch-stuck",
-          "Hitch sensor stuck: from 12 s on it keeps sending the angle it read then, while the rig weaves forward at 1.5 m/s with +-10 deg of steering (the true hitch angle swings +-10 deg). 16 m of weaving before the fault, 24 m after it (2 L_T = 5 m).",
+          "Hitch sensor stuck: from 12 s on it keeps sending the angle it read then, while the rig weaves forward at 1.5 m/s with +-10 deg of steering (the true hitch angle swings +-10 deg). 16.5 m of weaving before the fault, 24 m after it (2 L_T = 5 m).",
           [(1.0, 0.0, 0.0)] + weave(9, 1.5) + [(1.0, 0.0, 0.0)],
           plant="hitch_stuck_at_s = 12.0\n", noise=(0.3, 0.1, 0.01, 21))
 
 
 def bias():
     write("hitch-bias-step",
-          "Hitch sensor bias step: its zero jumps by +3 deg at 12 s, while the rig weaves forward at 1.5 m/s with +-10 deg of steering. 16 m of weaving before the step, 24 m after it (3 L_T = 7.5 m).",
+          "Hitch sensor bias step: its zero jumps by +3 deg at 12 s, while the rig weaves forward at 1.5 m/s with +-10 deg of steering. 16.5 m of weaving before the step, 24 m after it (3 L_T = 7.5 m).",
           [(1.0, 0.0, 0.0)] + weave(9, 1.5) + [(1.0, 0.0, 0.0)],
           plant="hitch_bias_step_deg = 3.0\nhitch_bias_step_at_s = 12.0\n",
           noise=(0.3, 0.1, 0.01, 22))

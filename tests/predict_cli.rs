@@ -224,3 +224,24 @@ fn bad_arguments_fail_with_one_clear_line() {
         assert!(out.is_empty(), "{args:?} printed a result: {out}");
     }
 }
+
+/// `--steering-wheel-deg` is bounded by the steering wheel at the lock,
+/// compared unrounded: default.toml's table between [450, 31.8] and
+/// [480, 33.5] at the 33° lock gives 450 + 30·1.2/1.7 = 471.17647058823…°;
+/// just short of it is taken (it was refused against the bound rounded to
+/// 12 digits), just past it is not.
+#[test]
+fn the_steering_wheel_bound_is_the_lock_unrounded() {
+    let lock = 450.0 + 30.0 * 1.2 / 1.7;
+    let below = format!("{:.11}", lock - 1e-11);
+    let above = format!("{:.11}", lock + 1e-11);
+    let (code, _, stderr) = predict(&["--hitch-deg", "0", "--steering-wheel-deg", &below]);
+    assert_eq!(code, 0, "{below}: {stderr}");
+    let (code, _, stderr) = predict(&["--hitch-deg", "0", "--steering-wheel-deg", &above]);
+    assert_eq!(code, 2, "{above}");
+    // (Printed to 12 digits, the value and the bound then read alike.)
+    assert!(
+        stderr.starts_with("error: --steering-wheel-deg 471.176470588: expected a number in"),
+        "{stderr}"
+    );
+}

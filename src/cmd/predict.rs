@@ -106,7 +106,9 @@ fn road_wheel_deg(args: &Args, config: &Config, table: &SteeringTable) -> Result
         (Some(steer), _) => state.steer_deg(steer),
         (None, Some(wheel)) => {
             let lock_rad = config.vehicle.max_road_wheel_angle_deg.to_radians();
-            let at_lock = deg(table.steering_wheel_from_road_wheel(lock_rad));
+            // Compared unrounded: a value just short of the lock is taken
+            // (the message prints the bound short).
+            let at_lock = table.steering_wheel_from_road_wheel(lock_rad).to_degrees();
             let wheel = check_arg(
                 "--steering-wheel-deg",
                 wheel,
