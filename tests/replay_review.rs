@@ -200,6 +200,35 @@ fn a_config_other_than_the_scenarios_is_used_and_said() {
         run.stdout
     );
     assert_eq!(summary(&out)["config"], "firmware-config/default.toml");
+
+    // Refused (a folder that is not ours): the error is the one first
+    // line, the warning an indented detail under it, never a second line
+    // of its own after the error.
+    let foreign = dir.path().join("foreign");
+    std::fs::create_dir(&foreign).unwrap();
+    std::fs::write(foreign.join("a.txt"), "mine").unwrap();
+    let run = bin(&[
+        "replay",
+        "drives/park-fig12.log",
+        "--config",
+        "firmware-config/default.toml",
+        "--out",
+        s(&foreign),
+        "--no-render",
+    ]);
+    assert_eq!(run.code, Some(2), "{}", run.stderr);
+    let lines: Vec<&str> = run.stderr.lines().collect();
+    assert!(lines[0].starts_with("error: "), "{}", run.stderr);
+    assert!(
+        lines[1..].iter().all(|l| l.starts_with("  ")),
+        "{}",
+        run.stderr
+    );
+    assert!(
+        lines[1].starts_with("  warning: drives/park-fig12.log: --config"),
+        "{}",
+        run.stderr
+    );
 }
 
 #[test]

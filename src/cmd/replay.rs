@@ -306,8 +306,9 @@ fn report(results: &[(usize, Finished)], targets: usize) -> Result<()> {
         if let Err(e) = result {
             failed += 1;
             print_error(e);
+            // Details of the failed replay: indented under its one line.
             for w in warnings {
-                eprintln!("warning: {w}");
+                eprintln!("  warning: {w}");
             }
         }
     }
@@ -697,7 +698,7 @@ impl LogInputs {
                     && !same_file(&own.source, path)
                 {
                     warnings.push(format!(
-                        "{}: --config {} differs from the scenario's config {} ({}); replayed with --config",
+                        "{}: --config {} differs from the scenario's config {} ({}); --config is used",
                         log.display(),
                         path.display(),
                         tidy(&own.source).display(),
