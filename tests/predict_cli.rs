@@ -245,3 +245,19 @@ fn the_steering_wheel_bound_is_the_lock_unrounded() {
         "{stderr}"
     );
 }
+
+/// The steering-wheel angle given comes back as given: it is computed back
+/// from the unrounded road-wheel angle (from the rounded one, 471.17 came
+/// back as 471.169999999).
+#[test]
+fn the_steering_wheel_angle_given_comes_back_unchanged() {
+    for given in ["471.17", "471.176", "471.1", "-300", "12.5"] {
+        let arg = format!("--steering-wheel-deg={given}");
+        let (code, stdout, stderr) = predict(&["--hitch-deg", "0", &arg, "--json"]);
+        assert_eq!(code, 0, "{given}: {stderr}");
+        let v: Value = serde_json::from_str(&stdout).unwrap();
+        let back = num(&v, "steering_wheel_deg");
+        let expected: f64 = given.parse().unwrap();
+        assert_eq!(back, expected, "{given}: {stdout}");
+    }
+}

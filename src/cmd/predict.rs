@@ -116,7 +116,10 @@ fn road_wheel_deg(args: &Args, config: &Config, table: &SteeringTable) -> Result
                 at_lock,
                 "deg (the steering wheel at vehicle.max_road_wheel_angle_deg, by vehicle.steering_table_deg)",
             )?;
-            Ok(deg(table.road_wheel_from_steering_wheel(wheel.to_radians())))
+            // Unrounded: the steering wheel is computed back from it.
+            Ok(table
+                .road_wheel_from_steering_wheel(wheel.to_radians())
+                .to_degrees())
         }
         // clap requires one of the two.
         (None, None) => state.steer_deg(f64::NAN),
@@ -149,7 +152,7 @@ pub fn run(args: &Args) -> Result<()> {
         "trailer_length_m": g.trailer_length_m,
         "max_steer_deg": config.vehicle.max_road_wheel_angle_deg,
         "hitch_deg": hitch,
-        "steer_deg": steer,
+        "steer_deg": round_noise(steer),
         "steering_wheel_deg": deg(table.steering_wheel_from_road_wheel(steer.to_radians())),
         "speed_mps": speed,
         "horizon_s": predictor.horizon.duration_s,
