@@ -722,3 +722,22 @@ fn several_logs_claim_only_the_reviews_written() {
     assert_eq!(run.code, Some(2), "{}", run.stderr);
     assert!(!nothing.exists(), "{:?}", bi::entries(&nothing));
 }
+
+/// `sim SCENARIO --out x.toml` names the log as the scenario written
+/// beside it: refused before anything is written (it wrote `x.toml` and
+/// `x.truth.csv`, then failed, the log lost, with "No such file").
+#[test]
+fn sim_out_ending_in_toml_is_refused_before_anything_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.toml");
+    let run = bi::bin(&["sim", "drives/jackknife.toml", "--out", bi::s(&out)]);
+    refused_with(
+        &run,
+        &format!(
+            "error: --out {}: the log would be its own scenario X.toml (X.log, X.truth.csv and X.toml are written): expected a log name such as {}; nothing written",
+            out.display(),
+            dir.path().join("x.log").display()
+        ),
+    );
+    assert_eq!(bi::entries(dir.path()), Vec::<String>::new());
+}

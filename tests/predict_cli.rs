@@ -261,3 +261,46 @@ fn the_steering_wheel_angle_given_comes_back_unchanged() {
         assert_eq!(back, expected, "{given}: {stdout}");
     }
 }
+
+/// The table says why the equilibrium is missing: with the mechanical
+/// limit at 40°, full lock's equilibrium (about 48°) lies beyond it, and
+/// the table said "none at this steering" beside
+/// `equilibrium_beyond_limit true`.
+#[test]
+fn an_equilibrium_beyond_the_limit_is_named_so_in_the_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(manifest.join("firmware-config/default.toml")).unwrap();
+    let text = text
+        .replace(
+            "dbc = \"../dbc/reference.dbc\"",
+            &format!(
+                "dbc = {:?}",
+                manifest.join("dbc/reference.dbc").display().to_string()
+            ),
+        )
+        .replace(
+            "mechanical_hitch_limit_deg = 75.0",
+            "mechanical_hitch_limit_deg = 40.0",
+        );
+    let config = dir.path().join("limit40.toml");
+    std::fs::write(&config, text).unwrap();
+    let config = config.display().to_string();
+    let args = ["--hitch-deg", "35", "--steer-deg", "33"];
+    let (code, stdout, stderr) = predict(&[&args[..], &["--config", &config]].concat());
+    assert_eq!(code, 0, "{stderr}");
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("equilibrium_hitch_deg "))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    assert!(
+        line.ends_with("beyond the mechanical hitch limit"),
+        "{line}"
+    );
+    // At the 75° limit of default.toml the equilibrium is there.
+    let (_, stdout, _) = predict(&args);
+    assert!(
+        !stdout.contains("beyond the mechanical hitch limit"),
+        "{stdout}"
+    );
+}

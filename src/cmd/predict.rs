@@ -215,6 +215,11 @@ fn table_text(object: &Value) -> String {
             ("distance_to_jackknife_m", Value::Null) => {
                 format!("beyond {search_m} m (prediction.max_jackknife_search_m)")
             }
+            ("equilibrium_hitch_deg", Value::Null)
+                if object["equilibrium_beyond_limit"] == Value::Bool(true) =>
+            {
+                "beyond the mechanical hitch limit".to_owned()
+            }
             ("equilibrium_hitch_deg", Value::Null) => "none at this steering".to_owned(),
             (_, Value::Null) => "undefined".to_owned(),
             // A value that rounds to zero prints without a sign.

@@ -499,6 +499,16 @@ impl DriveOutputs {
         inputs.push(("the scenario", scenario.to_owned()));
         let truth = out.with_extension("truth.csv");
         let toml = out.with_extension("toml");
+        // `--out x.toml` names the log as the scenario beside it: the two
+        // would overwrite each other (the scenario given itself is refused
+        // below as an input).
+        if out == toml && !trailer_advisor::files::outputs::same_file(out, scenario) {
+            anyhow::bail!(
+                "--out {}: the log would be its own scenario X.toml (X.log, X.truth.csv and X.toml are written): expected a log name such as {}; nothing written",
+                out.display(),
+                out.with_extension("log").display()
+            );
+        }
         let toml_is_the_scenario = trailer_advisor::files::outputs::same_file(&toml, scenario);
         let kinds = [
             (
