@@ -214,14 +214,11 @@ fn a_new_trailer_hitched_mid_drive_is_learned_afresh() {
 #[test]
 fn learning_off_keeps_the_config_as_given() {
     let tmp = tempfile::tempdir().unwrap();
-    let config = tmp.path().join("no-learning.toml");
-    let text = std::fs::read_to_string(bi::manifest("firmware-config/default.toml")).unwrap();
-    let dbc = bi::manifest("dbc/reference.dbc");
-    let text = text.replace(
-        "\"../dbc/reference.dbc\"",
-        &format!("{:?}", dbc.display().to_string()),
+    let config = bi::default_config_with(
+        tmp.path(),
+        "no-learning.toml",
+        "[learning]\nenabled = false\n",
     );
-    std::fs::write(&config, format!("{text}\n[learning]\nenabled = false\n")).unwrap();
     let out = replay(
         "learn-from-scratch",
         tmp.path(),
@@ -247,14 +244,11 @@ fn learning_off_keeps_the_config_as_given() {
 #[test]
 fn monitoring_off_reports_nothing_and_keeps_learning() {
     let tmp = tempfile::tempdir().unwrap();
-    let config = tmp.path().join("no-monitor.toml");
-    let text = std::fs::read_to_string(bi::manifest("firmware-config/default.toml")).unwrap();
-    let dbc = bi::manifest("dbc/reference.dbc");
-    let text = text.replace(
-        "\"../dbc/reference.dbc\"",
-        &format!("{:?}", dbc.display().to_string()),
+    let config = bi::default_config_with(
+        tmp.path(),
+        "no-monitor.toml",
+        "[learning]\nmonitor = false\n",
     );
-    std::fs::write(&config, format!("{text}\n[learning]\nmonitor = false\n")).unwrap();
     for drive in ["hitch-stuck", "hitch-bias-step"] {
         let out = replay(drive, tmp.path(), &["--config", config.to_str().unwrap()]);
         let rows = csv(&out.join("advisory.csv"));

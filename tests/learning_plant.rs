@@ -329,18 +329,11 @@ fn learn_from_scratch_with(dir: &Path, tag: &str, plant: PlantKeys) -> LearnFigu
 /// [`learn_from_scratch_with`], replayed with `learning.hitch_lag_ms =
 /// lag_ms` in a copy of the drive's config.
 fn learn_from_scratch_lagged(dir: &Path, tag: &str, plant: PlantKeys, lag_ms: f64) -> LearnFigures {
-    let text = std::fs::read_to_string(bi::manifest("firmware-config/default.toml")).unwrap();
-    let dbc = bi::manifest("dbc/reference.dbc");
-    let text = text.replace(
-        "dbc = \"../dbc/reference.dbc\"",
-        &format!("dbc = {:?}", dbc.display().to_string()),
+    let config = bi::default_config_with(
+        dir,
+        &format!("{tag}-config.toml"),
+        &format!("[learning]\nhitch_lag_ms = {lag_ms}\n"),
     );
-    let config = dir.join(format!("{tag}-config.toml"));
-    std::fs::write(
-        &config,
-        format!("{text}\n[learning]\nhitch_lag_ms = {lag_ms}\n"),
-    )
-    .unwrap();
     let mut scenario: toml::Table =
         toml::from_str(&shipped_with("learn-from-scratch", plant)).unwrap();
     scenario.insert(

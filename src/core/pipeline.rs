@@ -143,11 +143,16 @@ pub struct Pipeline {
     last_cycle_ns: Option<i64>,
     standstill_mps: f64,
     pub trailer: Option<TrailerTracker>,
+    /// The plan's message carrying the hitch angle (looked up once, not per
+    /// frame).
+    hitch_message: Option<usize>,
 }
 
 impl Pipeline {
     pub fn new(params: PipelineParams) -> Self {
+        let hitch_message = params.plan.role(Role::HitchAngle).map(|r| r.message);
         Self {
+            hitch_message,
             decoder: Decoder::new(params.plan),
             advisor: Advisor::new(params.advisor),
             output: params.output,
@@ -218,18 +223,12 @@ impl Pipeline {
     }
 
     fn take_hitch_reading(&mut self, message: usize, now_ns: i64) {
+        if self.hitch_message != Some(message) {
+            return;
+        }
         let Some(tracker) = self.trailer.as_mut() else {
             return;
         };
-        let carries_hitch = self
-            .decoder
-            .plan()
-            .messages
-            .get(message)
-            .is_some_and(|m| m.roles.contains(&Role::HitchAngle));
-        if !carries_hitch {
-            return;
-        }
         let snapshot = self.decoder.snapshot(now_ns);
         let inputs = CycleInputs::from_snapshot(&snapshot, self.standstill_mps);
         let (inputs, road_wheel, speed) = self.advisor.model_inputs(inputs);

@@ -30,6 +30,21 @@ pub fn manifest(relative: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(relative)
 }
 
+/// `firmware-config/default.toml` with its DBC path made absolute and
+/// `extra` appended (sections it lacks, such as `[learning]`), written to
+/// `dir/name`.
+pub fn default_config_with(dir: &Path, name: &str, extra: &str) -> PathBuf {
+    let text = std::fs::read_to_string(manifest("firmware-config/default.toml")).unwrap();
+    let dbc = manifest("dbc/reference.dbc");
+    let text = text.replace(
+        "dbc = \"../dbc/reference.dbc\"",
+        &format!("dbc = {:?}", dbc.display().to_string()),
+    );
+    let path = dir.join(name);
+    std::fs::write(&path, format!("{text}\n{extra}")).unwrap();
+    path
+}
+
 /// What a command did.
 #[derive(Debug)]
 pub struct Run {
